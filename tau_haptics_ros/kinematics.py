@@ -1,0 +1,248 @@
+# Kinematics of a closed-loop mechanism on its constraint manifold c(q) = 0.
+#
+#   closure solve      : given q_a (actuated), find q_p with c(q_a, q_p) = 0 by Gauss-Newton,
+#                        dq_p = -pinv(dc/dq_p) c
+#   velocity map       : dc/dq . qdot = 0  =>  qdot = S qdot_a,
+#                        S = [I ; -pinv(dc/dq_p) dc/dq_a]   (rows reordered to joint order)
+#   TCP Jacobian       : twist [v; w] (world axes, at the TCP) = J_tcp(q) S qdot_a
+#   inverse kinematics : given the TCP pose X, solve [c(q); e_p; e_R] = 0 for every joint,
+#                        e_p = p_tcp - p_d,  e_R = log3(R_tcp R_d^T)
+#
+# The pose X = [px, py, pz, alpha, beta, gamma] (m, rad) uses roll-pitch-yaw angles about the
+# world x, y, z axes: R = Rz(gamma) Ry(beta) Rx(alpha).
+"""Closure solve, TCP forward/inverse kinematics, velocity maps and conditioning."""
+
+import numpy as np
+import pinocchio as pin
+
+from .mechanism import MechanismError
+
+__all__ = [
+    'KinematicsError', 'closure_residual', 'closure_jacobian', 'solve_closure',
+    'tcp_pose', 'pose_to_se3', 'se3_to_pose', 'forward_kinematics', 'inverse_kinematics',
+    'tangent_basis', 'tcp_jacobian_full', 'tcp_jacobian', 'condition_number',
+    'workspace_grid',
+]
+
+
+class KinematicsError(MechanismError):
+    """A kinematic problem that has no solution (unreachable pose, no convergence)."""
+
+
+def _skew(v):
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _update(mech, q):
+    pin.forwardKinematics(mech.model, mech.data, q)
+    pin.computeJointJacobians(mech.model, mech.data, q)
+    pin.updateFramePlacements(mech.model, mech.data)
+
+
+def _closure_terms(mech, q, with_jacobian):
+    _update(mech, q)
+    res, jac = [], []
+    for spec, ends in zip(mech.closures, mech._closure_frames):
+        frames = [mech.data.oMi[j] * placement for j, placement in ends]
+        jlin, jang = [], []
+        if with_jacobian:
+            for (j, _), oMc in zip(ends, frames):
+                jj = pin.getJointJacobian(mech.model, mech.data, j,
+                                          pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+                lever = oMc.translation - mech.data.oMi[j].translation
+                jlin.append(jj[:3] - _skew(lever) @ jj[3:])
+                jang.append(jj[3:])
+        res.append(frames[0].translation - frames[1].translation)
+        if with_jacobian:
+            jac.append(jlin[0] - jlin[1])
+        if spec.size == 6:
+            rel = frames[1].rotation.T @ frames[0].rotation
+            res.append(pin.log3(rel))
+            if with_jacobian:
+                jac.append(pin.Jlog3(rel) @ frames[0].rotation.T @ (jang[0] - jang[1]))
+    r = np.concatenate(res) if res else np.zeros(0)
+    if not with_jacobian:
+        return r, None
+    return r, (np.vstack(jac) if jac else np.zeros((0, mech.nv)))
+
+
+def closure_residual(mech, q):
+    """Closure error c(q) (m for positions, rad for orientations), stacked per closure."""
+    return _closure_terms(mech, np.asarray(q, float), False)[0]
+
+
+def closure_jacobian(mech, q):
+    """Closure Jacobian dc/dq (nc x nv) at ``q``, world axes."""
+    return _closure_terms(mech, np.asarray(q, float), True)[1]
+
+
+def solve_closure(mech, q_act, q_guess=None, tol=1e-12, max_iter=50):
+    """Solve the passive joints for given actuated joint positions.
+
+    Parameters
+    ----------
+    mech : Mechanism
+    q_act : array_like
+        Actuated joint positions (rad or m), in ``mech.actuated_joints`` order.
+    q_guess : array_like, optional
+        Initial guess of every joint (default: home, or zeros while home is being built).
+    tol : float
+        Largest closure error accepted (m / rad).
+
+    Returns
+    -------
+    numpy.ndarray
+        Every joint position with the closures satisfied.
+
+    Raises
+    ------
+    KinematicsError
+        Newton's method did not reach ``tol`` (the actuated position is not assemblable).
+    """
+    q_act = np.asarray(q_act, float)
+    if q_act.shape != (len(mech.actuated_idx),):
+        raise ValueError(f'q_act: expected shape ({len(mech.actuated_idx)},), got {q_act.shape}')
+    if q_guess is None:
+        q_guess = getattr(mech, 'q_home', np.zeros(mech.nv))
+    q = np.array(q_guess, dtype=float)
+    q[mech.actuated_idx] = q_act
+    if mech.nc == 0:
+        return q
+    err = np.inf
+    for _ in range(max_iter):
+        r, jac = _closure_terms(mech, q, True)
+        err = np.abs(r).max()
+        if err < tol:
+            return q
+        step = np.linalg.lstsq(jac[:, mech.passive_idx], -r, rcond=None)[0]
+        q[mech.passive_idx] += step
+    r = closure_residual(mech, q)
+    if np.abs(r).max() < tol:
+        return q
+    raise KinematicsError(
+        f'closure solve did not converge for actuated joints {dict(zip(mech.actuated_joints, q_act))}'
+        f': residual {np.abs(r).max():.3g} > {tol:g} after {max_iter} iterations')
+
+
+def se3_to_pose(placement):
+    """SE3 -> [px, py, pz, alpha, beta, gamma] (m, rad; roll-pitch-yaw about world axes)."""
+    return np.concatenate([placement.translation, pin.rpy.matrixToRpy(placement.rotation)])
+
+
+def pose_to_se3(pose):
+    """[px, py, pz, alpha, beta, gamma] (m, rad) -> pinocchio.SE3."""
+    pose = np.asarray(pose, float)
+    if pose.shape != (6,) or not np.all(np.isfinite(pose)):
+        raise ValueError(f'pose: expected 6 finite numbers [px, py, pz, alpha, beta, gamma] '
+                         f'(m, rad), got {pose!r}')
+    return pin.SE3(pin.rpy.rpyToMatrix(pose[3:]), pose[:3])
+
+
+def tcp_pose(mech, q):
+    """TCP pose X = [px, py, pz, alpha, beta, gamma] (m, rad) of a configuration ``q``."""
+    pin.forwardKinematics(mech.model, mech.data, np.asarray(q, float))
+    return se3_to_pose(pin.updateFramePlacement(mech.model, mech.data, mech.tcp_frame))
+
+
+def forward_kinematics(mech, q_act, q_guess=None):
+    """Actuated joint positions -> (TCP pose X, every joint position q)."""
+    q = solve_closure(mech, q_act, q_guess)
+    return tcp_pose(mech, q), q
+
+
+def inverse_kinematics(mech, pose, q_guess=None, tol=1e-10, max_iter=60):
+    """TCP pose -> every joint position (closures satisfied), by Gauss-Newton.
+
+    Parameters
+    ----------
+    mech : Mechanism
+    pose : array_like or pinocchio.SE3
+        Target [px, py, pz, alpha, beta, gamma] (m, rad), or an SE3.
+    q_guess : array_like, optional
+        Initial guess (default: home); the solution stays on the guess's assembly branch.
+    tol : float
+        Largest error accepted on closures (m, rad) and on the TCP pose (m, rad).
+
+    Raises
+    ------
+    KinematicsError
+        The pose is not reached to ``tol`` (outside the workspace or at a singularity).
+    """
+    target = pose if isinstance(pose, pin.SE3) else pose_to_se3(pose)
+    q = np.array(mech.q_home if q_guess is None else q_guess, dtype=float)
+    err = np.inf
+    for _ in range(max_iter):
+        r, jc = _closure_terms(mech, q, True)
+        oMt = pin.updateFramePlacement(mech.model, mech.data, mech.tcp_frame)
+        jt = pin.getFrameJacobian(mech.model, mech.data, mech.tcp_frame,
+                                  pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        rel = oMt.rotation @ target.rotation.T
+        e_rot = pin.log3(rel)
+        res = np.concatenate([r, oMt.translation - target.translation, e_rot])
+        jac = np.vstack([jc, jt[:3], pin.Jlog3(rel) @ rel.T @ jt[3:]])
+        err = np.abs(res).max()
+        if err < tol:
+            return q
+        step = np.linalg.lstsq(jac, -res, rcond=None)[0]
+        scale = min(1.0, 0.5 / max(np.abs(step).max(), 1e-300))  # at most 0.5 rad a step
+        q += scale * step
+    raise KinematicsError(
+        f'inverse kinematics: TCP pose {np.round(se3_to_pose(target), 6).tolist()} '
+        f'(m, rad) not reached (error {err:.3g} > {tol:g} after {max_iter} iterations); '
+        f'outside the workspace or at a singularity')
+
+
+def tangent_basis(mech, q):
+    """Basis S (nv x n_act) of the velocities compatible with the closures at ``q``.
+
+    ``qdot = S @ qdot_act``; ``closure_jacobian(q) @ S == 0``; ``S[actuated_idx] == I``.
+    """
+    jc = closure_jacobian(mech, q)
+    n_act = len(mech.actuated_idx)
+    s = np.zeros((mech.nv, n_act))
+    s[mech.actuated_idx] = np.eye(n_act)
+    if mech.nc:
+        s[mech.passive_idx] = -np.linalg.lstsq(jc[:, mech.passive_idx],
+                                               jc[:, mech.actuated_idx], rcond=None)[0]
+    return s
+
+
+def tcp_jacobian_full(mech, q):
+    """TCP Jacobian of the tree (6 x nv): twist [v; w] in world axes at the TCP."""
+    return pin.computeFrameJacobian(mech.model, mech.data, np.asarray(q, float),
+                                    mech.tcp_frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+
+
+def tcp_jacobian(mech, q, basis=None):
+    """Jacobian (6 x n_act) from actuated joint velocities to the TCP twist [v; w].
+
+    ``v`` (m/s) and ``w`` (rad/s) in world axes at the TCP, on the constraint manifold.
+    """
+    s = tangent_basis(mech, q) if basis is None else basis
+    return tcp_jacobian_full(mech, q) @ s
+
+
+def condition_number(jacobian, length_scale):
+    """2-norm condition number of a TCP Jacobian with the angular rows scaled by a length.
+
+    The rows of ``w`` are multiplied by ``length_scale`` (m), so that both parts are in m.
+    """
+    j = np.array(jacobian, dtype=float)
+    j[3:] *= length_scale
+    sv = np.linalg.svd(j, compute_uv=False)
+    return float(sv[0] / sv[-1]) if sv[-1] > 0 else float('inf')
+
+
+def workspace_grid(half_side=0.025, half_angle=np.deg2rad(10.0), levels=3, centre=None):
+    """Grid of TCP poses: ``levels`` positions per axis x ``levels`` angles per axis.
+
+    Returns a (levels**6, 6) array of [px, py, pz, alpha, beta, gamma] (m, rad) around
+    ``centre`` (default the origin): with the defaults, -25/0/+25 mm times -10/0/+10 deg.
+    """
+    lin = np.linspace(-half_side, half_side, levels)
+    ang = np.linspace(-half_angle, half_angle, levels)
+    grids = np.meshgrid(lin, lin, lin, ang, ang, ang, indexing='ij')
+    poses = np.stack([g.ravel() for g in grids], axis=1)
+    if centre is not None:
+        poses = poses + np.asarray(centre, float)
+    return poses

@@ -1,0 +1,307 @@
+# The TAU geometry, reconstructed, and the generator of urdf/tau.urdf.
+#
+# Paper (Table I): platform radius Rp, link lengths L1 (base side) and L2 (platform side), the
+# shoulder spacing L3 on the I-column of length 3 L3. Everything else here is reconstructed:
+# the column is vertical at horizontal distance `column_distance` behind the TCP, the three
+# shoulders sit on it at heights +L3, 0, -L3. Every chain is
+#
+#     column --azimuth (actuated, about the column axis)--> yoke
+#            --elevation (actuated, horizontal)--> link 1 --elbow (passive, parallel)--> link 2
+#            --spherical--> platform
+#
+# so each arm moves in a vertical plane through the column axis. Chain 1's spherical joint is
+# three revolute joints in the tree; chains 2 and 3 end at link 2 and are closed onto the
+# platform by 3-D point closures (a spherical joint each). All joints are at 0 at home, where
+# the TCP is at the origin with the platform frame aligned to the world.
+"""Reconstructed TAU geometry and the generator of ``urdf/tau.urdf``.
+
+Run ``python -m tau_haptics_ros.tau_design --write urdf/tau.urdf`` to regenerate the URDF from
+:data:`TAU_GEOMETRY`; a test checks that the committed file matches.
+"""
+
+from dataclasses import dataclass, field
+import argparse
+import math
+
+import numpy as np
+import pinocchio as pin
+
+__all__ = ['TableI', 'TauGeometry', 'TAU_GEOMETRY', 'home_points', 'tau_urdf',
+           'bounding_box']
+
+
+@dataclass(frozen=True)
+class TableI:
+    """The paper's Table I (m)."""
+
+    platform_radius: float = 0.055
+    link1: float = 0.138
+    link2: float = 0.180
+    link3: float = 0.0915
+
+    @property
+    def column_length(self):
+        """Length of the I-column, 3 L3 (m)."""
+        return 3.0 * self.link3
+
+
+@dataclass(frozen=True)
+class TauGeometry:
+    """Reconstructed geometry of TAU (m, rad).
+
+    Attributes
+    ----------
+    table : TableI
+        The paper's numbers.
+    column_distance : float
+        Horizontal distance from the column axis to the TCP at home (m); the column is at
+        x = -column_distance.
+    attach_angles : tuple of 3 float
+        Angle of each chain's attachment point on the platform circle of radius Rp, in the
+        platform plane, measured from +y towards +z of the plane's basis (rad).
+    platform_rpy : tuple of 3 float
+        Orientation of the attachment circle's plane: its basis is (y, z) of a frame rotated by
+        these roll-pitch-yaw angles (rad); (0, 0, 0) puts the circle in the world y-z plane,
+        facing the column.
+    elbow_up : tuple of 3 int
+        +1 to put chain i's elbow above the shoulder-to-attachment line, -1 below.
+    """
+
+    table: TableI = field(default_factory=TableI)
+    column_distance: float = 0.1945
+    attach_angles: tuple = (math.radians(-53.2), math.radians(92.7), math.radians(-121.2))
+    platform_rpy: tuple = (math.radians(-141.0), math.radians(2.3), math.radians(40.1))
+    elbow_up: tuple = (1, 1, -1)
+    column_halfwidth: float = 0.015
+
+    @property
+    def shoulder_heights(self):
+        """Heights of the three shoulders on the column (m): +L3, 0, -L3."""
+        return (self.table.link3, 0.0, -self.table.link3)
+
+
+@dataclass(frozen=True)
+class ChainPoints:
+    """Home positions of one chain (world frame, m) and its home joint geometry (rad)."""
+
+    shoulder: np.ndarray
+    elbow: np.ndarray
+    attach: np.ndarray
+    azimuth: float
+    elevation: float
+    elbow_angle: float
+
+
+def home_points(geo):
+    """Solve each chain's home posture: shoulder, elbow and attachment points (m)."""
+    t = geo.table
+    rot = pin.rpy.rpyToMatrix(np.array(geo.platform_rpy))
+    chains = []
+    for angle, height, up in zip(geo.attach_angles, geo.shoulder_heights, geo.elbow_up):
+        attach = t.platform_radius * (math.cos(angle) * rot[:, 1] + math.sin(angle) * rot[:, 2])
+        shoulder = np.array([-geo.column_distance, 0.0, height])
+        rel = attach - shoulder
+        azimuth = math.atan2(rel[1], rel[0])
+        rho, h = math.hypot(rel[0], rel[1]), rel[2]
+        dist = math.hypot(rho, h)
+        cos_a = (t.link1 ** 2 + dist ** 2 - t.link2 ** 2) / (2 * t.link1 * dist)
+        if not -1.0 < cos_a < 1.0:
+            raise ValueError(f'chain at height {height} m cannot reach its attachment point '
+                             f'{attach} (distance {dist:.4f} m)')
+        elevation = math.atan2(h, rho) + up * math.acos(cos_a)
+        radial = np.array([math.cos(azimuth), math.sin(azimuth), 0.0])
+        elbow = shoulder + t.link1 * (math.cos(elevation) * radial
+                                      + math.sin(elevation) * np.array([0.0, 0.0, 1.0]))
+        er = attach - elbow
+        forearm = math.atan2(er[2], float(er @ radial))
+        chains.append(ChainPoints(shoulder, elbow, attach, azimuth, elevation,
+                                  forearm - elevation))
+    return chains
+
+
+def bounding_box(geo, chains=None):
+    """Extent [x, y, z] (m) of the device at home: column, arms and platform disc."""
+    chains = home_points(geo) if chains is None else chains
+    t = geo.table
+    w = geo.column_halfwidth
+    pts = [np.array([-geo.column_distance + sx * w, sy * w, sz * t.column_length / 2])
+           for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+    for c in chains:
+        pts += [c.shoulder, c.elbow, c.attach]
+    rot = pin.rpy.rpyToMatrix(np.array(geo.platform_rpy))
+    for a in np.linspace(0, 2 * math.pi, 72, endpoint=False):
+        pts.append(t.platform_radius * (math.cos(a) * rot[:, 1] + math.sin(a) * rot[:, 2]))
+    pts = np.array(pts)
+    return pts.max(axis=0) - pts.min(axis=0)
+
+
+# Inertial parameters (documented in the README). SI units.
+ALUMINIUM_DENSITY = 2700.0        # kg/m^3
+TUBE_AREA = math.pi * (0.006 ** 2 - 0.0045 ** 2)  # 12 x 1.5 mm aluminium tube, m^2
+JOINT_HARDWARE_MASS = 0.010       # kg at each end of a link (bearings, clamps)
+YOKE_MASS = 0.150                 # kg: azimuth yoke carrying the elevation motor
+YOKE_INERTIA = 1.5e-4             # kg m^2 about each axis
+PLATFORM_MASS = 0.160             # kg: 110 mm x 5 mm aluminium disc (0.128 kg) + tool handle
+ROTOR_INERTIA = 1.05e-6           # kg m^2 at the motor (a 25 mm DC motor)
+REDUCTION = 20.0                  # capstan reduction, motor to joint
+ACTUATED_DAMPING = 2.0e-3         # N m s / rad (motor + bearing viscous friction)
+PASSIVE_DAMPING = 1.0e-4          # N m s / rad
+TORQUE_LIMIT = 2.0                # N m at the joint (paper, Section V)
+
+
+def _fmt(values):
+    return ' '.join(f'{v:.12g}' for v in values)
+
+
+def _link_inertial(length):
+    mass = ALUMINIUM_DENSITY * TUBE_AREA * length + 2 * JOINT_HARDWARE_MASS
+    ixx = 1e-6
+    iyy = mass * length ** 2 / 12.0
+    return (f'    <visual>\n      <origin xyz="{length / 2:.12g} 0 0" rpy="0 1.5707963267949 0"/>\n'
+            f'      <geometry><cylinder radius="0.006" length="{length:.12g}"/></geometry>\n'
+            f'    </visual>\n'
+            f'    <inertial>\n      <origin xyz="{length / 2:.12g} 0 0" rpy="0 0 0"/>\n'
+            f'      <mass value="{mass:.12g}"/>\n'
+            f'      <inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.12g}" iyz="0" '
+            f'izz="{iyy:.12g}"/>\n    </inertial>\n')
+
+
+def _joint(name, parent, child, xyz, rpy, axis, actuated):
+    effort = TORQUE_LIMIT if actuated else 0.0
+    damping = ACTUATED_DAMPING if actuated else PASSIVE_DAMPING
+    return (f'  <joint name="{name}" type="revolute">\n'
+            f'    <parent link="{parent}"/>\n    <child link="{child}"/>\n'
+            f'    <origin xyz="{_fmt(xyz)}" rpy="{_fmt(rpy)}"/>\n'
+            f'    <axis xyz="{_fmt(axis)}"/>\n'
+            f'    <limit lower="-3.1" upper="3.1" effort="{effort:g}" velocity="20"/>\n'
+            f'    <dynamics damping="{damping:g}" friction="0"/>\n  </joint>\n')
+
+
+def _rpy(rotation):
+    return pin.rpy.matrixToRpy(rotation)
+
+
+def _ry(angle):
+    return pin.rpy.rpyToMatrix(np.array([0.0, angle, 0.0]))
+
+
+def tau_urdf(geo=None):
+    """The URDF text of TAU for a geometry (default :data:`TAU_GEOMETRY`)."""
+    geo = TAU_GEOMETRY if geo is None else geo
+    t = geo.table
+    chains = home_points(geo)
+    box = bounding_box(geo, chains)
+    out = [
+        '<?xml version="1.0"?>\n',
+        '<!-- TAU 6-DOF parallel haptic device: a kinematic tree plus two loop closures.\n',
+        '     GENERATED by python -m tau_haptics_ros.tau_design (option write);\n',
+        '     edit tau_haptics_ros/tau_design.py, not this file. SI units (m, kg, rad).\n',
+        f'     Table I: Rp={t.platform_radius} L1={t.link1} L2={t.link2} L3={t.link3}.\n',
+        f'     Reconstructed: column at x=-{geo.column_distance:g}, attachment angles (deg)\n',
+        f'     {_fmt(np.round(np.degrees(geo.attach_angles), 6))}, platform rpy '
+        f'{_fmt(geo.platform_rpy)}, elbows {_fmt(geo.elbow_up)}.\n',
+        f'     Bounding box at home (mm): {_fmt(np.round(box * 1000, 1))}. -->\n',
+        '<robot name="tau">\n',
+        '  <link name="base_link">\n',
+        '    <!-- the I-column; fixed to the desk. The world origin is the TCP at home. -->\n',
+        '    <visual>\n',
+        f'      <origin xyz="{-geo.column_distance:.12g} 0 0" rpy="0 0 0"/>\n',
+        f'      <geometry><box size="{2 * geo.column_halfwidth:g} {2 * geo.column_halfwidth:g} '
+        f'{t.column_length:.12g}"/></geometry>\n',
+        '    </visual>\n',
+        '  </link>\n',
+    ]
+    platform_rot = np.eye(3)  # the platform frame is the world frame at home
+    closures = []
+    for k, c in enumerate(chains, start=1):
+        p = f'chain{k}'
+        r_az = pin.rpy.rpyToMatrix(np.array([0.0, 0.0, c.azimuth]))
+        r_l1 = r_az @ _ry(-c.elevation)
+        r_l2 = r_l1 @ _ry(-c.elbow_angle)
+        out.append(f'  <link name="{p}_yoke">\n    <inertial>\n      <origin xyz="0 0 0"/>\n'
+                   f'      <mass value="{YOKE_MASS:g}"/>\n'
+                   f'      <inertia ixx="{YOKE_INERTIA:g}" ixy="0" ixz="0" '
+                   f'iyy="{YOKE_INERTIA:g}" iyz="0" izz="{YOKE_INERTIA:g}"/>\n'
+                   f'    </inertial>\n  </link>\n')
+        out.append(_joint(f'{p}_azimuth', 'base_link', f'{p}_yoke', c.shoulder,
+                          [0, 0, c.azimuth], [0, 0, 1], True))
+        out.append(f'  <link name="{p}_link1">\n{_link_inertial(t.link1)}  </link>\n')
+        out.append(_joint(f'{p}_elevation', f'{p}_yoke', f'{p}_link1', [0, 0, 0],
+                          [0, -c.elevation, 0], [0, 1, 0], True))
+        out.append(f'  <link name="{p}_link2">\n{_link_inertial(t.link2)}  </link>\n')
+        out.append(_joint(f'{p}_elbow', f'{p}_link1', f'{p}_link2', [t.link1, 0, 0],
+                          [0, -c.elbow_angle, 0], [0, 1, 0], False))
+        attach_local = platform_rot.T @ c.attach
+        if k == 1:
+            # spherical joint as three revolute joints about the platform's x, y, z axes
+            parent = f'{p}_link2'
+            ball_rpy = _rpy(r_l2.T @ platform_rot)
+            for n, axis in enumerate(('x', 'y', 'z')):
+                child = f'{p}_ball_{axis}_link' if axis != 'z' else 'platform_ball'
+                xyz = [t.link2, 0, 0] if n == 0 else [0, 0, 0]
+                rpy = ball_rpy if n == 0 else [0, 0, 0]
+                vec = [1 if a == axis else 0 for a in 'xyz']
+                out.append(f'  <link name="{child}"/>\n')
+                out.append(_joint(f'{p}_ball_{axis}', parent, child, xyz, rpy, vec, False))
+                parent = child
+            disc = _rpy(pin.rpy.rpyToMatrix(np.array(geo.platform_rpy)) @ _ry(math.pi / 2))
+            out.append('  <link name="platform">\n    <visual>\n'
+                       f'      <origin xyz="0 0 0" rpy="{_fmt(disc)}"/>\n'
+                       f'      <geometry><cylinder radius="{t.platform_radius:g}" length="0.005"/>'
+                       '</geometry>\n    </visual>\n    <inertial>\n'
+                       '      <origin xyz="0 0 0" rpy="0 0 0"/>\n'
+                       f'      <mass value="{PLATFORM_MASS:g}"/>\n'
+                       f'      <inertia ixx="{PLATFORM_MASS * t.platform_radius ** 2 / 2:.6g}"'
+                       f' ixy="0" ixz="0" iyy="{PLATFORM_MASS * t.platform_radius ** 2 / 4:.6g}"'
+                       f' iyz="0" izz="{PLATFORM_MASS * t.platform_radius ** 2 / 4:.6g}"/>\n'
+                       '    </inertial>\n  </link>\n')
+            out.append('  <joint name="platform_mount" type="fixed">\n'
+                       '    <parent link="platform_ball"/>\n    <child link="platform"/>\n'
+                       f'    <origin xyz="{_fmt(-attach_local)}" rpy="0 0 0"/>\n  </joint>\n')
+            out.append('  <link name="tcp"/>\n  <joint name="tcp_mount" type="fixed">\n'
+                       '    <parent link="platform"/>\n    <child link="tcp"/>\n'
+                       '    <origin xyz="0 0 0" rpy="0 0 0"/>\n  </joint>\n')
+        else:
+            closures.append(
+                f'  <loop_closure name="{p}_ball" type="3d">\n'
+                f'    <link1 link="{p}_link2" xyz="{t.link2:.12g} 0 0" rpy="0 0 0"/>\n'
+                f'    <link2 link="platform" xyz="{_fmt(attach_local)}" rpy="0 0 0"/>\n'
+                f'  </loop_closure>\n')
+    out += closures
+    for k in range(1, 4):
+        for role in ('azimuth', 'elevation'):
+            j = f'chain{k}_{role}'
+            out.append(
+                f'  <transmission name="{j}_transmission">\n'
+                '    <type>transmission_interface/SimpleTransmission</type>\n'
+                f'    <joint name="{j}">\n'
+                '      <hardwareInterface>hardware_interface/EffortJointInterface'
+                '</hardwareInterface>\n    </joint>\n'
+                f'    <actuator name="{j}_motor">\n'
+                f'      <mechanicalReduction>{REDUCTION:g}</mechanicalReduction>\n'
+                f'      <rotorInertia>{ROTOR_INERTIA:g}</rotorInertia>\n'
+                '    </actuator>\n  </transmission>\n')
+    out.append('  <tool_center_point link="tcp" length_scale="'
+               f'{t.platform_radius:g}"/>\n')
+    out.append('</robot>\n')
+    return ''.join(out)
+
+
+TAU_GEOMETRY = TauGeometry()
+
+
+def main(argv=None):
+    """Write (or print) the TAU URDF."""
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument('--write', metavar='PATH', help='write the URDF here (default: print)')
+    args = parser.parse_args(argv)
+    text = tau_urdf()
+    if args.write:
+        with open(args.write, 'w', encoding='utf-8') as f:
+            f.write(text)
+    else:
+        print(text, end='')
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,84 @@
+"""Constrained dynamics: equilibrium torques, energy conservation, closure drift."""
+
+import numpy as np
+import pinocchio as pin
+
+from tau_haptics_ros import dynamics as D
+from tau_haptics_ros import kinematics as K
+from tau_haptics_ros.mechanism import Mechanism
+from tau_haptics_ros.resources import urdf_path
+
+
+def test_equilibrium_torque_is_virtual_work(tau):
+    """tau_a = dV/dq_a - J^T w, checked by finite differences of the potential and the pose."""
+    q0 = K.inverse_kinematics(tau, [0.01, -0.02, 0.015, 0.05, -0.1, 0.08])
+    wrench = np.array([1.0, -2.0, 5.0, 0.05, 0.02, -0.1])
+    tau_eq = D.equilibrium_torque(tau, q0, wrench)
+    qa0 = q0[tau.actuated_idx]
+    h = 1e-6
+    fd = np.zeros(6)
+    for i in range(6):
+        q_p = K.solve_closure(tau, qa0 + h * np.eye(6)[i], q0)
+        q_m = K.solve_closure(tau, qa0 - h * np.eye(6)[i], q0)
+        dv = (D.potential_energy(tau, q_p) - D.potential_energy(tau, q_m)) / (2 * h)
+        pin.forwardKinematics(tau.model, tau.data, q_p)
+        m_p = pin.updateFramePlacement(tau.model, tau.data, tau.tcp_frame).copy()
+        pin.forwardKinematics(tau.model, tau.data, q_m)
+        m_m = pin.updateFramePlacement(tau.model, tau.data, tau.tcp_frame).copy()
+        dx = np.concatenate([m_p.translation - m_m.translation,
+                             pin.log3(m_p.rotation @ m_m.rotation.T)]) / (2 * h)
+        fd[i] = dv - wrench @ dx
+    assert np.abs(tau_eq - fd).max() < 1e-7 * max(1.0, np.abs(fd).max())
+    # and the mechanism really stays at rest under it
+    acc = D.forward_dynamics(tau, q0, np.zeros(tau.nv), tau_eq, wrench)
+    assert np.abs(acc).max() < 1e-7
+
+
+def _energy_run(mech, q0, v0, duration=0.5, dt=2.5e-4):
+    sim = D.Simulator(mech, dt=dt, q0=q0, v0=v0, torque_limits=False)
+    e0 = D.kinetic_energy(mech, q0, v0)
+    drift, residual = 0.0, 0.0
+    zero = np.zeros(len(mech.actuated_idx))
+    for _ in range(int(round(duration / dt))):
+        q, v = sim.step(zero)
+        assert np.all(np.isfinite(q)) and np.all(np.isfinite(v))
+        drift = max(drift, abs(D.kinetic_energy(mech, q, v) - e0) / e0)
+        residual = max(residual, np.abs(K.closure_residual(mech, q)).max())
+    return drift, residual, sim
+
+
+def test_energy_is_conserved_without_gravity_and_damping():
+    """RK4, dt = 0.25 ms, 0.5 s: kinetic energy constant to 1e-5, closures kept to 1e-6."""
+    mech = Mechanism.from_urdf(urdf_path(), gravity=False)
+    mech.model.damping[:] = 0.0
+    s = K.tangent_basis(mech, mech.q_home)
+    v0 = s @ np.array([0.8, -0.5, 0.6, 0.4, -0.7, 0.5])  # rad/s, on the manifold
+    drift, residual, sim = _energy_run(mech, mech.q_home, v0)
+    assert drift < 1e-5, drift
+    assert residual < 1e-6, residual
+    assert np.abs(sim.q - mech.q_home).max() > 0.05  # it really moved
+
+
+def test_damping_dissipates(tau):
+    mech = Mechanism.from_urdf(urdf_path(), gravity=False)
+    s = K.tangent_basis(mech, mech.q_home)
+    v0 = s @ np.full(6, 0.5)
+    sim = D.Simulator(mech, q0=mech.q_home, v0=v0)
+    e0 = D.kinetic_energy(mech, mech.q_home, v0)
+    sim.run(0.1, np.zeros(6))
+    assert D.kinetic_energy(mech, sim.q, sim.v) < e0
+
+
+def test_fourbar_simulates_through_the_same_code(fourbar_path):
+    fb = Mechanism.from_urdf(fourbar_path, gravity=False)
+    fb.model.damping[:] = 0.0
+    v0 = K.tangent_basis(fb, fb.q_home) @ np.array([3.0])
+    drift, residual, sim = _energy_run(fb, fb.q_home, v0)
+    assert drift < 1e-5 and residual < 1e-6
+    assert abs(sim.q[fb.actuated_idx][0] - fb.q_home[fb.actuated_idx][0]) > 0.5
+
+
+def test_reduced_mass_matrix_is_symmetric_positive(tau):
+    m = D.reduced_mass_matrix(tau, tau.q_home)
+    assert np.allclose(m, m.T)
+    assert np.linalg.eigvalsh(m).min() > 0
