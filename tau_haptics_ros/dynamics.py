@@ -111,7 +111,7 @@ class Simulator:
         self.saturate = torque_limits
 
     def applied_torque(self, tau_act):
-        """The actuator torque the device applies for a command (saturated, N m)."""
+        """Return the actuator torque the device applies for a command (saturated, N m)."""
         tau = np.asarray(tau_act, float)
         if self.saturate:
             lim = self.mech.torque_limits

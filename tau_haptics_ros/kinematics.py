@@ -120,8 +120,9 @@ def solve_closure(mech, q_act, q_guess=None, tol=1e-12, max_iter=50):
     if np.abs(r).max() < tol:
         return q
     raise KinematicsError(
-        f'closure solve did not converge for actuated joints {dict(zip(mech.actuated_joints, q_act))}'
-        f': residual {np.abs(r).max():.3g} > {tol:g} after {max_iter} iterations')
+        f'closure solve did not converge for actuated joints '
+        f'{dict(zip(mech.actuated_joints, q_act.tolist()))}: residual '
+        f'{np.abs(r).max():.3g} > {tol:g} after {max_iter} iterations')
 
 
 def se3_to_pose(placement):

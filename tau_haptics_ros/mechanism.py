@@ -77,7 +77,7 @@ class ClosureSpec:
 
     @property
     def size(self):
-        """Number of scalar constraint equations of this closure."""
+        """Return the number of scalar constraint equations of this closure."""
         return 3 if self.kind == '3d' else 6
 
 

@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 __all__ = ['TableI', 'TauGeometry', 'TAU_GEOMETRY', 'home_points', 'tau_urdf',
-           'bounding_box']
+           'bounding_box', 'column_clearance', 'link_clearance']
 
 
 @dataclass(frozen=True)
@@ -68,9 +68,9 @@ class TauGeometry:
     """
 
     table: TableI = field(default_factory=TableI)
-    column_distance: float = 0.1945
-    attach_angles: tuple = (math.radians(-53.2), math.radians(92.7), math.radians(-121.2))
-    platform_rpy: tuple = (math.radians(-141.0), math.radians(2.3), math.radians(40.1))
+    column_distance: float = 0.2014
+    attach_angles: tuple = (math.radians(-75.39), math.radians(44.86), math.radians(-141.35))
+    platform_rpy: tuple = (math.radians(-118.78), math.radians(-10.28), math.radians(32.31))
     elbow_up: tuple = (1, 1, -1)
     column_halfwidth: float = 0.015
 
@@ -120,24 +120,71 @@ def home_points(geo):
 
 
 def bounding_box(geo, chains=None):
-    """Extent [x, y, z] (m) of the device at home: column, arms and platform disc."""
+    """Extent [x, y, z] (m) of the device at home: column, link tubes and platform disc."""
     chains = home_points(geo) if chains is None else chains
     t = geo.table
     w = geo.column_halfwidth
     pts = [np.array([-geo.column_distance + sx * w, sy * w, sz * t.column_length / 2])
            for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+    ball = [TUBE_RADIUS * s for s in np.vstack([np.eye(3), -np.eye(3)])]
     for c in chains:
-        pts += [c.shoulder, c.elbow, c.attach]
+        pts += [p + b for p in (c.shoulder, c.elbow, c.attach) for b in ball]
     rot = pin.rpy.rpyToMatrix(np.array(geo.platform_rpy))
     for a in np.linspace(0, 2 * math.pi, 72, endpoint=False):
-        pts.append(t.platform_radius * (math.cos(a) * rot[:, 1] + math.sin(a) * rot[:, 2]))
+        rim = t.platform_radius * (math.cos(a) * rot[:, 1] + math.sin(a) * rot[:, 2])
+        half = rot[:, 0] * PLATFORM_THICKNESS / 2
+        pts += [rim + half, rim - half]
     pts = np.array(pts)
     return pts.max(axis=0) - pts.min(axis=0)
 
 
+def column_clearance(geo, chains=None, skip=0.03):
+    """Return the smallest gap (m) from the links to the column, their own shoulder aside.
+
+    Each link tube (radius :data:`TUBE_RADIUS`) is sampled, leaving out the first ``skip``
+    metres of link 1 (where it leaves the yoke on the column); negative means a link passes
+    through the column.
+    """
+    chains = home_points(geo) if chains is None else chains
+    best = np.inf
+    half = geo.table.column_length / 2
+    for c in chains:
+        for (a, b), start in zip(_segments(c), (skip / geo.table.link1, 0.0)):
+            for s in np.linspace(start, 1.0, 40):
+                p = a + s * (b - a)
+                dx = max(abs(p[0] + geo.column_distance) - geo.column_halfwidth, 0.0)
+                dy = max(abs(p[1]) - geo.column_halfwidth, 0.0)
+                dz = max(abs(p[2]) - half, 0.0)
+                gap = math.sqrt(dx * dx + dy * dy + dz * dz) if (dx or dy or dz) else -1.0
+                best = min(best, gap - TUBE_RADIUS)
+    return best
+
+
+def _segments(chain):
+    return ((chain.shoulder, chain.elbow), (chain.elbow, chain.attach))
+
+
+def link_clearance(geo, chains=None):
+    """Return the smallest gap (m) between link tubes of different chains at home."""
+    chains = home_points(geo) if chains is None else chains
+    s = np.linspace(0.0, 1.0, 25)
+    best = np.inf
+    for i in range(3):
+        for j in range(i + 1, 3):
+            for a1, b1 in _segments(chains[i]):
+                for a2, b2 in _segments(chains[j]):
+                    p = a1 + np.outer(s, b1 - a1)
+                    q = a2 + np.outer(s, b2 - a2)
+                    d = np.linalg.norm(p[:, None] - q[None], axis=2).min()
+                    best = min(best, d - 2 * TUBE_RADIUS)
+    return best
+
+
 # Inertial parameters (documented in the README). SI units.
 ALUMINIUM_DENSITY = 2700.0        # kg/m^3
-TUBE_AREA = math.pi * (0.006 ** 2 - 0.0045 ** 2)  # 12 x 1.5 mm aluminium tube, m^2
+TUBE_RADIUS = 0.006               # m: links are 12 x 1.5 mm aluminium tubes
+TUBE_AREA = math.pi * (TUBE_RADIUS ** 2 - 0.0045 ** 2)  # m^2
+PLATFORM_THICKNESS = 0.005        # m
 JOINT_HARDWARE_MASS = 0.010       # kg at each end of a link (bearings, clamps)
 YOKE_MASS = 0.150                 # kg: azimuth yoke carrying the elevation motor
 YOKE_INERTIA = 1.5e-4             # kg m^2 about each axis
@@ -157,9 +204,10 @@ def _link_inertial(length):
     mass = ALUMINIUM_DENSITY * TUBE_AREA * length + 2 * JOINT_HARDWARE_MASS
     ixx = 1e-6
     iyy = mass * length ** 2 / 12.0
-    return (f'    <visual>\n      <origin xyz="{length / 2:.12g} 0 0" rpy="0 1.5707963267949 0"/>\n'
-            f'      <geometry><cylinder radius="0.006" length="{length:.12g}"/></geometry>\n'
-            f'    </visual>\n'
+    return (f'    <visual>\n      <origin xyz="{length / 2:.12g} 0 0" '
+            'rpy="0 1.5707963267949 0"/>\n'
+            f'      <geometry><cylinder radius="{TUBE_RADIUS:g}" length="{length:.12g}"/>'
+            '</geometry>\n    </visual>\n'
             f'    <inertial>\n      <origin xyz="{length / 2:.12g} 0 0" rpy="0 0 0"/>\n'
             f'      <mass value="{mass:.12g}"/>\n'
             f'      <inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.12g}" iyz="0" '
@@ -186,7 +234,7 @@ def _ry(angle):
 
 
 def tau_urdf(geo=None):
-    """The URDF text of TAU for a geometry (default :data:`TAU_GEOMETRY`)."""
+    """Return the URDF text of TAU for a geometry (default :data:`TAU_GEOMETRY`)."""
     geo = TAU_GEOMETRY if geo is None else geo
     t = geo.table
     chains = home_points(geo)
@@ -247,7 +295,8 @@ def tau_urdf(geo=None):
             disc = _rpy(pin.rpy.rpyToMatrix(np.array(geo.platform_rpy)) @ _ry(math.pi / 2))
             out.append('  <link name="platform">\n    <visual>\n'
                        f'      <origin xyz="0 0 0" rpy="{_fmt(disc)}"/>\n'
-                       f'      <geometry><cylinder radius="{t.platform_radius:g}" length="0.005"/>'
+                       f'      <geometry><cylinder radius="{t.platform_radius:g}" '
+                       f'length="{PLATFORM_THICKNESS:g}"/>'
                        '</geometry>\n    </visual>\n    <inertial>\n'
                        '      <origin xyz="0 0 0" rpy="0 0 0"/>\n'
                        f'      <mass value="{PLATFORM_MASS:g}"/>\n'

@@ -71,8 +71,9 @@ def _geometry_corners(geometry):
 def visual_bounding_box(mech, q=None, urdf_path=None):
     """Axis-aligned extent [x, y, z] (m) of the device's visual geometry at ``q`` (home).
 
-    Boxes and spheres of the URDF's ``<visual>`` elements count with their corners, cylinders
-    with points on their rims; every link frame origin counts as a point, so links without visuals still do.
+    Boxes and spheres of the URDF's ``<visual>`` elements count with their corners,
+    cylinders with points on their rims; every link frame origin counts as a point, so links
+    without visuals still do.
     """
     q = mech.q_home if q is None else q
     pin.forwardKinematics(mech.model, mech.data, q)
@@ -99,7 +100,7 @@ def visual_bounding_box(mech, q=None, urdf_path=None):
 
 
 def model_summary(mech, poses=None):
-    """The facts ``python -m tau_haptics_ros model`` reports, as a JSON-ready dict.
+    """Collect the facts ``python -m tau_haptics_ros model`` reports, as a JSON-ready dict.
 
     Parameters
     ----------
@@ -119,7 +120,8 @@ def model_summary(mech, poses=None):
         'actuated_joints': list(mech.actuated_joints),
         'passive_joints': list(mech.passive_joints),
         'closures': len(mech.closures),
-        'closure_residual': float(np.abs(kinematics.closure_residual(mech, home)).max(initial=0)),
+        'closure_residual': float(
+            np.abs(kinematics.closure_residual(mech, home)).max(initial=0.0)),
         'tcp_home': kinematics.tcp_pose(mech, home).tolist(),
         'torque_limits_nm': mech.torque_limits.tolist(),
         'length_scale_m': mech.length_scale,

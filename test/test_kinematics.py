@@ -97,7 +97,7 @@ def test_workspace_meets_the_paper(tau):
 def test_bounding_box_two_ways(tau):
     """The generator's estimate and the URDF visuals at home give the same box."""
     design = tau_design.bounding_box(tau_design.TAU_GEOMETRY)
-    assert np.abs(visual_bounding_box(tau) - design).max() < 0.007  # link tube radius 6 mm
+    assert np.abs(visual_bounding_box(tau) - design).max() < 0.002
 
 
 def test_fourbar_kinematics(fourbar_path):
