@@ -14,6 +14,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 # test/test_build.py reads this list (by parsing, so keep it a literal list of strings).
 CONSOLE_SCRIPTS = [
     'tau-haptics = tau_haptics_ros.cli:main',
+    'linearizer = tau_haptics_ros.ros.linearizer:main',
 ]
 
 

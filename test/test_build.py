@@ -21,8 +21,6 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = 'tau_haptics_ros'
-# Executables that are plain CLIs and answer --help without starting a ROS graph.
-HELP_EXECUTABLES = ['tau-haptics']
 DATA_DIRS = ['urdf', 'config']
 # Variables that would chain the build to another ROS or colcon install.
 FOREIGN_VARIABLES = ['AMENT_PREFIX_PATH', 'COLCON_PREFIX_PATH', 'CMAKE_PREFIX_PATH',
@@ -125,9 +123,8 @@ def test_console_scripts_are_declared():
     scripts = declared_console_scripts()
     assert scripts, 'setup.py CONSOLE_SCRIPTS is empty'
     assert len(scripts) == len(set(scripts)), 'duplicate executables: {}'.format(scripts)
-    for name in HELP_EXECUTABLES:
-        assert name in scripts, '{} missing from setup.py CONSOLE_SCRIPTS {}'.format(
-            name, scripts)
+    assert 'tau-haptics' in scripts, 'tau-haptics missing from CONSOLE_SCRIPTS {}'.format(
+        scripts)
 
 
 def test_package_xml_is_valid_format_3():
@@ -230,13 +227,17 @@ def test_ament_index_resolves_executables(colcon_install, tmp_path):
 
 
 @needs_colcon
-@pytest.mark.parametrize('name', HELP_EXECUTABLES)
+@pytest.mark.parametrize('name', declared_console_scripts())
 def test_installed_executable_runs(colcon_install, tmp_path, name):
-    """The installed CLI starts from the install (outside the checkout) and exits 0."""
+    """Each installed executable starts from the install and answers --help with exit 0.
+
+    The nodes print their documentation without starting ROS (tau_haptics_ros.ros.runner).
+    """
     _, install, prefix = colcon_install
     process = run_sourced(install, [str(prefix / 'lib' / PACKAGE / name), '--help'],
                           cwd=tmp_path)
     assert process.returncode == 0, explain(process)
+    assert process.stdout.strip(), explain(process)
 
 
 @needs_colcon

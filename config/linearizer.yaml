@@ -1,0 +1,9 @@
+# Parameters of the `linearizer` node:
+#   ros2 run tau_haptics_ros linearizer --ros-args --params-file config/linearizer.yaml
+linearizer:
+  ros__parameters:
+    urdf: ""                      # empty: the installed urdf/tau.urdf
+    method: analytic              # analytic (Pinocchio derivatives) | fd (finite differences)
+    world_frame: world            # frame_id accepted on wall_setpoint
+    # initial operating point, TCP pose [px, py, pz, alpha, beta, gamma] (m, rad): home
+    operating_point: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]

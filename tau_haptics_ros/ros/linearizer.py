@@ -1,0 +1,133 @@
+"""Node ``linearizer``: serves the linear model of the device at the wall set-point.
+
+Publishes, transient-local (latched) so that late subscribers get the current model:
+``linear_model/A``, ``/B``, ``/C``, ``/D`` (std_msgs/Float64MultiArray, rows x cols layout),
+``linear_model/operating_point`` (sensor_msgs/JointState: actuated joints, position q0 in rad,
+effort tau0 in N m) and ``linear_model/pose`` (geometry_msgs/PoseStamped, the TCP pose).
+Subscribes ``wall_setpoint`` (geometry_msgs/PoseStamped): a reachable pose is linearised and
+served; an unreachable or malformed one is logged with the reason, and the last model stays.
+
+Parameters: ``urdf`` (read-only; empty = installed urdf/tau.urdf), ``method`` ('analytic' or
+'fd'), ``world_frame`` (frame_id accepted on wall_setpoint, default 'world'),
+``operating_point`` (initial TCP pose [px, py, pz, alpha, beta, gamma], m and rad; home).
+"""
+
+import sys
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from ..linear import LinearizationError, linearize
+from ..mechanism import Mechanism
+from ..resources import urdf_path
+from .conversions import array_to_pose_msg, matrix_to_msg, pose_msg_to_array
+from .runner import run_node
+
+__all__ = ['LinearizerNode', 'main', 'LATCHED']
+
+#: QoS of the served model: reliable, transient local (latched), last value only.
+LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                     reliability=ReliabilityPolicy.RELIABLE)
+
+POSE_LIMIT = 0.2  # m: |position| accepted for the operating point parameter
+
+
+class LinearizerNode(Node):
+    """Wires the core linearisation to ROS topics and parameters."""
+
+    def __init__(self, **kwargs):
+        super().__init__('linearizer', **kwargs)
+        self.declare_parameter('urdf', '', ParameterDescriptor(
+            description='URDF with loop closures; empty: the installed urdf/tau.urdf',
+            read_only=True))
+        self.declare_parameter('method', 'analytic', ParameterDescriptor(
+            description="'analytic' (Pinocchio derivatives) or 'fd' (finite differences)"))
+        self.declare_parameter('world_frame', 'world', ParameterDescriptor(
+            description='frame_id accepted on wall_setpoint (empty frame_id is accepted too)'))
+        self.declare_parameter('operating_point', [0.0] * 6, ParameterDescriptor(
+            description='initial TCP pose [px, py, pz, alpha, beta, gamma] (m, rad), '
+                        f'|p| <= {POSE_LIMIT} m, |angle| <= pi',
+            floating_point_range=[FloatingPointRange(from_value=-np.pi, to_value=np.pi)]))
+        self.add_on_set_parameters_callback(self._validate)
+        path = self.get_parameter('urdf').value or urdf_path()
+        self.mechanism = Mechanism.from_urdf(path)
+        self.pubs = {name: self.create_publisher(Float64MultiArray, f'linear_model/{name}',
+                                                 LATCHED) for name in 'ABCD'}
+        self.op_pub = self.create_publisher(JointState, 'linear_model/operating_point',
+                                            LATCHED)
+        self.pose_pub = self.create_publisher(PoseStamped, 'linear_model/pose', LATCHED)
+        self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, 10)
+        self.model = None
+        self.serve(np.array(self.get_parameter('operating_point').value, dtype=float))
+
+    def _validate(self, params):
+        for p in params:
+            if p.name == 'method' and p.value not in ('analytic', 'fd'):
+                return SetParametersResult(successful=False,
+                                           reason=f"method: {p.value!r}, expected 'analytic' "
+                                                  f"or 'fd'")
+            if p.name == 'operating_point':
+                value = list(p.value)
+                if len(value) != 6 or any(abs(v) > POSE_LIMIT for v in value[:3]):
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f'operating_point: {value}, expected 6 numbers [px, py, pz, '
+                               f'alpha, beta, gamma] with |p| <= {POSE_LIMIT} m')
+        return SetParametersResult(successful=True)
+
+    def serve(self, pose):
+        """Linearise at ``pose`` and publish the model; keep the last one if that fails."""
+        try:
+            model = linearize(self.mechanism, pose,
+                              method=self.get_parameter('method').value)
+        except (LinearizationError, ValueError) as err:
+            self.get_logger().warning(f'set-point not served, the model at '
+                                      f'{self._pose_text()} stays: {err}')
+            return False
+        self.model = model
+        stamp = self.get_clock().now().to_msg()
+        for name, matrix in zip('ABCD', (model.A, model.B, model.sys.C, model.sys.D)):
+            self.pubs[name].publish(matrix_to_msg(np.asarray(matrix)))
+        op = JointState(name=list(model.joint_names), position=model.q0.tolist(),
+                        effort=model.tau0.tolist())
+        op.header.stamp = stamp
+        self.op_pub.publish(op)
+        pose_msg = PoseStamped(pose=array_to_pose_msg(model.pose))
+        pose_msg.header.stamp = stamp
+        pose_msg.header.frame_id = self.get_parameter('world_frame').value
+        self.pose_pub.publish(pose_msg)
+        self.get_logger().info(f'serving the model at TCP pose {self._pose_text()}; open-loop '
+                               f'poles max real part {model.poles().real.max():.3f} 1/s')
+        return True
+
+    def _pose_text(self):
+        if self.model is None:
+            return '(none)'
+        return np.round(self.model.pose, 6).tolist()
+
+    def _on_setpoint(self, msg):
+        frame = self.get_parameter('world_frame').value
+        if msg.header.frame_id not in ('', frame):
+            self.get_logger().warning(f'wall_setpoint in frame {msg.header.frame_id!r} '
+                                      f'ignored, expected {frame!r}')
+            return
+        try:
+            pose = pose_msg_to_array(msg.pose)
+        except ValueError as err:
+            self.get_logger().warning(f'wall_setpoint ignored: {err}')
+            return
+        self.serve(pose)
+
+
+def main(args=None):
+    """Run the linearizer node until shutdown."""
+    return run_node(LinearizerNode, __doc__, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,110 @@
+"""Linearisation: analytic vs finite differences, similarity transform, ZOH, responses.
+
+Also a pendulum, whose linearisation is written by hand.
+"""
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from tau_haptics_ros import linear as L
+from tau_haptics_ros.mechanism import Mechanism
+
+OFF_HOME = [0.02, -0.015, 0.01, 0.1, -0.08, 0.05]
+
+
+@pytest.fixture(scope='module')
+def home_model(tau):
+    return L.linearize(tau, check=True)
+
+
+def test_analytic_matches_finite_differences(tau, home_model):
+    assert home_model.info['fd_vs_analytic_rel_err'] < 1e-5
+    off = L.linearize(tau, OFF_HOME, check=True)
+    assert off.info['fd_vs_analytic_rel_err'] < 1e-5
+    assert L.relative_difference(off.A, home_model.A) > 1e-3  # the point matters
+
+
+def test_model_shape_and_operating_point(tau, home_model):
+    assert home_model.A.shape == (12, 12) and home_model.B.shape == (12, 6)
+    assert np.array_equal(np.asarray(home_model.sys.C), np.eye(12))
+    assert np.array_equal(np.asarray(home_model.sys.D), np.zeros((12, 6)))
+    assert home_model.joint_names == tau.actuated_joints
+    assert np.abs(home_model.pose).max() < 1e-9
+    assert home_model.controllable_rank() == 12
+
+
+def test_similarity_round_trip(home_model):
+    rng = np.random.default_rng(7)
+    t = rng.normal(size=(12, 12)) + 3 * np.eye(12)
+    t_inv = np.linalg.inv(t)
+    # a state x_s = T^-1 x, as a linearisation tool might pick it: y = x = T x_s
+    a_s, b_s, c_s = t_inv @ home_model.A @ t, t_inv @ home_model.B, t
+    a, b, c = L.to_joint_coordinates(a_s, b_s, c_s)
+    assert np.abs(a - home_model.A).max() < 1e-9 * np.abs(home_model.A).max()
+    assert np.abs(b - home_model.B).max() < 1e-9 * np.abs(home_model.B).max()
+    assert np.array_equal(c, np.eye(12))
+
+
+def test_similarity_rejects_bad_input(home_model):
+    with pytest.raises(ValueError, match='C: must be invertible'):
+        L.to_joint_coordinates(home_model.A, home_model.B, np.zeros((12, 12)))
+    with pytest.raises(ValueError, match=r'A: expected a square matrix.*\(12, 6\)'):
+        L.to_joint_coordinates(home_model.B, home_model.B, np.eye(12))
+
+
+def test_zoh_discretisation(home_model):
+    period = 1e-3
+    disc = L.discretize(home_model, period)
+    n, m = home_model.B.shape
+    blk = np.zeros((n + m, n + m))
+    blk[:n, :n], blk[:n, n:] = home_model.A, home_model.B
+    e = scipy.linalg.expm(blk * period)
+    assert np.abs(np.asarray(disc.A) - e[:n, :n]).max() < 1e-12
+    assert np.abs(np.asarray(disc.B) - e[:n, n:]).max() < 1e-12
+    assert disc.dt == period
+    with pytest.raises(ValueError, match='period'):
+        L.discretize(home_model, 0.0)
+
+
+@pytest.mark.parametrize('case', ['perturbation', 'torque_step'])
+def test_linear_matches_nonlinear(tau, home_model, case):
+    x0, u = np.zeros(12), np.zeros(6)
+    if case == 'perturbation':
+        x0[:6] = 1e-4 * np.array([1, -1, 1, 1, -1, 1])
+    else:
+        u[:] = 1e-3 * np.array([1, -1, 0.5, 1, -0.5, 1])
+    _, xl = L.simulate_linear(home_model, x0, u, 0.1, 1e-3)
+    _, xn = L.simulate_nonlinear(tau, home_model, x0, u, 0.1, 1e-3)
+    amp = np.abs(xl[:, :6]).max()
+    assert amp > 1e-5
+    assert np.abs(xl[:, :6] - xn[:, :6]).max() < 0.01 * amp
+
+
+def test_unreachable_operating_point(tau):
+    with pytest.raises(L.LinearizationError, match='unreachable'):
+        L.linearize(tau, [0.3, 0, 0, 0, 0, 0])
+    with pytest.raises(L.LinearizationError, match='expected a TCP pose of 6 numbers'):
+        L.linearize(tau, [0.0, 0.0])
+
+
+def test_pendulum_by_hand():
+    pend = Mechanism.from_urdf(pytest.importorskip('pathlib').Path(__file__).parent
+                               / 'urdf' / 'pendulum.urdf')
+    m, l, i_c, d, g = 0.5, 0.2, 0.004, 0.01, 9.81
+    inertia = i_c + m * l ** 2 + 2e-6 * 10 ** 2
+    for q0, stiffness in ((0.0, m * g * l), (0.3, m * g * l * np.cos(0.3))):
+        model = L.linearize(pend, np.array([q0]), check=True)
+        expected_a = np.array([[0.0, 1.0], [-stiffness / inertia, -d / inertia]])
+        assert np.abs(model.A - expected_a).max() < 1e-9
+        assert np.abs(model.B - [[0.0], [1.0 / inertia]]).max() < 1e-9
+        assert model.tau0[0] == pytest.approx(m * g * l * np.sin(q0), rel=1e-12)
+        assert model.info['fd_vs_analytic_rel_err'] < 1e-6
+
+
+def test_fourbar_analytic_matches_fd(fourbar_path):
+    fb = Mechanism.from_urdf(fourbar_path)
+    fb.model.gravity.linear[:] = [0.0, -9.81, 0.0]  # in its plane, so gravity stiffens it
+    model = L.linearize(fb, fb.q_home, check=True)
+    assert model.info['fd_vs_analytic_rel_err'] < 1e-5
+    assert abs(model.A[1, 0]) > 1.0
