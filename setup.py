@@ -15,6 +15,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 CONSOLE_SCRIPTS = [
     'tau-haptics = tau_haptics_ros.cli:main',
     'linearizer = tau_haptics_ros.ros.linearizer:main',
+    'wall_controller = tau_haptics_ros.ros.wall_controller:main',
 ]
 
 

@@ -8,6 +8,9 @@ model
 linearize
     Linearise the closed-loop dynamics at a TCP pose (default home), analytically and by
     finite differences, and print A, B, q0, tau0, the open-loop poles and the agreement.
+design
+    Design a wall controller (LQR or six PIDs) from its parameter file on the model at home
+    and check the paper's Table II on the nonlinear closed loop.
 """
 
 import argparse
@@ -80,6 +83,59 @@ def _cmd_linearize(args):
     return 0
 
 
+def _complex_list(values):
+    return [[float(v.real), float(v.imag)] for v in values]
+
+
+def design_report(kind, params_path=None, mech=None):
+    """Design one controller and measure Table II; the JSON the ``design`` verb prints."""
+    from .control.config import build_controller, load_params
+    from .control.requirements import TABLE_II, evaluate
+    from .linear import linearize
+    from .mechanism import Mechanism
+    from .resources import config_path, urdf_path
+    params = load_params(params_path or config_path(f'{kind}.yaml'))
+    if params['controller'] != kind:
+        raise ValueError(f"{params_path}: sets controller {params['controller']!r}, "
+                         f"not {kind!r}")
+    if mech is None:
+        mech = Mechanism.from_urdf(params['urdf'] or urdf_path())
+    controller = build_controller(params, linearize(mech))
+    result = evaluate(mech, controller)
+    return {
+        'controller': kind,
+        'joint_names': controller.joint_names,
+        'period_s': controller.period,
+        'gains': controller.gains(),
+        'closed_loop_poles': _complex_list(controller.closed_loop_poles()),
+        'step': result['step'],
+        'disturbance': result['disturbance'],
+        'checks': result['checks'],
+        'requirements': TABLE_II,
+        'meets_table_ii': result['meets_table_ii'],
+    }
+
+
+def _cmd_design(args):
+    report = design_report(args.controller, args.params)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(f"{args.controller.upper()} at {1 / report['period_s']:.0f} Hz; Table II "
+          f"{'met' if report['meets_table_ii'] else 'NOT met'} "
+          f"({', '.join(k for k, ok in report['checks'].items() if not ok) or 'all checks'})")
+    print(f"  {'joint':<18} {'overshoot %':>11} {'rise s':>8} {'settling s':>10} "
+          f"{'push dev 1e-5 rad':>17} {'push torque N m':>15}")
+    dist = report['disturbance']
+    for s, dev, tau in zip(report['step'], dist['max_dev_rad'], dist['max_torque_nm']):
+        print(f"  {s['joint']:<18} {s['overshoot_pct']:>11.2f} {s['rise_s']:>8.4f} "
+              f"{s['settling_s']:>10.4f} {dev * 1e5:>17.2f} {tau:>15.3f}")
+    print(f"  TCP under the 5 N push: position {np.round(dist['tcp_max_dev_mm'], 4).tolist()} "
+          f"mm, orientation {np.round(dist['tcp_max_rot_rad'], 6).tolist()} rad, stiffness "
+          f"{dist['stiffness_n_per_mm']:.1f} N/mm")
+    return 0
+
+
 def build_parser():
     """Build the argument parser of the command line."""
     parser = argparse.ArgumentParser(
@@ -97,6 +153,12 @@ def build_parser():
                      help='TCP pose (m, rad; roll-pitch-yaw), default home')
     lin.add_argument('--json', action='store_true', help='print one JSON object')
     lin.set_defaults(func=_cmd_linearize)
+    des = verbs.add_parser('design', help='design a wall controller and check Table II')
+    des.add_argument('--controller', choices=('lqr', 'pid'), required=True)
+    des.add_argument('--params', help='ROS parameter file (default: installed config/'
+                                      '<controller>.yaml)')
+    des.add_argument('--json', action='store_true', help='print one JSON object')
+    des.set_defaults(func=_cmd_design)
     return parser
 
 

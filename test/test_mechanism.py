@@ -19,8 +19,9 @@ def test_tau_structure(tau):
     assert tau.nv == 12 and tau.nc == 6 and len(tau.closures) == 2
     assert tau.mobility == 6
     assert np.all(tau.torque_limits == 2.0)
-    # reflected rotor inertia (1.05e-6 kg m^2 x 20^2) on actuated joints only
-    assert np.allclose(tau.model.armature[tau.actuated_idx], 1.05e-6 * 400)
+    # reflected rotor inertia (rotor x reduction^2) on actuated joints only
+    reflected = tau_design.ROTOR_INERTIA * tau_design.REDUCTION ** 2
+    assert np.allclose(tau.model.armature[tau.actuated_idx], reflected)
     assert np.all(tau.model.armature[tau.passive_idx] == 0)
     assert np.abs(closure_residual(tau, tau.q_home)).max() < 1e-10
 

@@ -236,8 +236,8 @@
       <hardwareInterface>hardware_interface/EffortJointInterface</hardwareInterface>
     </joint>
     <actuator name="chain1_azimuth_motor">
-      <mechanicalReduction>20</mechanicalReduction>
-      <rotorInertia>1.05e-06</rotorInertia>
+      <mechanicalReduction>80</mechanicalReduction>
+      <rotorInertia>1.42e-05</rotorInertia>
     </actuator>
   </transmission>
   <transmission name="chain1_elevation_transmission">
@@ -246,8 +246,8 @@
       <hardwareInterface>hardware_interface/EffortJointInterface</hardwareInterface>
     </joint>
     <actuator name="chain1_elevation_motor">
-      <mechanicalReduction>20</mechanicalReduction>
-      <rotorInertia>1.05e-06</rotorInertia>
+      <mechanicalReduction>80</mechanicalReduction>
+      <rotorInertia>1.42e-05</rotorInertia>
     </actuator>
   </transmission>
   <transmission name="chain2_azimuth_transmission">
@@ -256,8 +256,8 @@
       <hardwareInterface>hardware_interface/EffortJointInterface</hardwareInterface>
     </joint>
     <actuator name="chain2_azimuth_motor">
-      <mechanicalReduction>20</mechanicalReduction>
-      <rotorInertia>1.05e-06</rotorInertia>
+      <mechanicalReduction>80</mechanicalReduction>
+      <rotorInertia>1.42e-05</rotorInertia>
     </actuator>
   </transmission>
   <transmission name="chain2_elevation_transmission">
@@ -266,8 +266,8 @@
       <hardwareInterface>hardware_interface/EffortJointInterface</hardwareInterface>
     </joint>
     <actuator name="chain2_elevation_motor">
-      <mechanicalReduction>20</mechanicalReduction>
-      <rotorInertia>1.05e-06</rotorInertia>
+      <mechanicalReduction>80</mechanicalReduction>
+      <rotorInertia>1.42e-05</rotorInertia>
     </actuator>
   </transmission>
   <transmission name="chain3_azimuth_transmission">
@@ -276,8 +276,8 @@
       <hardwareInterface>hardware_interface/EffortJointInterface</hardwareInterface>
     </joint>
     <actuator name="chain3_azimuth_motor">
-      <mechanicalReduction>20</mechanicalReduction>
-      <rotorInertia>1.05e-06</rotorInertia>
+      <mechanicalReduction>80</mechanicalReduction>
+      <rotorInertia>1.42e-05</rotorInertia>
     </actuator>
   </transmission>
   <transmission name="chain3_elevation_transmission">
@@ -286,8 +286,8 @@
       <hardwareInterface>hardware_interface/EffortJointInterface</hardwareInterface>
     </joint>
     <actuator name="chain3_elevation_motor">
-      <mechanicalReduction>20</mechanicalReduction>
-      <rotorInertia>1.05e-06</rotorInertia>
+      <mechanicalReduction>80</mechanicalReduction>
+      <rotorInertia>1.42e-05</rotorInertia>
     </actuator>
   </transmission>
   <tool_center_point link="tcp" length_scale="0.055"/>

@@ -1,0 +1,20 @@
+# wall_controller with the centralised LQR + integral action (the paper's MIMO design):
+#   ros2 run tau_haptics_ros wall_controller --ros-args --params-file config/lqr.yaml
+# The same file sets `python -m tau_haptics_ros design --controller lqr`.
+wall_controller:
+  ros__parameters:
+    controller: lqr
+    urdf: ""                      # empty: the installed urdf/tau.urdf
+    joint_names: [chain1_azimuth, chain1_elevation, chain2_azimuth, chain2_elevation,
+                  chain3_azimuth, chain3_elevation]
+    period: 0.001                 # s: control period (one command per JointState)
+    torque_limit: 2.0             # N m, every joint (paper, Section V)
+    world_frame: world            # frame_id accepted on wall_setpoint
+    lqr:
+      # Q = diag(position I, velocity I, integral I), R = effort I on x = [q - r; qd; int(r - q)]
+      position_weight: 1.0e8      # 1/rad^2
+      velocity_weight: 1.0e4      # s^2/rad^2
+      integral_weight: 1.0e12     # 1/(rad s)^2
+      effort_weight: 1.0          # 1/(N m)^2
+      setpoint_weight: 0.0        # b: 0 = the set-point step reaches q through the integrator
+      discrete: true              # design at the control period (ZOH model)

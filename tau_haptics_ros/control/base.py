@@ -1,0 +1,102 @@
+"""The controller interface shared by every wall controller.
+
+A controller maps a measured joint state to actuator torques at a fixed period::
+
+    controller.reset(setpoint)          # actuated joint positions to hold (rad)
+    tau = controller.step(q, qd, t)     # q (rad), qd (rad/s), t (s) -> torques (N m)
+
+The same object runs offline (tests, experiments) and inside the ROS node. Torques are
+saturated at each joint's limit. An input that cannot be trusted (wrong size, not finite)
+never reaches the control law: ``step`` returns the safe torque (the gravity-holding
+feed-forward, saturated) and ``fault`` says why.
+"""
+
+import numpy as np
+
+__all__ = ['Controller', 'ControllerError']
+
+
+class ControllerError(ValueError):
+    """A controller configuration or design that cannot be used, with the reason."""
+
+
+class Controller:
+    """Base class: joint names, period, torque limits, feed-forward and input checking.
+
+    Parameters
+    ----------
+    joint_names : list of str
+        Actuated joints, in command order.
+    period : float
+        Control period (s).
+    torque_limits : array_like
+        Largest torque magnitude per joint (N m).
+    """
+
+    def __init__(self, joint_names, period, torque_limits):
+        self.joint_names = list(joint_names)
+        n = len(self.joint_names)
+        if not (np.isfinite(period) and period > 0):
+            raise ControllerError(f'period: expected a positive control period in s, got '
+                                  f'{period!r}')
+        limits = np.broadcast_to(np.asarray(torque_limits, dtype=float), (n,)).copy()
+        if not np.all(limits > 0):
+            raise ControllerError(f'torque_limits: expected positive limits in N m, got '
+                                  f'{limits.tolist()}')
+        self.n = n
+        self.period = float(period)
+        self.torque_limits = limits
+        self.setpoint = None
+        self.feedforward = np.zeros(n)
+        self.fault = None
+        self.saturated = np.zeros(n, dtype=bool)
+
+    def check(self, name, value):
+        """Return ``value`` as n finite floats, else raise ValueError naming it."""
+        value = np.asarray(value, dtype=float)
+        if value.shape != (self.n,):
+            raise ValueError(f'{name}: expected {self.n} values ({self.joint_names}), got shape '
+                             f'{value.shape}')
+        if not np.all(np.isfinite(value)):
+            raise ValueError(f'{name}: non-finite value in {value.tolist()}')
+        return value
+
+    def saturate(self, tau):
+        """Clip torques at the limits; remember which joints saturated."""
+        out = np.clip(tau, -self.torque_limits, self.torque_limits)
+        self.saturated = out != tau
+        return out
+
+    def safe_torque(self):
+        """Torque commanded when the input cannot be trusted: the feed-forward, saturated."""
+        return np.clip(self.feedforward, -self.torque_limits, self.torque_limits)
+
+    def set_feedforward(self, tau0):
+        """Set the feed-forward torque (N m) that holds the set-point against gravity."""
+        self.feedforward = self.check('feedforward', tau0)
+
+    def reset(self, setpoint, q=None, qd=None, tau=None):
+        """Hold ``setpoint`` (rad).
+
+        With ``q``, ``qd`` and the torque ``tau`` being applied (bumpless transfer), the
+        controller's memory is set so that its next output continues ``tau``; without them
+        it starts from rest (zero integral state).
+        """
+        raise NotImplementedError
+
+    def step(self, q, qd, t):
+        """Return the saturated torques (N m) for the measured state; never raises on input."""
+        try:
+            q = self.check('q', q)
+            qd = self.check('qd', qd)
+        except ValueError as err:
+            self.fault = str(err)
+            return self.safe_torque()
+        if self.setpoint is None:
+            self.fault = 'no set-point: reset(setpoint) first'
+            return self.safe_torque()
+        self.fault = None
+        return self._law(q, qd, float(t))
+
+    def _law(self, q, qd, t):
+        raise NotImplementedError

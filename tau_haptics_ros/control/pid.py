@@ -1,0 +1,199 @@
+# Six independent 2-DOF PIDs (the paper's Section IV.D), one per actuated joint.
+#
+# Each joint i sees the SISO plant J_i s^2 + d_i s (effective inertia and damping at that
+# joint: the diagonals of the model's reduced mass and damping matrices; gravity is taken by
+# the feed-forward tau0). Pole placement at the closed-loop natural frequency w and damping z
+# with a third pole at a w (Astrom & Murray, Feedback Systems, PID for a second-order plant):
+#
+#     (s^2 + 2 z w s + w^2)(s + a w)  ==  J s^3 + (d + Kd) s^2 + Kp s + Ki, divided by J
+#     Kp = J w^2 (1 + 2 z a),   Ki = J a w^3,   Kd = J w (2 z + a) - d
+#
+# The 2-DOF law with set-point weights b, c, derivative filter N and back-calculation
+# anti-windup (tracking time Tt), discretised at period T (Astrom & Wittenmark, 8.3):
+#
+#     P   = Kp (b r - y)
+#     D_k = Td/(Td + N T) D_{k-1} + Kp Td N/(Td + N T) ((c r - y)_k - (c r - y)_{k-1})
+#     v   = tau0 + P + I + D,   u = sat(v)
+#     I  += Ki T (r - y) + T/Tt (u - v)
+"""Six 2-DOF PIDs with derivative filter and back-calculation anti-windup."""
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .base import Controller, ControllerError
+
+__all__ = ['PidTargets', 'PidGains', 'PidController', 'siso_plants']
+
+
+@dataclass(frozen=True)
+class PidTargets:
+    """Design targets shared by the six PIDs.
+
+    Attributes
+    ----------
+    natural_frequency : float
+        Closed-loop natural frequency w (rad/s); the paper's 100.
+    damping : float
+        Closed-loop damping z; the paper's 0.78.
+    pole_ratio : float
+        Third closed-loop pole at -pole_ratio * w.
+    b, c : float
+        Set-point weights of the proportional and derivative terms.
+    filter_n : float
+        Derivative filter: the D term's high-frequency gain is limited to N Kp.
+    tracking_ratio : float
+        Anti-windup tracking time Tt = tracking_ratio * sqrt(Ti Td).
+    """
+
+    natural_frequency: float = 100.0
+    damping: float = 0.78
+    pole_ratio: float = 1.0
+    b: float = 0.5
+    c: float = 0.0
+    filter_n: float = 10.0
+    tracking_ratio: float = 1.0
+
+    def __post_init__(self):
+        for name in ('natural_frequency', 'damping', 'pole_ratio', 'filter_n',
+                     'tracking_ratio'):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ControllerError(f'PID target {name}: expected a positive number, got '
+                                      f'{value!r}')
+        for name in ('b', 'c'):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and 0 <= value <= 1):
+                raise ControllerError(f'PID set-point weight {name}: expected 0..1, got '
+                                      f'{value!r}')
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """The gains of one joint's PID (SI: N m/rad, N m/(rad s), N m s/rad, s)."""
+
+    kp: float
+    ki: float
+    kd: float
+    b: float
+    c: float
+    filter_n: float
+    tt: float
+    inertia: float
+    damping: float
+
+
+def siso_plants(model):
+    """Effective inertia (kg m^2) and damping (N m s/rad) seen at each joint of a LinearModel.
+
+    From B = [0; M_r^-1] and A_qv = -M_r^-1 D_r: the diagonals of M_r and D_r.
+    """
+    n = len(model.joint_names)
+    m_r = np.linalg.inv(model.B[n:])
+    d_r = -m_r @ model.A[n:, n:]
+    return np.diag(m_r).copy(), np.diag(d_r).copy()
+
+
+def design_gains(targets, inertia, damping):
+    """Pole-placement gains of one PID for the plant inertia s^2 + damping s."""
+    w, z, a = targets.natural_frequency, targets.damping, targets.pole_ratio
+    kp = inertia * w ** 2 * (1 + 2 * z * a)
+    ki = inertia * a * w ** 3
+    kd = inertia * w * (2 * z + a) - damping
+    if kd <= 0:
+        raise ControllerError(f'PID: the plant damping {damping:g} N m s/rad exceeds what '
+                              f'w = {w:g} rad/s needs (Kd = {kd:g} <= 0)')
+    tt = targets.tracking_ratio * np.sqrt((kp / ki) * (kd / kp))
+    return PidGains(kp, ki, kd, targets.b, targets.c, targets.filter_n, tt, inertia, damping)
+
+
+class PidController(Controller):
+    """Decentralised (SISO) wall controller: one 2-DOF PID per actuated joint.
+
+    Parameters
+    ----------
+    joint_names, period, torque_limits
+        See :class:`~tau_haptics_ros.control.base.Controller`.
+    targets : PidTargets
+    model : LinearModel, optional
+        Design immediately on this model's SISO plants (see :meth:`design`).
+    anti_windup : bool
+        Back-calculation (default); ``False`` gives the naive integrator, for comparison.
+    """
+
+    kind = 'pid'
+
+    def __init__(self, joint_names, period, torque_limits, targets=None, model=None,
+                 anti_windup=True):
+        super().__init__(joint_names, period, torque_limits)
+        self.targets = PidTargets() if targets is None else targets
+        self.anti_windup = anti_windup
+        self.pids = None
+        self.integral = np.zeros(self.n)
+        self.deriv = np.zeros(self.n)
+        self.prev_dy = None
+        if model is not None:
+            self.design(model)
+
+    def design(self, model):
+        """Compute the six PIDs from the model's SISO plants; feed-forward = model tau0."""
+        if list(model.joint_names) != self.joint_names:
+            raise ControllerError(f'model joints {model.joint_names} differ from the '
+                                  f'controller joints {self.joint_names}')
+        inertia, damping = siso_plants(model)
+        self.pids = [design_gains(self.targets, j, d) for j, d in zip(inertia, damping)]
+        v = np.array([[p.kp, p.ki, p.kd, p.b, p.c, p.filter_n, p.tt] for p in self.pids])
+        self.kp, self.ki, self.kd, self.b, self.c, self.nf, self.tt = v.T
+        td = self.kd / self.kp
+        self.ad = td / (td + self.nf * self.period)
+        self.bd = self.kp * td * self.nf / (td + self.nf * self.period)
+        self.set_feedforward(model.tau0)
+        self.model = model
+        return self.pids
+
+    def closed_loop_poles(self):
+        """Design poles of each joint's loop (1/s): the targets, identical for every joint."""
+        t = self.targets
+        w, z = t.natural_frequency, t.damping
+        pair = -z * w + 1j * w * np.sqrt(max(0.0, 1 - z * z))
+        return np.array([pair, np.conj(pair), -t.pole_ratio * w] * self.n)
+
+    def gains(self):
+        """JSON-ready description: targets and each joint's gains."""
+        return {'targets': asdict(self.targets),
+                'joints': {name: asdict(p) for name, p in zip(self.joint_names, self.pids)}}
+
+    def reset(self, setpoint, q=None, qd=None, tau=None):
+        """Hold ``setpoint`` (rad).
+
+        With ``q``: no derivative kick (the filter starts from the current error). With the
+        torque ``tau`` being applied too: bumpless, the integral is set so that the next
+        output continues ``tau``. Otherwise the integral starts at zero.
+        """
+        if self.pids is None:
+            raise ControllerError('PID has no gains yet: design(model) first')
+        self.setpoint = self.check('setpoint', setpoint)
+        self.deriv = np.zeros(self.n)
+        self.integral = np.zeros(self.n)
+        self.prev_dy = None
+        if q is None:
+            return
+        y = self.check('q', q)
+        self.prev_dy = self.c * self.setpoint - y
+        if tau is not None:
+            p = self.kp * (self.b * self.setpoint - y)
+            self.integral = self.check('tau', tau) - self.feedforward - p
+
+    def _law(self, q, qd, t):
+        r = self.setpoint
+        dy = self.c * r - q
+        if self.prev_dy is None:
+            self.prev_dy = dy
+        self.deriv = self.ad * self.deriv + self.bd * (dy - self.prev_dy)
+        self.prev_dy = dy
+        v = self.feedforward + self.kp * (self.b * r - q) + self.integral + self.deriv
+        u = self.saturate(v)
+        self.integral = self.integral + self.ki * self.period * (r - q)
+        if self.anti_windup:
+            self.integral = self.integral + self.period / self.tt * (u - v)
+        return u

@@ -1,0 +1,125 @@
+"""The paper's Table II and the measurements that check it, on closed-loop runs.
+
+Step reference (each joint alone, from rest): overshoot < 2 %, 10-90 % rise time < 0.05 s,
+2 % settling time < 0.1 s. Step force at the TCP: every joint's deviation < 1e-3 rad, the
+TCP's position deviation < 1 mm and orientation deviation < 1e-3 rad on every axis.
+"""
+
+import numpy as np
+import pinocchio as pin
+
+from .. import dynamics, kinematics
+from ..sim.closed_loop import run_closed_loop, step_wrench
+
+__all__ = ['TABLE_II', 'step_metrics', 'step_tests', 'disturbance_test', 'evaluate']
+
+TABLE_II = {
+    'overshoot_pct': 2.0,
+    'rise_s': 0.05,
+    'settling_s': 0.1,
+    'joint_deviation_rad': 1e-3,
+    'tcp_position_m': 1e-3,
+    'tcp_orientation_rad': 1e-3,
+}
+
+STEP_RAD = 0.01
+STEP_DURATION = 0.3
+PUSH_N = 5.0
+PUSH_START, PUSH_STOP, PUSH_END = 0.05, 0.30, 0.60
+
+
+def step_metrics(t, y, y0, y1, band=0.02):
+    """Overshoot (%), 10-90 % rise time (s) and settling time (s) of a step from y0 to y1.
+
+    Settling: the last time the response is outside +-band of the step size, relative to the
+    step's start; ``inf`` for rise if 90 % is never reached.
+    """
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    size = y1 - y0
+    x = (y - y0) / size
+    overshoot = max(0.0, float(x.max() - 1.0)) * 100.0
+    above10 = np.nonzero(x >= 0.1)[0]
+    above90 = np.nonzero(x >= 0.9)[0]
+    rise = float(t[above90[0]] - t[above10[0]]) if len(above90) else float('inf')
+    outside = np.nonzero(np.abs(x - 1.0) > band)[0]
+    if len(outside) == 0:
+        settling = 0.0
+    elif outside[-1] == len(x) - 1:
+        settling = float('inf')
+    else:
+        settling = float(t[outside[-1] + 1] - t[0])
+    return {'overshoot_pct': overshoot, 'rise_s': rise, 'settling_s': settling}
+
+
+def _hold(mech, controller, q_act):
+    """Set the feed-forward for holding ``q_act``; reset there from rest at home."""
+    q = kinematics.solve_closure(mech, q_act, mech.q_home)
+    controller.set_feedforward(dynamics.equilibrium_torque(mech, q))
+    controller.reset(q_act, q=mech.q_home[mech.actuated_idx])
+
+
+def step_tests(mech, controller, step=STEP_RAD, duration=STEP_DURATION, substeps=4):
+    """Step of each joint's set-point alone by ``step`` rad from home, on the nonlinear plant."""
+    q0 = mech.q_home[mech.actuated_idx]
+    tau0 = controller.feedforward.copy()
+    results = []
+    for i, name in enumerate(controller.joint_names):
+        target = q0 + step * np.eye(controller.n)[i]
+        _hold(mech, controller, target)
+        run = run_closed_loop(mech, controller, duration, substeps=substeps)
+        metrics = step_metrics(run['t'], run['q'][:, i], q0[i], target[i])
+        metrics['joint'] = name
+        metrics['max_torque_nm'] = float(np.abs(run['tau']).max())
+        results.append(metrics)
+    controller.set_feedforward(tau0)
+    return results
+
+
+def _tcp_deviation(mech, run):
+    home = pin.SE3(pin.rpy.rpyToMatrix(run['tcp'][0, 3:]), run['tcp'][0, :3])
+    pos = np.abs(run['tcp'][:, :3] - run['tcp'][0, :3]).max(axis=0)
+    rot = np.zeros(3)
+    for pose in run['tcp']:
+        r = pin.rpy.rpyToMatrix(pose[3:])
+        rot = np.maximum(rot, np.abs(pin.log3(r @ home.rotation.T)))
+    return pos, rot
+
+
+def disturbance_test(mech, controller, force=PUSH_N, start=PUSH_START, stop=PUSH_STOP,
+                     end=PUSH_END, axis=2, substeps=4):
+    """Run the paper's push: ``force`` N along z at the TCP from ``start`` to ``stop``, at home.
+
+    Returns the run and its deviations: per joint (rad), TCP position (m) and orientation
+    (rad, rotation vector of the TCP relative to home, per axis).
+    """
+    q0 = mech.q_home[mech.actuated_idx]
+    _hold(mech, controller, q0)
+    run = run_closed_loop(mech, controller, end, wrench=step_wrench(force, start, stop, axis),
+                          substeps=substeps)
+    pos, rot = _tcp_deviation(mech, run)
+    return run, {
+        'max_dev_rad': np.abs(run['q'] - q0).max(axis=0).tolist(),
+        'max_torque_nm': np.abs(run['tau']).max(axis=0).tolist(),
+        'tcp_max_dev_mm': (pos * 1000).tolist(),
+        'tcp_max_rot_rad': rot.tolist(),
+        'stiffness_n_per_mm': float(force / max(pos[axis] * 1000, 1e-12)),
+        'closure_residual': run['closure_residual'],
+    }
+
+
+def evaluate(mech, controller, substeps=4):
+    """Both Table II tests; ``meets_table_ii`` is computed from the measurements."""
+    steps = step_tests(mech, controller, substeps=substeps)
+    _, dist = disturbance_test(mech, controller, substeps=substeps)
+    req = TABLE_II
+    checks = {
+        'overshoot': all(s['overshoot_pct'] < req['overshoot_pct'] for s in steps),
+        'rise': all(s['rise_s'] < req['rise_s'] for s in steps),
+        'settling': all(s['settling_s'] < req['settling_s'] for s in steps),
+        'joint_deviation': max(dist['max_dev_rad']) < req['joint_deviation_rad'],
+        'tcp_position': max(dist['tcp_max_dev_mm']) < req['tcp_position_m'] * 1000,
+        'tcp_orientation': max(dist['tcp_max_rot_rad']) < req['tcp_orientation_rad'],
+        'torque_limit': max(dist['max_torque_nm']) < float(controller.torque_limits.min()),
+    }
+    return {'step': steps, 'disturbance': dist, 'checks': checks,
+            'meets_table_ii': all(checks.values())}

@@ -1,0 +1,1 @@
+"""The simulated device (virtual prototype) and the paper's closed-loop scenarios."""

@@ -1,0 +1,179 @@
+"""Wall controllers on the nonlinear closed loop.
+
+Table II, integral action, anti-windup, bumpless transfer, bad input answered safely.
+"""
+
+import numpy as np
+import pytest
+
+from tau_haptics_ros import dynamics
+from tau_haptics_ros.control import ControllerError, LqrController, PidController
+from tau_haptics_ros.control.config import build_controller, load_params
+from tau_haptics_ros.control.loop import WallLoop
+from tau_haptics_ros.control.pid import siso_plants
+from tau_haptics_ros.control.requirements import TABLE_II, evaluate, step_metrics
+from tau_haptics_ros.linear import linearize
+from tau_haptics_ros.resources import config_path
+from tau_haptics_ros.sim.closed_loop import run_closed_loop, step_wrench
+
+
+@pytest.fixture(scope='module')
+def model(tau):
+    return linearize(tau)
+
+
+def _controller(kind, model, **kw):
+    return build_controller(load_params(config_path(f'{kind}.yaml')), model, **kw)
+
+
+@pytest.mark.parametrize('kind', ['lqr', 'pid'])
+def test_design_meets_table_ii_on_the_nonlinear_model(tau, model, kind):
+    result = evaluate(tau, _controller(kind, model))
+    for s in result['step']:
+        assert s['overshoot_pct'] < TABLE_II['overshoot_pct'], s
+        assert s['rise_s'] < TABLE_II['rise_s'], s
+        assert s['settling_s'] < TABLE_II['settling_s'], s
+    d = result['disturbance']
+    assert max(d['max_dev_rad']) < TABLE_II['joint_deviation_rad']
+    assert max(d['tcp_max_dev_mm']) < 1.0
+    assert max(d['tcp_max_rot_rad']) < TABLE_II['tcp_orientation_rad']
+    assert d['closure_residual'] < 1e-6
+    assert result['meets_table_ii']
+
+
+def test_mimo_beats_siso_like_the_paper(tau, model):
+    """The paper's conclusion: the LQR deviates less, with less torque, than the PIDs."""
+    lqr = evaluate(tau, _controller('lqr', model))['disturbance']
+    pid = evaluate(tau, _controller('pid', model))['disturbance']
+    assert max(lqr['max_dev_rad']) < max(pid['max_dev_rad'])
+    assert max(lqr['max_torque_nm']) < max(pid['max_torque_nm'])
+
+
+def test_lqr_closed_loop_is_stable(model):
+    lqr = _controller('lqr', model)
+    assert lqr.gain.shape == (6, 18)
+    poles = lqr.closed_loop_poles()
+    assert poles.real.max() < 0
+    assert np.abs(np.linalg.eigvals(lqr._aa - lqr._bb @ lqr.gain)).max() < 1
+
+
+@pytest.mark.parametrize('kind', ['lqr', 'pid'])
+def test_integral_action_removes_constant_disturbance(tau, model, kind):
+    c = _controller(kind, model)
+    q0 = tau.q_home[tau.actuated_idx]
+    c.reset(q0)
+    run = run_closed_loop(tau, c, 0.8, wrench=step_wrench(5.0, 0.0, 10.0))
+    err = np.abs(run['q'] - q0)
+    assert err.max() > 1e-6                  # the push did move it
+    assert err[-1].max() < 0.01 * err.max()  # and the integrator took it back
+
+
+def test_pid_gains_place_the_poles(model):
+    pid = _controller('pid', model)
+    inertia, damping = siso_plants(model)
+    for p, j, d in zip(pid.pids, inertia, damping):
+        # ideal PID on j s^2 + d s: j s^3 + (d + kd) s^2 + kp s + ki
+        poles = np.sort_complex(np.roots([j, d + p.kd, p.kp, p.ki]))
+        assert np.allclose(poles, np.sort_complex(pid.closed_loop_poles()[:3]), rtol=1e-9)
+
+
+def _push_and_release(tau, controller, force=24.0, push=0.1, duration=0.6):
+    """Push along z hard enough to saturate the motors, release, and watch the recovery.
+
+    Returns, for the joint saturated longest: the number of saturated samples, its
+    overshoot past the set-point after the release (rad) and its final deviation (rad).
+    """
+    q0 = tau.q_home[tau.actuated_idx]
+    controller.reset(q0)
+    run = run_closed_loop(tau, controller, duration, wrench=step_wrench(force, 0.0, push))
+    saturated = (np.abs(run['tau']) >= controller.torque_limits - 1e-12).sum(axis=0)
+    j = int(np.argmax(saturated))
+    dev = run['q'][:, j] - q0[j]
+    pushed_to = np.sign(dev[run['t'] < push][-1])
+    overshoot = max(0.0, float((-pushed_to * dev[run['t'] >= push]).max()))
+    return saturated[j], overshoot, abs(dev[-1])
+
+
+@pytest.mark.parametrize('kind', ['lqr', 'pid'])
+def test_anti_windup_avoids_the_naive_overshoot(tau, model, kind):
+    """Saturate a motor with a push and release: anti-windup recovers, the naive one not.
+
+    Measured with 24 N for 0.1 s: anti-windup overshoots ~2.5 mrad and settles in ~0.19 s;
+    the naive integrator overshoots ~340 mrad and does not recover.
+    """
+    saturated, overshoot, final = _push_and_release(tau, _controller(kind, model))
+    assert saturated >= 50                  # the limit really was hit, for 50 ms or more
+    assert overshoot < 5e-3 and final < 1e-5
+    _, naive_overshoot, naive_final = _push_and_release(
+        tau, _controller(kind, model, anti_windup=False))
+    assert naive_overshoot > 20 * overshoot
+    assert naive_final > 1e-2
+
+
+def test_step_metrics_of_a_known_response():
+    t = np.linspace(0, 1, 10001)
+    wn, z = 50.0, 0.5
+    wd = wn * np.sqrt(1 - z * z)
+    y = 1 - np.exp(-z * wn * t) * (np.cos(wd * t) + z / np.sqrt(1 - z * z) * np.sin(wd * t))
+    m = step_metrics(t, y, 0.0, 1.0)
+    assert m['overshoot_pct'] == pytest.approx(100 * np.exp(-np.pi * z / np.sqrt(1 - z * z)),
+                                               rel=1e-3)
+    assert m['settling_s'] == pytest.approx(0.16, abs=0.02)  # ~ 4 / (z wn)
+
+
+@pytest.mark.parametrize('kind', ['lqr', 'pid'])
+def test_bad_input_gets_the_safe_torque(model, kind):
+    c = _controller(kind, model)
+    c.reset(model.q0)
+    good = c.step(model.q0, np.zeros(6), 0.0)
+    assert c.fault is None and np.all(np.isfinite(good))
+    q = model.q0.copy()
+    q[2] = np.nan
+    tau = c.step(q, np.zeros(6), 0.001)
+    assert np.array_equal(tau, c.safe_torque())
+    assert 'non-finite' in c.fault and 'q' in c.fault
+    tau = c.step(model.q0[:5], np.zeros(6), 0.002)
+    assert 'expected 6 values' in c.fault and np.array_equal(tau, c.safe_torque())
+
+
+@pytest.mark.parametrize('kind', ['lqr', 'pid'])
+def test_setpoint_change_is_bumpless(tau, model, kind):
+    loop = WallLoop(tau, load_params(config_path(f'{kind}.yaml')))
+    if kind == 'lqr':
+        loop.set_model(model)
+    q0 = tau.q_home[tau.actuated_idx]
+    for k in range(5):
+        tau_prev = loop.command(q0, np.zeros(6), k * 1e-3)
+    loop.set_target_pose([0.0, 0.0, -0.01, 0.0, 0.0, 0.0])
+    tau_next = loop.command(q0, np.zeros(6), 5e-3)
+    assert np.abs(tau_next - tau_prev).max() < 1e-9
+    assert not np.allclose(loop.setpoint, q0)
+
+
+def test_loop_holds_first_position_then_needs_a_model_for_lqr(tau, model):
+    loop = WallLoop(tau, load_params(config_path('lqr.yaml')))
+    q0 = tau.q_home[tau.actuated_idx]
+    tau_wait = loop.command(q0, np.zeros(6), 0.0)
+    assert 'waiting for a linear model' in loop.fault
+    assert np.allclose(tau_wait, dynamics.equilibrium_torque(tau, tau.q_home))
+    loop.set_model(model)
+    assert np.allclose(loop.setpoint, q0)
+    loop.command(q0, np.zeros(6), 0.001)
+    assert loop.fault is None
+
+
+def test_config_errors_name_the_problem(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('wall_controller:\n  ros__parameters:\n    lqr:\n      positon_weight: 1.0\n')
+    with pytest.raises(ControllerError, match='positon_weight'):
+        load_params(bad)
+    params = load_params(config_path('lqr.yaml'))
+    with pytest.raises(ControllerError, match="'mpc'"):
+        build_controller({**params, 'controller': 'mpc'})
+    with pytest.raises(ControllerError, match='effort'):
+        build_controller({**params, 'lqr.effort_weight': 0.0})
+    with pytest.raises(ControllerError, match='period'):
+        LqrController(['a'], -1.0, 2.0)
+    with pytest.raises(ControllerError, match='damping'):
+        build_controller({**load_params(config_path('pid.yaml')), 'pid.damping': -1.0})
+    assert isinstance(build_controller(load_params(config_path('pid.yaml'))), PidController)

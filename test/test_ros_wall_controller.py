@@ -1,0 +1,129 @@
+"""The wall_controller node over real DDS, answering JointStates like a device would see it.
+
+The test publishes one JointState at a time and waits for the command (lockstep), so the
+node's answers can be compared with the ROS-free WallLoop fed the same states.
+"""
+
+import time
+
+import numpy as np
+import rclpy.executors
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from rosutil import node_process
+from tau_haptics_ros import kinematics
+from tau_haptics_ros.control.config import load_params
+from tau_haptics_ros.control.loop import WallLoop
+from tau_haptics_ros.linear import linearize
+from tau_haptics_ros.resources import config_path
+from tau_haptics_ros.ros.conversions import array_to_pose_msg
+
+SETPOINT = [0.0, 0.0, -0.01, 0.0, 0.0, 0.0]
+
+
+class Probe:
+    """Publishes JointStates with every joint of TAU and collects the commands."""
+
+    def __init__(self, node, mech):
+        self.node, self.mech = node, mech
+        self.commands = []
+        node.create_subscription(Float64MultiArray, 'effort_controller/commands',
+                                 lambda m: self.commands.append(np.array(m.data)), 10)
+        self.pub = node.create_publisher(JointState, 'joint_states', 10)
+        self.setpoint_pub = node.create_publisher(PoseStamped, 'wall_setpoint', 10)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
+        self.executor.add_node(node)
+
+    def wait_for_node(self, timeout):
+        """Wait until the node subscribes our topics and we subscribe its commands."""
+        return self.spin_until(lambda: self.pub.get_subscription_count() > 0
+                               and self.setpoint_pub.get_subscription_count() > 0
+                               and self.node.count_publishers('effort_controller/commands') > 0,
+                               timeout)
+
+    def spin_until(self, predicate, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not predicate():
+            self.executor.spin_once(timeout_sec=0.02)
+        return predicate()
+
+    def state(self, q_full, v_full, t):
+        msg = JointState(name=list(self.mech.joint_names), position=q_full.tolist(),
+                         velocity=v_full.tolist())
+        msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), int(round((t % 1) * 1e9))
+        return msg
+
+    def exchange(self, q_full, v_full, t, timeout=5.0):
+        count = len(self.commands)
+        self.pub.publish(self.state(q_full, v_full, t))
+        assert self.spin_until(lambda: len(self.commands) > count, timeout), 'no command'
+        return self.commands[-1]
+
+
+def _states(mech, n=20):
+    rng = np.random.default_rng(3)
+    s = kinematics.tangent_basis(mech, mech.q_home)
+    for k in range(n):
+        qa = mech.q_home[mech.actuated_idx] + 1e-4 * rng.normal(size=6)
+        q = kinematics.solve_closure(mech, qa, mech.q_home)
+        yield q, s @ (1e-3 * rng.normal(size=6)), 1e-3 * k
+
+
+def _lockstep(probe, loop, mech, states):
+    act = mech.actuated_idx
+    for q, v, t in states:
+        ros = probe.exchange(q, v, t)
+        offline = loop.command(q[act], v[act], t)
+        assert ros.shape == (6,)
+        assert np.abs(ros - offline).max() <= 1e-9, (ros, offline)
+    return ros
+
+
+def test_pid_node_one_command_per_state_matching_offline(tau, ros_node, tmp_path):
+    log = tmp_path / 'pid.log'
+    with node_process('tau_haptics_ros.ros.wall_controller', '--params-file',
+                      str(config_path('pid.yaml')), log_path=log):
+        probe = Probe(ros_node, tau)
+        assert probe.wait_for_node(30.0), log.read_text()
+        loop = WallLoop(tau, load_params(config_path('pid.yaml')))
+        states = list(_states(tau))
+        _lockstep(probe, loop, tau, states[:10])
+        assert len(probe.commands) == 10  # one per state, nothing more
+        before = probe.commands[-1]
+
+        msg = PoseStamped(pose=array_to_pose_msg(SETPOINT))
+        msg.header.frame_id = 'world'
+        probe.setpoint_pub.publish(msg)
+        probe.spin_until(lambda: 'holding the TCP' in log.read_text(), 10.0)
+        loop.set_target_pose(SETPOINT)
+        last = _lockstep(probe, loop, tau, states[10:])
+        assert np.abs(last - before).max() > 1e-3  # the new set-point moved the command
+
+        bad = probe.state(*states[0][:2], 0.5)
+        bad.name = bad.name[1:]
+        bad.position = bad.position[1:]
+        bad.velocity = bad.velocity[1:]
+        count = len(probe.commands)
+        probe.pub.publish(bad)
+        assert probe.spin_until(lambda: len(probe.commands) > count, 5.0)
+        assert np.allclose(probe.commands[-1], loop.controller.safe_torque())
+    text = log.read_text()
+    assert 'safe torque commanded' in text and 'chain1_azimuth' in text
+
+
+def test_lqr_node_designs_on_the_linearizer_model(tau, ros_node, tmp_path):
+    with node_process('tau_haptics_ros.ros.linearizer', log_path=tmp_path / 'lin.log'), \
+            node_process('tau_haptics_ros.ros.wall_controller', '--params-file',
+                         str(config_path('lqr.yaml')), log_path=tmp_path / 'lqr.log'):
+        probe = Probe(ros_node, tau)
+        log = tmp_path / 'lqr.log'
+        assert probe.wait_for_node(30.0), log.read_text()
+        assert probe.spin_until(lambda: 'LQR designed' in log.read_text(), 40.0), \
+            log.read_text()
+        loop = WallLoop(tau, load_params(config_path('lqr.yaml')))
+        loop.set_model(linearize(tau))
+        states = list(_states(tau, 10))
+        _lockstep(probe, loop, tau, states)
+        assert len(probe.commands) == 10
