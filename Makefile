@@ -6,7 +6,8 @@
 # checkout (a plain `pip install .` would copy them to .venv/share/tau_haptics_ros/, which
 # resources also finds, but would go stale on every edit until the next re-install).
 #
-#   make demo          python -m tau_haptics_ros model
+#   make demo          the model summary, then the paper's experiment over ROS 2 for both
+#                      controllers (bags and Figure 3 in out/)
 #   make test          pytest over test/, with DDS confined to this machine and this run
 #   make clean         remove .venv and every build product
 #
@@ -59,7 +60,10 @@ test: $(STAMP)
 
 demo: $(STAMP)
 	@echo "==> python -m tau_haptics_ros model"
-	$(VENV_PY) -m tau_haptics_ros model
+	@$(VENV_PY) -m tau_haptics_ros model
+	@export $(TEST_ENV); \
+	  echo "==> python -m tau_haptics_ros experiment --ros (ROS_DOMAIN_ID=$$ROS_DOMAIN_ID)"; \
+	  $(VENV_PY) -m tau_haptics_ros experiment --ros --out out
 
 clean:
 	rm -rf $(VENV) build install log out .pytest_cache *.egg-info

@@ -16,6 +16,7 @@ CONSOLE_SCRIPTS = [
     'tau-haptics = tau_haptics_ros.cli:main',
     'linearizer = tau_haptics_ros.ros.linearizer:main',
     'wall_controller = tau_haptics_ros.ros.wall_controller:main',
+    'tau_sim = tau_haptics_ros.ros.tau_sim:main',
 ]
 
 

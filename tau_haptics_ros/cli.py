@@ -11,6 +11,13 @@ linearize
 design
     Design a wall controller (LQR or six PIDs) from its parameter file on the model at home
     and check the paper's Table II on the nonlinear closed loop.
+experiment
+    The paper's experiment (Section V), offline or with ``--ros`` over ROS 2 (tau_sim,
+    linearizer and wall_controller as processes, recorded to rosbag2): Table III beside the
+    paper's, Table II compliance, rendered stiffness, Figure 3 as a PNG.
+golden
+    Record the golden bag of the regression test: the PID experiment over ROS, cut to its
+    wall set-point and the first joint states and commands.
 """
 
 import argparse
@@ -136,6 +143,135 @@ def _cmd_design(args):
     return 0
 
 
+def _agreement(ros, offline):
+    ros, offline = np.asarray(ros), np.asarray(offline)
+    diff = np.abs(ros - offline)
+    return {'max_abs_diff_rad': diff.tolist(),
+            'within_1pct_or_1e-7': bool(np.all(diff <= np.maximum(0.01 * offline, 1e-7)))}
+
+
+def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=None):
+    """Run the paper's experiment for each controller; the JSON ``experiment`` prints."""
+    import pathlib
+    from .figure import plot_figure3
+    from .mechanism import Mechanism
+    from .resources import urdf_path
+    from .sim import scenario
+    say = progress or (lambda line: None)
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    mech = Mechanism.from_urdf(urdf_path())
+    report = {'mode': 'ros' if ros else 'offline', 'push': scenario.PUSH, 'controllers': {}}
+    records = {}
+    for kind in kinds:
+        offline, loop = scenario.run_experiment(mech, kind)
+        steps, step_checks = scenario.step_compliance(mech, loop)
+        entry = {}
+        if ros:
+            from .bag import bag_summary, record_from_bag
+            from .ros.experiment import run_ros_experiment
+            run = run_ros_experiment(kind, out, progress=say)
+            record = record_from_bag(run['bag'], mech)
+            metrics = scenario.record_metrics(record)
+            entry.update(run)
+            entry['bag_topics'] = {t: c for t, (_, c) in bag_summary(run['bag']).items()}
+            entry['offline_agreement'] = _agreement(
+                metrics['max_dev_rad'], scenario.record_metrics(offline)['max_dev_rad'])
+        else:
+            record = offline
+            metrics = scenario.record_metrics(record)
+        records[kind] = record
+        entry.update(metrics)
+        entry['step'] = steps
+        entry['step_checks'] = step_checks
+        entry['meets_table_ii'] = all(step_checks.values()) and all(
+            metrics['disturbance_checks'].values())
+        report['controllers'][kind] = entry
+        say(f'{kind}: Table II {"met" if entry["meets_table_ii"] else "NOT met"}')
+    if 'lqr' in records and 'pid' in records:
+        c = report['controllers']
+        report['table_iii'] = scenario.table_iii(c['lqr'], c['pid'])
+        report['paper_table_iii'] = scenario.PAPER_TABLE_III
+    figure = pathlib.Path(figure) if figure else out / ('figure3_ros.png' if ros
+                                                        else 'figure3.png')
+    plot_figure3(records, figure)
+    report['figure'] = str(figure)
+    return report
+
+
+def _print_experiment(report):
+    from .control.requirements import TABLE_II
+    from .sim.scenario import format_table_iii
+    c = report['controllers']
+    if 'table_iii' in report:
+        print(format_table_iii(report['table_iii']))
+        print()
+    print(f"Table II compliance ({report['mode']} run; step tests on the offline nonlinear "
+          f"simulation)")
+    rows = [
+        ('overshoot, worst joint (%)', lambda e: max(s['overshoot_pct'] for s in e['step']),
+         f"< {TABLE_II['overshoot_pct']}"),
+        ('rise time 10-90 %, worst (s)', lambda e: max(s['rise_s'] for s in e['step']),
+         f"< {TABLE_II['rise_s']}"),
+        ('settling time 2 %, worst (s)', lambda e: max(s['settling_s'] for s in e['step']),
+         f"< {TABLE_II['settling_s']}"),
+        ('joint deviation, worst (rad)', lambda e: max(e['max_dev_rad']),
+         f"< {TABLE_II['joint_deviation_rad']}"),
+        ('TCP position dev., worst (mm)', lambda e: max(e['tcp_max_dev_mm']), '< 1'),
+        ('TCP orientation dev., worst (rad)', lambda e: max(e['tcp_max_rot_rad']),
+         f"< {TABLE_II['tcp_orientation_rad']}"),
+        ('largest torque (N m)', lambda e: max(e['max_torque_nm']), '< 2'),
+        ('stiffness along z (N/mm)', lambda e: e['stiffness_n_per_mm'], ''),
+    ]
+    kinds = list(c)
+    print(f"  {'':36}" + ''.join(f'{k.upper():>12}' for k in kinds) + f"{'required':>12}")
+    for label, get, req in rows:
+        print(f'  {label:36}' + ''.join(f'{get(c[k]):>12.4g}' for k in kinds) + f'{req:>12}')
+    print(f"  {'meets Table II':36}" + ''.join(f"{str(c[k]['meets_table_ii']):>12}"
+                                               for k in kinds))
+    for kind, e in c.items():
+        if 'bag' in e:
+            agree = e['offline_agreement']['within_1pct_or_1e-7']
+            print(f"{kind}: bag {e['bag']} ({e['steps']} steps, {e['missed_steps']} missed, "
+                  f"{e['wall_time_s']:.1f} s); agrees with the offline run: {agree}")
+    print(f"Figure 3: {report['figure']}")
+
+
+def _cmd_experiment(args):
+    import time
+    kinds = ['lqr', 'pid'] if args.controller == 'all' else [args.controller]
+    start = time.monotonic()
+    progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
+    report = experiment_report(kinds, ros=args.ros, out_dir=args.out, progress=progress,
+                               figure=args.figure)
+    report['wall_time_s'] = time.monotonic() - start
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        _print_experiment(report)
+        print(f"Done in {report['wall_time_s']:.1f} s.")
+    return 0 if all(e['meets_table_ii'] for e in report['controllers'].values()) else 1
+
+
+GOLDEN_TOPICS = ['/wall_setpoint', '/joint_states', '/effort_controller/commands']
+
+
+def _cmd_golden(args):
+    import pathlib
+    import shutil
+    import tempfile
+    from .bag import bag_summary, copy_topics
+    from .ros.experiment import run_ros_experiment
+    dst = pathlib.Path(args.out)
+    if dst.exists():
+        shutil.rmtree(dst)
+    with tempfile.TemporaryDirectory() as tmp:
+        run = run_ros_experiment(args.controller, tmp, progress=print)
+        copy_topics(run['bag'], dst, GOLDEN_TOPICS, limit=args.steps)
+    print(f'golden bag {dst}: {bag_summary(dst)}')
+    return 0
+
+
 def build_parser():
     """Build the argument parser of the command line."""
     parser = argparse.ArgumentParser(
@@ -159,6 +295,19 @@ def build_parser():
                                       '<controller>.yaml)')
     des.add_argument('--json', action='store_true', help='print one JSON object')
     des.set_defaults(func=_cmd_design)
+    exp = verbs.add_parser('experiment', help="the paper's experiment: Tables II and III")
+    exp.add_argument('--ros', action='store_true',
+                     help='run the nodes over ROS 2 and record rosbag2 files')
+    exp.add_argument('--controller', choices=('lqr', 'pid', 'all'), default='all')
+    exp.add_argument('--out', default='out', help='folder for bags and the figure (out/)')
+    exp.add_argument('--figure', help='PNG of Figure 3 (default: in --out)')
+    exp.add_argument('--json', action='store_true', help='print one JSON object')
+    exp.set_defaults(func=_cmd_experiment)
+    gold = verbs.add_parser('golden', help='record the golden bag of the regression test')
+    gold.add_argument('--controller', choices=('lqr', 'pid'), default='pid')
+    gold.add_argument('--steps', type=int, default=120, help='joint states to keep')
+    gold.add_argument('--out', default='test/golden/pid_push')
+    gold.set_defaults(func=_cmd_golden)
     return parser
 
 

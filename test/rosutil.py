@@ -1,21 +1,17 @@
 """Helpers of the ROS tests: nodes as real processes, DDS on loopback, bounded waits."""
 
 import contextlib
-import os
 import subprocess
 import sys
 import time
 
-import rclpy
+import numpy as np
+import rclpy.executors
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
-
-def node_env():
-    """Environment for node processes: DDS confined to loopback, this run's domain."""
-    env = dict(os.environ)
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    env.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
-    env['PYTHONUNBUFFERED'] = '1'
-    return env
+from tau_haptics_ros.ros.experiment import ros_environment
 
 
 @contextlib.contextmanager
@@ -23,7 +19,7 @@ def node_process(module, *ros_args, log_path=None):
     """Run ``python -m <module> --ros-args ...`` as a separate process for the block."""
     cmd = [sys.executable, '-m', module, '--ros-args', *ros_args]
     log = open(log_path, 'w') if log_path else subprocess.DEVNULL
-    proc = subprocess.Popen(cmd, env=node_env(), stdout=log, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(cmd, env=ros_environment(), stdout=log, stderr=subprocess.STDOUT)
     try:
         yield proc
     finally:
@@ -37,11 +33,43 @@ def node_process(module, *ros_args, log_path=None):
             log.close()
 
 
-def spin_until(node, predicate, timeout):
-    """Spin ``node`` until ``predicate()`` is true or ``timeout`` seconds pass; return it."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        rclpy.spin_once(node, timeout_sec=0.05)
-    return predicate()
+class Probe:
+    """Publishes JointStates with every joint of TAU and collects the commands."""
+
+    def __init__(self, node, mech):
+        self.node, self.mech = node, mech
+        self.commands = []
+        node.create_subscription(Float64MultiArray, 'effort_controller/commands',
+                                 lambda m: self.commands.append(np.array(m.data)), 10)
+        self.pub = node.create_publisher(JointState, 'joint_states', 10)
+        self.setpoint_pub = node.create_publisher(PoseStamped, 'wall_setpoint', 10)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
+        self.executor.add_node(node)
+
+    def wait_for_node(self, timeout):
+        """Wait until the node subscribes our topics and we subscribe its commands."""
+        return self.spin_until(lambda: self.pub.get_subscription_count() > 0
+                               and self.setpoint_pub.get_subscription_count() > 0
+                               and self.node.count_publishers('effort_controller/commands') > 0,
+                               timeout)
+
+    def spin_until(self, predicate, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not predicate():
+            self.executor.spin_once(timeout_sec=0.02)
+        return predicate()
+
+    def state(self, q_full, v_full, t, names=None):
+        """Build a JointState of every joint (or of ``names``) at time ``t`` (s)."""
+        msg = JointState(name=list(names or self.mech.joint_names), position=list(q_full),
+                         velocity=list(v_full))
+        msg.header.stamp.sec = int(t)
+        msg.header.stamp.nanosec = min(int(round((t - int(t)) * 1e9)), 999_999_999)
+        return msg
+
+    def exchange(self, q_full, v_full, t, timeout=5.0, names=None):
+        """Publish one JointState and return the command that answers it."""
+        count = len(self.commands)
+        self.pub.publish(self.state(q_full, v_full, t, names))
+        assert self.spin_until(lambda: len(self.commands) > count, timeout), 'no command'
+        return self.commands[-1]

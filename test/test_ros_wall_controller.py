@@ -4,15 +4,10 @@ The test publishes one JointState at a time and waits for the command (lockstep)
 node's answers can be compared with the ROS-free WallLoop fed the same states.
 """
 
-import time
-
 import numpy as np
-import rclpy.executors
 from geometry_msgs.msg import PoseStamped
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 
-from rosutil import node_process
+from rosutil import node_process, Probe
 from tau_haptics_ros import kinematics
 from tau_haptics_ros.control.config import load_params
 from tau_haptics_ros.control.loop import WallLoop
@@ -21,45 +16,6 @@ from tau_haptics_ros.resources import config_path
 from tau_haptics_ros.ros.conversions import array_to_pose_msg
 
 SETPOINT = [0.0, 0.0, -0.01, 0.0, 0.0, 0.0]
-
-
-class Probe:
-    """Publishes JointStates with every joint of TAU and collects the commands."""
-
-    def __init__(self, node, mech):
-        self.node, self.mech = node, mech
-        self.commands = []
-        node.create_subscription(Float64MultiArray, 'effort_controller/commands',
-                                 lambda m: self.commands.append(np.array(m.data)), 10)
-        self.pub = node.create_publisher(JointState, 'joint_states', 10)
-        self.setpoint_pub = node.create_publisher(PoseStamped, 'wall_setpoint', 10)
-        self.executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
-        self.executor.add_node(node)
-
-    def wait_for_node(self, timeout):
-        """Wait until the node subscribes our topics and we subscribe its commands."""
-        return self.spin_until(lambda: self.pub.get_subscription_count() > 0
-                               and self.setpoint_pub.get_subscription_count() > 0
-                               and self.node.count_publishers('effort_controller/commands') > 0,
-                               timeout)
-
-    def spin_until(self, predicate, timeout):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not predicate():
-            self.executor.spin_once(timeout_sec=0.02)
-        return predicate()
-
-    def state(self, q_full, v_full, t):
-        msg = JointState(name=list(self.mech.joint_names), position=q_full.tolist(),
-                         velocity=v_full.tolist())
-        msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), int(round((t % 1) * 1e9))
-        return msg
-
-    def exchange(self, q_full, v_full, t, timeout=5.0):
-        count = len(self.commands)
-        self.pub.publish(self.state(q_full, v_full, t))
-        assert self.spin_until(lambda: len(self.commands) > count, timeout), 'no command'
-        return self.commands[-1]
 
 
 def _states(mech, n=20):

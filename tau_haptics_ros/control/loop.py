@@ -53,6 +53,11 @@ class WallLoop:
         self.fault = None
         self.designed = False
 
+    @property
+    def ready(self):
+        """Tell whether the controller is designed and has a set-point to hold."""
+        return self.designed and self.setpoint is not None
+
     # -- inputs -------------------------------------------------------------------------
     def set_model(self, model):
         """Design the LQR on a linear model (ignored by the PIDs, which design their own)."""

@@ -6,7 +6,8 @@ the LQR, the linearizer's latched ``linear_model/A``, ``/B`` and ``/operating_po
 model re-designs the gains). Publishes one std_msgs/Float64MultiArray on
 ``effort_controller/commands`` per JointState received, torques in N m in ``joint_names``
 order (ros2_control's JointGroupEffortController convention). Until a set-point arrives it
-holds the position first measured; set-point and gain changes are bumpless; a JointState
+holds the position first measured (latched ``wall_controller/status``, std_msgs/String JSON,
+says whether it is ready and why not); set-point and gain changes are bumpless; a JointState
 that cannot be trusted is answered with the gravity-holding torque and a logged reason.
 
 Parameters (see config/lqr.yaml, config/pid.yaml): ``controller`` ('lqr' | 'pid'), ``urdf``,
@@ -15,6 +16,7 @@ Parameters (see config/lqr.yaml, config/pid.yaml): ``controller`` ('lqr' | 'pid'
 reason (restart the node with another parameter file).
 """
 
+import json
 import sys
 
 import control
@@ -23,7 +25,7 @@ from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
 from ..control.base import ControllerError
 from ..control.config import DEFAULTS
@@ -86,7 +88,10 @@ class WallControllerNode(Node):
                 self.create_subscription(kind, f'linear_model/{part}',
                                          lambda msg, p=part: self._on_model_part(p, msg),
                                          LATCHED)
+        self.status_pub = self.create_publisher(String, 'wall_controller/status', LATCHED)
         self._last_fault = None
+        self._status = None
+        self._publish_status()
         self.started = True
         self.get_logger().info(f'{self.loop.kind.upper()} wall controller on {self.names}')
 
@@ -117,6 +122,7 @@ class WallControllerNode(Node):
             return
         self.get_logger().info('LQR designed on the linear model at q0 = '
                                f'{[round(v, 6) for v in model.q0]}')
+        self._publish_status()
 
     def _on_setpoint(self, msg):
         if msg.header.frame_id not in ('', self.world_frame):
@@ -130,6 +136,7 @@ class WallControllerNode(Node):
             self.get_logger().warning(f'wall_setpoint ignored, the set-point stays: {err}')
             return
         self.get_logger().info(f'holding the TCP at {[round(v, 6) for v in pose]} (m, rad)')
+        self._publish_status()
 
     def _on_joint_state(self, msg):
         try:
@@ -149,6 +156,15 @@ class WallControllerNode(Node):
             else:
                 self.get_logger().info('control resumed')
             self._last_fault = self.loop.fault
+            self._publish_status()
+
+    def _publish_status(self):
+        status = {'controller': self.loop.kind, 'ready': self.loop.ready,
+                  'fault': self.loop.fault,
+                  'setpoint': None if self.loop.setpoint is None else self.loop.setpoint.tolist()}
+        if status != self._status:
+            self._status = status
+            self.status_pub.publish(String(data=json.dumps(status)))
 
 
 def main(args=None):

@@ -1,66 +1,61 @@
-"""A controller in closed loop with the nonlinear constrained simulation of the device.
+"""A controller in closed loop with the virtual prototype (offline, one process).
 
 Sampled-data loop at the controller's period: at each sample the controller reads the
-actuated joints' positions and velocities, its torque is held (zero-order hold) over the
-period while the plant integrates ``substeps`` RK4 steps with the TCP wrench of that time.
+actuated joints' positions and velocities and its torque is held over the period (see
+:class:`~tau_haptics_ros.sim.device.VirtualDevice`).
 """
 
 import numpy as np
 
 from .. import kinematics
-from ..dynamics import Simulator
+from .device import VirtualDevice, WrenchProfile
 
-__all__ = ['run_closed_loop', 'step_wrench']
+__all__ = ['run_closed_loop', 'step_wrench', 'run_device']
 
 
 def step_wrench(force, start, stop, axis=2):
     """Wrench profile: ``force`` (N) along world ``axis`` at the TCP, ``start`` to ``stop`` (s)."""
-    def profile(t):
-        w = np.zeros(6)
-        if start <= t < stop:
-            w[axis] = force
-        return w
-    return profile
+    return WrenchProfile.step(force, start, stop, axis)
 
 
-def run_closed_loop(mech, controller, duration, q0=None, wrench=None, substeps=4):
-    """Simulate ``duration`` seconds of closed loop from rest at ``q0`` (default home).
-
-    Parameters
-    ----------
-    mech : Mechanism
-    controller : Controller
-        Already reset to its set-point.
-    wrench : callable, optional
-        ``wrench(t)`` -> [fx, fy, fz, mx, my, mz] (N, N m) at the TCP, world axes.
+def run_device(device, command, duration):
+    """Run ``command(q, qd, t) -> tau`` against a device for ``duration`` s; record it.
 
     Returns
     -------
     dict
-        ``t`` (k,), ``q`` and ``qd`` (k, n) actuated joints at the samples, ``tau`` (k, n) the
-        torques commanded at the samples, ``tcp`` (k, 6) the TCP pose, ``wrench`` (k, 6),
+        ``t`` (k,), actuated ``q``, ``qd`` and commanded ``tau`` (k, n) at the samples, ``tcp``
+        (k, 6) TCP pose, ``wrench`` (k, 6) applied over the following period,
         ``closure_residual`` (largest over the run, m).
     """
-    sim = Simulator(mech, dt=controller.period / substeps, q0=q0)
-    steps = int(round(duration / controller.period))
-    act = mech.actuated_idx
-    out = {key: np.zeros((steps + 1, controller.n)) for key in ('q', 'qd', 'tau')}
+    steps = int(round(duration / device.period))
+    n = len(device.mech.actuated_idx)
+    out = {key: np.zeros((steps + 1, n)) for key in ('q', 'qd', 'tau')}
     out['tcp'] = np.zeros((steps + 1, 6))
     out['wrench'] = np.zeros((steps + 1, 6))
-    t = 0.0
     residual = 0.0
     for k in range(steps + 1):
-        t = k * controller.period
-        tau = controller.step(sim.q[act], sim.v[act], t)
-        w = np.zeros(6) if wrench is None else np.asarray(wrench(t), float)
-        out['q'][k], out['qd'][k], out['tau'][k] = sim.q[act], sim.v[act], tau
-        out['tcp'][k] = kinematics.tcp_pose(mech, sim.q)
-        out['wrench'][k] = w
+        q, qd = device.actuated_state()
+        tau = command(q, qd, device.t)
+        out['q'][k], out['qd'][k], out['tau'][k] = q, qd, tau
+        out['tcp'][k] = device.tcp_pose()
+        out['wrench'][k] = device.profile(device.t)
         if k == steps:
             break
-        for _ in range(substeps):
-            sim.step(tau, w if np.any(w) else None)
-        residual = max(residual, float(np.abs(kinematics.closure_residual(mech, sim.q)).max()))
-    out['t'] = np.arange(steps + 1) * controller.period
+        device.advance(tau)
+        closure = kinematics.closure_residual(device.mech, device.q)
+        residual = max(residual, float(np.abs(closure).max()))
+    out['t'] = np.arange(steps + 1) * device.period
     out['closure_residual'] = residual
     return out
+
+
+def run_closed_loop(mech, controller, duration, q0=None, wrench=None, substeps=4):
+    """Simulate ``duration`` seconds of a reset controller in closed loop from rest at ``q0``.
+
+    ``wrench`` is a WrenchProfile (or any callable of t) applied at the TCP.
+    """
+    device = VirtualDevice(mech, controller.period, substeps, q0)
+    if wrench is not None:
+        device.profile = wrench
+    return run_device(device, controller.step, duration)

@@ -1,0 +1,197 @@
+"""The paper's experiment over ROS 2: tau_sim, linearizer and wall_controller as processes.
+
+The nodes run as separate processes on loopback, the simulated device in lockstep. This
+process records every topic into a rosbag2 (mcap, through rosbags) from rclpy raw
+subscriptions, so the bag holds exactly the bytes that went over DDS.
+
+Sequence: start the linearizer (LQR only) and the wall controller; publish the wall
+set-point (TCP at home) until the controller reports ready on ``wall_controller/status``;
+start tau_sim, which begins once the controller and this recorder subscribe its
+``joint_states``; wait for ``tau_sim/status`` to say done; stop the nodes; write the bag.
+"""
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import time
+
+import rclpy
+import rclpy.executors
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+
+from ..bag import write_bag
+from ..resources import config_path
+from .conversions import array_to_pose_msg
+from .linearizer import LATCHED
+
+__all__ = ['TOPICS', 'ros_environment', 'run_ros_experiment']
+
+#: Every topic of the experiment: (message class, rosbag2 type name, latched).
+TOPICS = {
+    '/joint_states': (JointState, 'sensor_msgs/msg/JointState', False),
+    '/effort_controller/commands': (Float64MultiArray, 'std_msgs/msg/Float64MultiArray', False),
+    '/tcp_pose': (PoseStamped, 'geometry_msgs/msg/PoseStamped', False),
+    '/tcp_wrench': (WrenchStamped, 'geometry_msgs/msg/WrenchStamped', False),
+    '/clock': (Clock, 'rosgraph_msgs/msg/Clock', False),
+    '/wall_setpoint': (PoseStamped, 'geometry_msgs/msg/PoseStamped', False),
+    '/linear_model/A': (Float64MultiArray, 'std_msgs/msg/Float64MultiArray', True),
+    '/linear_model/B': (Float64MultiArray, 'std_msgs/msg/Float64MultiArray', True),
+    '/linear_model/C': (Float64MultiArray, 'std_msgs/msg/Float64MultiArray', True),
+    '/linear_model/D': (Float64MultiArray, 'std_msgs/msg/Float64MultiArray', True),
+    '/linear_model/operating_point': (JointState, 'sensor_msgs/msg/JointState', True),
+    '/linear_model/pose': (PoseStamped, 'geometry_msgs/msg/PoseStamped', True),
+    '/wall_controller/status': (String, 'std_msgs/msg/String', True),
+    '/tau_sim/status': (String, 'std_msgs/msg/String', True),
+}
+
+
+def ros_environment():
+    """Environment for the node processes: DDS on loopback, this run's ROS_DOMAIN_ID."""
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+class _Recorder:
+    """Raw subscriptions to every topic; messages kept as (topic, type, t_ns, bytes)."""
+
+    def __init__(self, node):
+        self.node = node
+        self.messages = []
+        self.latest = {}
+        for topic, (cls, type_name, latched) in TOPICS.items():
+            qos = LATCHED if latched else 1000
+            node.create_subscription(
+                cls, topic, lambda data, t=topic, n=type_name: self._store(t, n, data), qos,
+                raw=True)
+
+    def _store(self, topic, type_name, data):
+        self.messages.append((topic, type_name, time.time_ns(), bytes(data)))
+        self.latest[topic] = data
+
+    def status(self, topic):
+        from rclpy.serialization import deserialize_message
+        data = self.latest.get(topic)
+        return None if data is None else json.loads(deserialize_message(data, String).data)
+
+
+def _start(module, params, log_dir, name, env):
+    log = open(log_dir / f'{name}.log', 'w')
+    cmd = [sys.executable, '-m', module, '--ros-args']
+    for p in params:
+        cmd += ['--params-file', str(p)] if str(p).endswith('.yaml') else ['-p', p]
+    return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT), log
+
+
+def _stop(procs):
+    for proc, log in procs:
+        if proc.poll() is None:
+            proc.terminate()
+    for proc, log in procs:
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        log.close()
+
+
+def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, timeout=120.0,
+                       progress=None):
+    """Run the experiment for one controller over ROS 2; return the bag path and a summary.
+
+    Parameters
+    ----------
+    kind : {'lqr', 'pid'}
+    out_dir : path
+        The bag is written to ``out_dir/<kind>_bag`` (replaced if present), node logs to
+        ``out_dir/logs_<kind>/``.
+    controller_params, sim_params : path, optional
+        Parameter files (default: the installed config/<kind>.yaml and config/tau_sim.yaml).
+    progress : callable, optional
+        Called with one line of text at each stage.
+    """
+    say = progress or (lambda line: None)
+    out_dir = pathlib.Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    bag_path = out_dir / f'{kind}_bag'
+    if bag_path.exists():
+        import shutil
+        shutil.rmtree(bag_path)
+    log_dir = out_dir / f'logs_{kind}'
+    log_dir.mkdir(exist_ok=True)
+    env = ros_environment()
+    controller_params = controller_params or config_path(f'{kind}.yaml')
+    sim_params = sim_params or config_path('tau_sim.yaml')
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
+    node = rclpy.create_node('experiment_recorder', context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    recorder = _Recorder(node)
+    setpoint_pub = node.create_publisher(PoseStamped, '/wall_setpoint', 10)
+    procs = []
+    start = time.monotonic()
+
+    def spin_until(predicate, limit, what):
+        deadline = time.monotonic() + limit
+        while time.monotonic() < deadline:
+            if predicate():
+                return
+            executor.spin_once(timeout_sec=0.02)
+        raise TimeoutError(f'{kind}: {what} within {limit:.0f} s; node logs in {log_dir}')
+
+    try:
+        if kind == 'lqr':
+            procs.append(_start('tau_haptics_ros.ros.linearizer', [], log_dir, 'linearizer',
+                                env))
+        procs.append(_start('tau_haptics_ros.ros.wall_controller', [controller_params],
+                            log_dir, 'wall_controller', env))
+        say(f'{kind}: started {"linearizer and " if kind == "lqr" else ""}wall_controller')
+        home = PoseStamped(pose=array_to_pose_msg([0.0] * 6))
+        home.header.frame_id = 'world'
+        last_pub = [0.0]
+
+        def controller_ready():
+            if time.monotonic() - last_pub[0] > 0.5 and setpoint_pub.get_subscription_count():
+                setpoint_pub.publish(home)
+                last_pub[0] = time.monotonic()
+            status = recorder.status('/wall_controller/status')
+            return bool(status and status['ready'])
+        spin_until(controller_ready, 60.0, 'the wall controller was not ready')
+        say(f'{kind}: wall_controller ready (holding the TCP at home); starting tau_sim')
+        procs.append(_start('tau_haptics_ros.ros.tau_sim',
+                            [sim_params, 'wait_for_subscribers:=2'], log_dir, 'tau_sim', env))
+        shown = [-1]
+
+        def sim_done():
+            status = recorder.status('/tau_sim/status')
+            if status and status['started'] and status['steps'] // 200 != shown[0]:
+                shown[0] = status['steps'] // 200
+                say(f"{kind}: tau_sim at {status['sim_time_s']:.3f} s simulated "
+                    f"({status['steps']} steps, {status['missed_steps']} missed)")
+            return bool(status and status['done'])
+        spin_until(sim_done, timeout, 'tau_sim did not finish')
+        # let the answer to the last state and the final statuses arrive
+        deadline = time.monotonic() + 0.5
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+        status = recorder.status('/tau_sim/status')
+    finally:
+        _stop(procs)
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    write_bag(bag_path, recorder.messages)
+    wall = time.monotonic() - start
+    say(f'{kind}: bag written to {bag_path} ({len(recorder.messages)} messages, {wall:.1f} s)')
+    return {'bag': str(bag_path), 'missed_steps': status['missed_steps'],
+            'steps': status['steps'], 'wall_time_s': wall, 'logs': str(log_dir)}

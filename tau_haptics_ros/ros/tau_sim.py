@@ -1,0 +1,224 @@
+"""Node ``tau_sim``: the virtual prototype of TAU in place of the hardware.
+
+Subscribes ``effort_controller/commands`` (std_msgs/Float64MultiArray, actuated-joint order,
+N m; saturated at the torque limit) and ``tcp_wrench`` (geometry_msgs/WrenchStamped, world
+frame, at the TCP; added to the scripted disturbance). Publishes ``joint_states``
+(sensor_msgs/JointState, every joint; effort = applied torque), ``tcp_pose``
+(geometry_msgs/PoseStamped), ``/clock`` (rosgraph_msgs/Clock, simulated time) every control
+period, and a latched ``tau_sim/status`` (std_msgs/String, JSON: steps, missed_steps, done).
+
+Modes: ``lockstep`` advances one control period per command received, so closed-loop results
+do not depend on the machine's load; a command missing for ``command_timeout`` s is counted
+(``missed_steps``) and the last command is held for that period. ``free`` advances at
+wall-clock rate with the latest command.
+
+Parameters: ``urdf``, ``period`` (s), ``substeps``, ``mode``, ``command_timeout`` (s),
+``duration`` (s of simulated time, 0 = forever), ``wait_for_subscribers`` (start once
+``joint_states`` has this many subscribers and a commands publisher exists), ``start_timeout``
+(s), and the scripted disturbance ``disturbance.start_times`` (s) with
+``disturbance.wrenches`` (6 values per start time: fx fy fz mx my mz, N and N m).
+"""
+
+import json
+import sys
+import time
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+
+from ..mechanism import Mechanism
+from ..resources import urdf_path
+from ..sim.device import VirtualDevice, WrenchProfile
+from .conversions import array_to_pose_msg
+from .linearizer import LATCHED
+from .runner import run_node
+
+__all__ = ['TauSimNode', 'main']
+
+
+def _stamp(msg, t):
+    msg.sec = int(t)
+    msg.nanosec = int(round((t - int(t)) * 1e9))
+    if msg.nanosec >= 1_000_000_000:
+        msg.sec += 1
+        msg.nanosec -= 1_000_000_000
+    return msg
+
+
+class TauSimNode(Node):
+    """Wires :class:`~tau_haptics_ros.sim.device.VirtualDevice` to ROS topics."""
+
+    def __init__(self, **kwargs):
+        super().__init__('tau_sim', **kwargs)
+        d = self.declare_parameter
+        d('urdf', '', ParameterDescriptor(description='URDF; empty: installed tau.urdf',
+                                          read_only=True))
+        d('period', 0.001, ParameterDescriptor(
+            description='control period (s)', read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=1e-4, to_value=0.1)]))
+        d('substeps', 4, ParameterDescriptor(
+            description='RK4 steps per period', read_only=True,
+            integer_range=[IntegerRange(from_value=1, to_value=100, step=1)]))
+        d('mode', 'lockstep', ParameterDescriptor(description="'lockstep' or 'free'",
+                                                  read_only=True))
+        d('command_timeout', 0.5, ParameterDescriptor(
+            description='lockstep: s to wait for a command before counting it missed',
+            read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=1e-3, to_value=60.0)]))
+        d('duration', 0.0, ParameterDescriptor(description='s of simulated time; 0 = forever',
+                                               read_only=True))
+        d('wait_for_subscribers', 1, ParameterDescriptor(
+            description='start once joint_states has this many subscribers', read_only=True))
+        d('start_timeout', 30.0, ParameterDescriptor(
+            description='s to wait for subscribers before starting anyway', read_only=True))
+        d('disturbance.start_times', [0.0], ParameterDescriptor(
+            description='s: the wrench i applies from start_times[i] on', read_only=True))
+        d('disturbance.wrenches', [0.0] * 6, ParameterDescriptor(
+            description='6 values per start time: fx fy fz (N) mx my mz (N m)',
+            read_only=True))
+        p = {name: self.get_parameter(name).value for name in (
+            'urdf', 'period', 'substeps', 'mode', 'command_timeout', 'duration',
+            'wait_for_subscribers', 'start_timeout', 'disturbance.start_times',
+            'disturbance.wrenches')}
+        if p['mode'] not in ('lockstep', 'free'):
+            raise ValueError(f"mode: {p['mode']!r}, expected 'lockstep' or 'free'")
+        self.p = p
+        mech = Mechanism.from_urdf(p['urdf'] or urdf_path())
+        profile = WrenchProfile(p['disturbance.start_times'], p['disturbance.wrenches'])
+        self.device = VirtualDevice(mech, p['period'], p['substeps'], profile=profile)
+        self.n_act = len(mech.actuated_idx)
+        self.command = np.zeros(self.n_act)
+        self.external = np.zeros(6)
+        self.missed = 0
+        self.bad_commands = 0
+        self.awaiting = False
+        self.sent_at = 0.0
+        self.started = False
+        self.done = False
+        self.created = time.monotonic()
+
+        self.js_pub = self.create_publisher(JointState, 'joint_states', 10)
+        self.pose_pub = self.create_publisher(PoseStamped, 'tcp_pose', 10)
+        self.clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self.status_pub = self.create_publisher(String, 'tau_sim/status', LATCHED)
+        self.cmd_sub = self.create_subscription(Float64MultiArray, 'effort_controller/commands',
+                                                self._on_command, 10)
+        self.create_subscription(WrenchStamped, 'tcp_wrench', self._on_wrench, 10)
+        self._publish_status()
+        if p['mode'] == 'lockstep':
+            self.timer = self.create_timer(min(0.01, p['command_timeout'] / 5), self._watch)
+        else:
+            self.timer = self.create_timer(p['period'], self._free_tick)
+
+    # -- inputs -------------------------------------------------------------------------
+    def _on_command(self, msg):
+        data = np.asarray(msg.data, dtype=float)
+        if data.shape != (self.n_act,) or not np.all(np.isfinite(data)):
+            self.bad_commands += 1
+            self.get_logger().warning(
+                f'command ignored: expected {self.n_act} finite torques (N m), got '
+                f'{data.tolist()}; holding the last command', throttle_duration_sec=1.0)
+            return
+        self.command = data
+        if self.p['mode'] == 'lockstep' and self.awaiting:
+            self.awaiting = False
+            self._advance()
+
+    def _on_wrench(self, msg):
+        w = msg.wrench
+        self.external = np.array([w.force.x, w.force.y, w.force.z,
+                                  w.torque.x, w.torque.y, w.torque.z], dtype=float)
+        if not np.all(np.isfinite(self.external)):
+            self.get_logger().warning('tcp_wrench with non-finite values ignored')
+            self.external = np.zeros(6)
+
+    # -- stepping -------------------------------------------------------------------------
+    def _ready_to_start(self):
+        wanted = int(self.p['wait_for_subscribers'])
+        ok = (self.js_pub.get_subscription_count() >= wanted
+              and self.cmd_sub.get_publisher_count() >= 1)
+        if not ok and time.monotonic() - self.created > self.p['start_timeout']:
+            self.get_logger().warning('starting without the expected subscribers')
+            return True
+        return ok
+
+    def _finished(self):
+        return self.p['duration'] > 0 and self.device.t >= self.p['duration'] - 1e-12
+
+    def _watch(self):
+        if self.done:
+            return
+        if not self.started:
+            if not self._ready_to_start():
+                return
+            self.started = True
+            self._publish_state()
+            return
+        if self.awaiting and time.monotonic() - self.sent_at > self.p['command_timeout']:
+            self.missed += 1
+            self.awaiting = False
+            self._advance()
+
+    def _advance(self):
+        self.device.advance(self.command, self.external)
+        if self._finished():
+            self._publish_state(final=True)
+            self.done = True
+            self._publish_status()
+            self.get_logger().info(f'done: {self.device.steps} steps, {self.missed} missed')
+            return
+        self._publish_state()
+
+    def _free_tick(self):
+        if self.done:
+            return
+        if not self.started:
+            self.started = self._ready_to_start()
+            if not self.started:
+                return
+        else:
+            self.device.advance(self.command, self.external)
+        self._publish_state()
+        if self._finished():
+            self.done = True
+            self._publish_status()
+
+    def _publish_state(self, final=False):
+        dev = self.device
+        t = dev.t
+        js = JointState(name=list(dev.mech.joint_names), position=dev.q.tolist(),
+                        velocity=dev.v.tolist(),
+                        effort=dev.mech.full_from_actuated(dev.applied).tolist())
+        _stamp(js.header.stamp, t)
+        pose = PoseStamped(pose=array_to_pose_msg(dev.tcp_pose()))
+        pose.header.frame_id = 'world'
+        _stamp(pose.header.stamp, t)
+        clock = Clock()
+        _stamp(clock.clock, t)
+        self.clock_pub.publish(clock)
+        self.pose_pub.publish(pose)
+        if not final:
+            self.awaiting = self.p['mode'] == 'lockstep'
+            self.sent_at = time.monotonic()
+        self.js_pub.publish(js)
+        if dev.steps % 100 == 0:
+            self._publish_status()
+
+    def _publish_status(self):
+        self.status_pub.publish(String(data=json.dumps({
+            'steps': self.device.steps, 'sim_time_s': self.device.t, 'missed_steps': self.missed,
+            'bad_commands': self.bad_commands, 'started': self.started, 'done': self.done})))
+
+
+def main(args=None):
+    """Run the simulated device until shutdown."""
+    return run_node(TauSimNode, __doc__, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

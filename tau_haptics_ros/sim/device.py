@@ -1,0 +1,114 @@
+"""The virtual prototype: the device as a controller sees it, one control period at a time.
+
+Actuator torques are saturated at the joints' limits and held over the period (zero-order
+hold) while the nonlinear constrained dynamics (every joint, closures Baumgarte-stabilised)
+integrate ``substeps`` RK4 steps; the TCP wrench is the disturbance profile's value at the
+start of the period plus any external wrench. This object is the whole of ``tau_sim``'s
+physics, and what the offline experiments run.
+"""
+
+import numpy as np
+
+from .. import kinematics
+from ..dynamics import Simulator
+
+__all__ = ['WrenchProfile', 'VirtualDevice']
+
+
+class WrenchProfile:
+    """Piecewise-constant TCP wrench: ``wrenches[i]`` from ``start_times[i]`` on (s, N, N m).
+
+    Before the first start time the wrench is zero. The paper's push is
+    ``WrenchProfile([0.05, 0.30], [[0, 0, 5, 0, 0, 0], [0] * 6])``.
+    """
+
+    def __init__(self, start_times=(), wrenches=()):
+        times = np.asarray(start_times, dtype=float).reshape(-1)
+        w = np.asarray(wrenches, dtype=float).reshape(-1)
+        if w.size != 6 * times.size:
+            raise ValueError(f'wrench profile: {times.size} start times need {6 * times.size} '
+                             f'wrench values (6 each: fx fy fz mx my mz), got {w.size}')
+        if np.any(np.diff(times) <= 0) or not np.all(np.isfinite(times)):
+            raise ValueError(f'wrench profile: start times must increase, got {times.tolist()}')
+        if not np.all(np.isfinite(w)):
+            raise ValueError('wrench profile: non-finite wrench value')
+        self.start_times = times
+        self.wrenches = w.reshape(-1, 6)
+
+    @classmethod
+    def step(cls, force, start, stop, axis=2):
+        """Build a force (N) along world ``axis`` from ``start`` to ``stop`` (s)."""
+        on = np.zeros(6)
+        on[axis] = force
+        return cls([start, stop], [on, np.zeros(6)])
+
+    def __call__(self, t):
+        """Wrench [fx, fy, fz, mx, my, mz] (N, N m) at time ``t`` (s)."""
+        i = np.searchsorted(self.start_times, t + 1e-12, side='right') - 1
+        return self.wrenches[i].copy() if i >= 0 else np.zeros(6)
+
+
+class VirtualDevice:
+    """Simulated TAU: sample, command, advance one control period.
+
+    Parameters
+    ----------
+    mech : Mechanism
+    period : float
+        Control period (s); the device advances by it per command.
+    substeps : int
+        RK4 steps per period.
+    q0 : array_like, optional
+        Initial configuration of every joint (default home); starts at rest.
+    profile : WrenchProfile, optional
+        Scripted TCP disturbance.
+    """
+
+    def __init__(self, mech, period=1e-3, substeps=4, q0=None, profile=None):
+        if int(substeps) < 1:
+            raise ValueError(f'substeps: expected an integer >= 1, got {substeps!r}')
+        self.mech = mech
+        self.period = float(period)
+        self.substeps = int(substeps)
+        self.sim = Simulator(mech, dt=self.period / self.substeps, q0=q0)
+        self.profile = WrenchProfile() if profile is None else profile
+        self.steps = 0
+        self.applied = np.zeros(len(mech.actuated_idx))
+        self.wrench = self.profile(0.0)
+
+    @property
+    def t(self):
+        """Return the simulated time (s): steps x period."""
+        return self.steps * self.period
+
+    @property
+    def q(self):
+        """Every joint's position (rad)."""
+        return self.sim.q
+
+    @property
+    def v(self):
+        """Every joint's velocity (rad/s)."""
+        return self.sim.v
+
+    def actuated_state(self):
+        """(q, qd) of the actuated joints, in command order."""
+        act = self.mech.actuated_idx
+        return self.sim.q[act].copy(), self.sim.v[act].copy()
+
+    def tcp_pose(self):
+        """TCP pose [px, py, pz, alpha, beta, gamma] (m, rad)."""
+        return kinematics.tcp_pose(self.mech, self.sim.q)
+
+    def advance(self, command, extra_wrench=None):
+        """Hold ``command`` (N m, saturated) for one period; return the applied torque."""
+        tau = self.sim.applied_torque(command)
+        wrench = self.profile(self.t)
+        if extra_wrench is not None:
+            wrench = wrench + np.asarray(extra_wrench, dtype=float)
+        self.wrench = wrench
+        for _ in range(self.substeps):
+            self.sim.step(tau, wrench if np.any(wrench) else None)
+        self.applied = tau
+        self.steps += 1
+        return tau

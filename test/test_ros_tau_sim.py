@@ -1,0 +1,78 @@
+"""The tau_sim node over real DDS: lockstep, missed steps, saturation, free-running mode."""
+
+import json
+
+import numpy as np
+import rclpy.executors
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+
+from rosutil import node_process
+from tau_haptics_ros.ros.linearizer import LATCHED
+
+
+class SimProbe:
+    """Collects joint states and the status; publishes commands."""
+
+    def __init__(self, node):
+        self.states, self.status = [], None
+        node.create_subscription(JointState, 'joint_states', self.states.append, 10)
+        node.create_subscription(String, 'tau_sim/status',
+                                 lambda m: setattr(self, 'status', json.loads(m.data)), LATCHED)
+        self.cmd = node.create_publisher(Float64MultiArray, 'effort_controller/commands', 10)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
+        self.executor.add_node(node)
+
+    def spin_until(self, predicate, timeout):
+        import time
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not predicate():
+            self.executor.spin_once(timeout_sec=0.01)
+        return predicate()
+
+    def done(self):
+        return bool(self.status and self.status['done'])
+
+
+def test_lockstep_counts_missed_steps_and_saturates(ros_node, tmp_path):
+    log = tmp_path / 'sim.log'
+    with node_process('tau_haptics_ros.ros.tau_sim', '-p', 'duration:=0.02', '-p',
+                      'command_timeout:=0.05', log_path=log):
+        probe = SimProbe(ros_node)
+        # answer the first 10 states with too much torque, then stop answering
+        answered = 0
+
+        def answer():
+            nonlocal answered
+            if len(probe.states) > answered and answered < 10:
+                answered += 1
+                probe.cmd.publish(Float64MultiArray(data=[5.0, -5.0, 0.5, 0.0, 0.0, 0.0]))
+            return probe.done()
+        assert probe.spin_until(answer, 30.0), log.read_text()
+        bad = Float64MultiArray(data=[1.0, 2.0])
+        probe.cmd.publish(bad)
+        probe.spin_until(lambda: probe.status and probe.status['bad_commands'] > 0, 1.0)
+    assert probe.status['steps'] == 20
+    assert probe.status['missed_steps'] == 10  # the ten steps nobody answered
+    assert len(probe.states) == 21
+    effort = np.array(probe.states[5].effort)
+    names = list(probe.states[5].name)
+    assert effort[names.index('chain1_azimuth')] == 2.0      # saturated at the limit
+    assert effort[names.index('chain1_elevation')] == -2.0
+    assert effort[names.index('chain2_azimuth')] == 0.5
+    assert effort[names.index('chain1_elbow')] == 0.0        # passive
+    t = [s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in probe.states]
+    assert np.allclose(np.diff(t), 1e-3, atol=1e-9)
+
+
+def test_free_running_mode(ros_node, tmp_path):
+    with node_process('tau_haptics_ros.ros.tau_sim', '-p', 'mode:=free', '-p',
+                      'duration:=0.1', log_path=tmp_path / 'free.log'):
+        probe = SimProbe(ros_node)
+        assert probe.spin_until(probe.done, 30.0)
+        probe.spin_until(lambda: False, 0.2)
+    assert probe.status['steps'] == 100 and probe.status['missed_steps'] == 0
+    assert len(probe.states) >= 90  # at wall-clock rate; a few may be dropped by depth 10
+    # no command: gravity pulls the device away from home
+    q0, q1 = np.array(probe.states[0].position), np.array(probe.states[-1].position)
+    assert np.abs(q1 - q0).max() > 1e-4
