@@ -15,6 +15,9 @@ experiment
     The paper's experiment (Section V), offline or with ``--ros`` over ROS 2 (tau_sim,
     linearizer and wall_controller as processes, recorded to rosbag2): Table III beside the
     paper's, Table II compliance, rendered stiffness, Figure 3 as a PNG.
+bench
+    Time linearisation, the control laws and the simulated device, as ratios to their
+    budgets measured in one run.
 golden
     Record the golden bag of the regression test: the PID experiment over ROS, cut to its
     wall set-point and the first joint states and commands.
@@ -47,7 +50,9 @@ def _cmd_model(args):
     print(f"Actuated      {', '.join(summary['actuated_joints'])}")
     print(f"Closure error {summary['closure_residual']:.2e} m at home")
     print(f"TCP at home   {np.round(summary['tcp_home'], 9).tolist()} (m, rad)")
-    print(f"Jacobian cond {summary['cond_home']:.2f} at home, {summary['cond_worst']:.2f} worst "
+    worst = summary['cond_worst']
+    worst = 'n/a (no grid pose reached)' if worst is None else f'{worst:.2f}'
+    print(f"Jacobian cond {summary['cond_home']:.2f} at home, {worst} worst "
           f"over {summary['workspace_poses']} poses (angular rows x "
           f"{summary['length_scale_m']} m)")
     print(f"IK success    {100 * summary['ik_success']:.1f} % of the grid (to 1e-9)")
@@ -253,6 +258,24 @@ def _cmd_experiment(args):
     return 0 if all(e['meets_table_ii'] for e in report['controllers'].values()) else 1
 
 
+def _cmd_bench(args):
+    from .bench import run_benchmarks
+    result = run_benchmarks(_load(args))
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"linearize: analytic {1e3 * result['linearize_analytic_s']:.2f} ms, finite "
+          f"differences {1e3 * result['linearize_fd_s']:.2f} ms "
+          f"(fd / analytic = {result['fd_over_analytic']:.1f})")
+    for kind in ('lqr', 'pid'):
+        print(f"{kind} control step: {1e6 * result[f'{kind}_step_s']:.1f} us = "
+              f"{100 * result[f'{kind}_step_over_period']:.2f} % of the 1 ms period")
+    print(f"simulated device: {1e3 * result['sim_period_s']:.2f} ms per 1 ms period "
+          f"(real-time factor {result['sim_real_time_factor']:.2f})")
+    print(f"peak resident memory {result['peak_rss_mb']:.0f} MB")
+    return 0
+
+
 GOLDEN_TOPICS = ['/wall_setpoint', '/joint_states', '/effort_controller/commands']
 
 
@@ -303,6 +326,10 @@ def build_parser():
     exp.add_argument('--figure', help='PNG of Figure 3 (default: in --out)')
     exp.add_argument('--json', action='store_true', help='print one JSON object')
     exp.set_defaults(func=_cmd_experiment)
+    bench = verbs.add_parser('bench', help='benchmarks, as ratios measured in one run')
+    bench.add_argument('--urdf', help='URDF with loop closures (default: installed TAU)')
+    bench.add_argument('--json', action='store_true', help='print one JSON object')
+    bench.set_defaults(func=_cmd_bench)
     gold = verbs.add_parser('golden', help='record the golden bag of the regression test')
     gold.add_argument('--controller', choices=('lqr', 'pid'), default='pid')
     gold.add_argument('--steps', type=int, default=120, help='joint states to keep')

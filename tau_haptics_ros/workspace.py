@@ -105,10 +105,13 @@ def model_summary(mech, poses=None):
     Parameters
     ----------
     poses : array_like, optional
-        Workspace grid (default: -25/0/+25 mm times -10/0/+10 deg about each axis, 729 poses).
+        Workspace grid (default: -25/0/+25 mm times -10/0/+10 deg about each axis around the
+        TCP's home pose, 729 poses; for TAU the home pose is the origin).
     """
-    poses = kinematics.workspace_grid() if poses is None else np.asarray(poses, float)
     home = mech.q_home
+    if poses is None:
+        poses = kinematics.workspace_grid(centre=kinematics.tcp_pose(mech, home))
+    poses = np.asarray(poses, float)
     grid = grid_analysis(mech, poses)
     cond_home = kinematics.condition_number(kinematics.tcp_jacobian(mech, home),
                                             mech.length_scale)
@@ -126,7 +129,7 @@ def model_summary(mech, poses=None):
         'torque_limits_nm': mech.torque_limits.tolist(),
         'length_scale_m': mech.length_scale,
         'cond_home': cond_home,
-        'cond_worst': float(grid['cond'][worst_i]) if worst_i is not None else float('inf'),
+        'cond_worst': float(grid['cond'][worst_i]) if worst_i is not None else None,
         'cond_worst_pose': poses[worst_i].tolist() if worst_i is not None else None,
         'workspace_poses': int(len(poses)),
         'ik_success': float(grid['solved'].mean()),

@@ -177,3 +177,15 @@ def test_config_errors_name_the_problem(tmp_path):
     with pytest.raises(ControllerError, match='damping'):
         build_controller({**load_params(config_path('pid.yaml')), 'pid.damping': -1.0})
     assert isinstance(build_controller(load_params(config_path('pid.yaml'))), PidController)
+
+
+def test_continuous_lqr_design_is_available(tau, model):
+    from tau_haptics_ros.control.config import lqr_weights
+    params = load_params(config_path('lqr.yaml'))
+    weights = lqr_weights({**params, 'lqr.discrete': False})
+    lqr = LqrController(tau.actuated_joints, 1e-3, 2.0, weights, model)
+    assert lqr.gain.shape == (6, 18)
+    poles = lqr.closed_loop_poles()  # eigenvalues of the continuous A - B K
+    assert poles.real.max() < 0
+    # with Q, R diagonal the integral gain tends to sqrt(w_i / w_r) in continuous time
+    assert np.allclose(np.diag(lqr.gain[:, 12:]), -np.sqrt(weights.integral), rtol=1e-3)

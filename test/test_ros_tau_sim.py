@@ -76,3 +76,39 @@ def test_free_running_mode(ros_node, tmp_path):
     # no command: gravity pulls the device away from home
     q0, q1 = np.array(probe.states[0].position), np.array(probe.states[-1].position)
     assert np.abs(q1 - q0).max() > 1e-4
+
+
+def test_tcp_wrench_moves_the_device_as_offline(tau, ros_node, tmp_path):
+    """An external push on tcp_wrench, zero torque: the same motion as the offline device."""
+    from geometry_msgs.msg import WrenchStamped
+    from tau_haptics_ros.sim.device import VirtualDevice
+    push = [0.0, 0.0, 20.0, 0.0, 0.0, 0.5]
+    with node_process('tau_haptics_ros.ros.tau_sim', '-p', 'duration:=0.01', '-p',
+                      'command_timeout:=5.0', log_path=tmp_path / 'sim.log'):
+        probe = SimProbe(ros_node)
+        wrench_pub = ros_node.create_publisher(WrenchStamped, 'tcp_wrench', 10)
+        assert probe.spin_until(lambda: wrench_pub.get_subscription_count() > 0
+                                and len(probe.states) > 0, 30.0)
+        msg = WrenchStamped()
+        msg.header.frame_id = 'world'
+        (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z,
+         msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z) = push
+        wrench_pub.publish(msg)
+        probe.spin_until(lambda: False, 0.5)
+        answered = 0
+
+        def answer():
+            nonlocal answered
+            if len(probe.states) > answered:
+                answered += 1
+                probe.cmd.publish(Float64MultiArray(data=[0.0] * 6))
+            return probe.done()
+        assert probe.spin_until(answer, 30.0)
+        probe.spin_until(lambda: False, 0.2)
+    assert probe.status['missed_steps'] == 0
+    device = VirtualDevice(tau, 1e-3, 4)
+    for _ in range(10):
+        device.advance(np.zeros(6), push)
+    final = probe.states[-1]
+    assert np.abs(np.array(final.position) - device.q).max() < 1e-12
+    assert np.abs(device.q - tau.q_home).max() > 1e-5  # it did move

@@ -1,0 +1,75 @@
+"""The command line, as a user runs it: ``python -m tau_haptics_ros <verb> --json``."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+
+def _run(*args, check=True):
+    proc = subprocess.run([sys.executable, '-m', 'tau_haptics_ros', *args], capture_output=True,
+                          text=True, timeout=300)
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+def test_model_json():
+    data = json.loads(_run('model', '--json').stdout)
+    for key in ('dof', 'actuated_joints', 'closures', 'closure_residual', 'cond_home',
+                'cond_worst', 'workspace_poses', 'ik_success', 'bbox_mm', 'urdf'):
+        assert key in data
+    assert data['dof'] == 6 and data['workspace_poses'] == 729 and data['ik_success'] == 1.0
+    assert data['cond_worst'] <= 50
+
+
+def test_model_of_another_mechanism_and_a_bad_path(fourbar_path):
+    data = json.loads(_run('model', '--urdf', str(fourbar_path), '--json').stdout)
+    assert data['dof'] == 1 and data['actuated_joints'] == ['crank_joint']
+    bad = _run('model', '--urdf', '/no/such.urdf', check=False)
+    assert bad.returncode == 2 and '/no/such.urdf' in bad.stderr
+
+
+@pytest.mark.parametrize('kind', ['lqr', 'pid'])
+def test_design_json(kind):
+    data = json.loads(_run('design', '--controller', kind, '--json').stdout)
+    assert data['controller'] == kind
+    assert len(data['step']) == 6
+    for s in data['step']:
+        assert {'joint', 'overshoot_pct', 'rise_s', 'settling_s'} <= set(s)
+    poles = np.array(data['closed_loop_poles'])
+    assert poles[:, 0].max() < 0
+    assert data['meets_table_ii'] is all(data['checks'].values()) is True
+    if kind == 'lqr':
+        assert np.array(data['gains']['K']).shape == (6, 18)
+    else:
+        assert set(data['gains']['joints']) == set(data['joint_names'])
+
+
+def test_design_refuses_a_mismatched_parameter_file(tmp_path):
+    from tau_haptics_ros.resources import config_path
+    bad = _run('design', '--controller', 'lqr', '--params', str(config_path('pid.yaml')),
+               check=False)
+    assert bad.returncode == 2 and "'pid'" in bad.stderr
+
+
+def test_experiment_json_offline(tmp_path):
+    data = json.loads(_run('experiment', '--json', '--out', str(tmp_path)).stdout)
+    assert data['mode'] == 'offline'
+    for kind in ('lqr', 'pid'):
+        c = data['controllers'][kind]
+        assert len(c['max_dev_rad']) == 6 and len(c['max_torque_nm']) == 6
+        assert len(c['tcp_max_dev_mm']) == 3 and len(c['tcp_max_rot_rad']) == 3
+        assert c['stiffness_n_per_mm'] > 0 and c['meets_table_ii'] is True
+    assert len(data['table_iii']['dev_ratio']) == 6
+    assert (tmp_path / 'figure3.png').stat().st_size > 10_000
+
+
+def test_bench_json_reports_ratios():
+    """The benchmark runs and reports its ratios (their values are not asserted: noisy)."""
+    data = json.loads(_run('bench', '--json').stdout)
+    for key in ('fd_over_analytic', 'lqr_step_over_period', 'pid_step_over_period',
+                'sim_real_time_factor', 'peak_rss_mb'):
+        assert np.isfinite(data[key]) and data[key] > 0
