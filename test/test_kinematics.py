@@ -113,3 +113,12 @@ def test_fourbar_kinematics(fourbar_path):
     x, q = K.forward_kinematics(fb, [1.3])
     q_ik = K.inverse_kinematics(fb, x)
     assert q_ik[fb.actuated_idx][0] == pytest.approx(1.3, abs=1e-9)
+
+
+def test_reconstructed_geometry_clearances():
+    """At home the link tubes clear each other and the column (the search's constraints)."""
+    geo = tau_design.TAU_GEOMETRY
+    assert tau_design.link_clearance(geo) > 0.0145      # m, surface to surface
+    assert tau_design.column_clearance(geo) > 0.0        # no link through the column
+    box = tau_design.bounding_box(geo)
+    assert box[0] <= 0.250 and box[1] <= 0.250 and box[2] <= 0.300

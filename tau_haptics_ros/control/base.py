@@ -61,6 +61,12 @@ class Controller:
             raise ValueError(f'{name}: non-finite value in {value.tolist()}')
         return value
 
+    def check_model(self, model):
+        """Refuse a model whose joints are not the controller's, in order."""
+        if list(model.joint_names) != self.joint_names:
+            raise ControllerError(f'model joints {model.joint_names} differ from the '
+                                  f'controller joints {self.joint_names}')
+
     def saturate(self, tau):
         """Clip torques at the limits; remember which joints saturated."""
         out = np.clip(tau, -self.torque_limits, self.torque_limits)

@@ -105,9 +105,7 @@ class LqrController(Controller):
 
     def design(self, model):
         """Compute the gain K (n x 3n) on a LinearModel; set the feed-forward to its tau0."""
-        if list(model.joint_names) != self.joint_names:
-            raise ControllerError(f'model joints {model.joint_names} differ from the '
-                                  f'controller joints {self.joint_names}')
+        self.check_model(model)
         w = self.weights
         n = self.n
         q = np.diag(np.concatenate([np.full(n, w.position), np.full(n, w.velocity),

@@ -137,9 +137,7 @@ class PidController(Controller):
 
     def design(self, model):
         """Compute the six PIDs from the model's SISO plants; feed-forward = model tau0."""
-        if list(model.joint_names) != self.joint_names:
-            raise ControllerError(f'model joints {model.joint_names} differ from the '
-                                  f'controller joints {self.joint_names}')
+        self.check_model(model)
         inertia, damping = siso_plants(model)
         self.pids = [design_gains(self.targets, j, d) for j, d in zip(inertia, damping)]
         v = np.array([[p.kp, p.ki, p.kd, p.b, p.c, p.filter_n, p.tt] for p in self.pids])

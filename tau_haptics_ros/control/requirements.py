@@ -11,7 +11,8 @@ import pinocchio as pin
 from .. import dynamics, kinematics
 from ..sim.closed_loop import run_closed_loop, step_wrench
 
-__all__ = ['TABLE_II', 'step_metrics', 'step_tests', 'disturbance_test', 'evaluate']
+__all__ = ['TABLE_II', 'step_metrics', 'step_tests', 'step_checks', 'disturbance_metrics',
+           'disturbance_test', 'evaluate']
 
 TABLE_II = {
     'overshoot_pct': 2.0,
@@ -75,51 +76,64 @@ def step_tests(mech, controller, step=STEP_RAD, duration=STEP_DURATION, substeps
     return results
 
 
-def _tcp_deviation(mech, run):
-    home = pin.SE3(pin.rpy.rpyToMatrix(run['tcp'][0, 3:]), run['tcp'][0, :3])
-    pos = np.abs(run['tcp'][:, :3] - run['tcp'][0, :3]).max(axis=0)
-    rot = np.zeros(3)
-    for pose in run['tcp']:
-        r = pin.rpy.rpyToMatrix(pose[3:])
-        rot = np.maximum(rot, np.abs(pin.log3(r @ home.rotation.T)))
-    return pos, rot
+def disturbance_metrics(record, force=PUSH_N, axis=2, torque_limit=2.0):
+    """Deviations and torques of a push record, and the Table II checks they pass.
+
+    ``record`` holds ``q``, ``tau`` (actuated joints), ``tcp`` poses and ``setpoint``: joint
+    deviations are from the set-point, the TCP's from its first sample (orientation as the
+    rotation vector relative to it, per axis).
+    """
+    dev = np.abs(record['q'] - record['setpoint']).max(axis=0)
+    tcp = record['tcp']
+    pos = np.abs(tcp[:, :3] - tcp[0, :3]).max(axis=0)
+    ref = pin.rpy.rpyToMatrix(tcp[0, 3:])
+    rot = np.max([np.abs(pin.log3(pin.rpy.rpyToMatrix(p[3:]) @ ref.T)) for p in tcp], axis=0)
+    torque = np.abs(record['tau']).max(axis=0)
+    return {
+        'max_dev_rad': dev.tolist(),
+        'max_torque_nm': torque.tolist(),
+        'tcp_max_dev_mm': (pos * 1000).tolist(),
+        'tcp_max_rot_rad': rot.tolist(),
+        'stiffness_n_per_mm': float(force / max(pos[axis] * 1000, 1e-12)),
+        'samples': int(len(tcp)),
+        'disturbance_checks': {
+            'joint_deviation': bool(dev.max() < TABLE_II['joint_deviation_rad']),
+            'tcp_position': bool(pos.max() < TABLE_II['tcp_position_m']),
+            'tcp_orientation': bool(rot.max() < TABLE_II['tcp_orientation_rad']),
+            'torque_limit': bool(torque.max() < torque_limit),
+        },
+    }
+
+
+def step_checks(steps):
+    """Table II's step-reference checks over the per-joint step metrics."""
+    return {
+        'overshoot': all(s['overshoot_pct'] < TABLE_II['overshoot_pct'] for s in steps),
+        'rise': all(s['rise_s'] < TABLE_II['rise_s'] for s in steps),
+        'settling': all(s['settling_s'] < TABLE_II['settling_s'] for s in steps),
+    }
 
 
 def disturbance_test(mech, controller, force=PUSH_N, start=PUSH_START, stop=PUSH_STOP,
                      end=PUSH_END, axis=2, substeps=4):
     """Run the paper's push: ``force`` N along z at the TCP from ``start`` to ``stop``, at home.
 
-    Returns the run and its deviations: per joint (rad), TCP position (m) and orientation
-    (rad, rotation vector of the TCP relative to home, per axis).
+    Returns the run and its :func:`disturbance_metrics` (plus the largest closure residual).
     """
     q0 = mech.q_home[mech.actuated_idx]
     _hold(mech, controller, q0)
     run = run_closed_loop(mech, controller, end, wrench=step_wrench(force, start, stop, axis),
                           substeps=substeps)
-    pos, rot = _tcp_deviation(mech, run)
-    return run, {
-        'max_dev_rad': np.abs(run['q'] - q0).max(axis=0).tolist(),
-        'max_torque_nm': np.abs(run['tau']).max(axis=0).tolist(),
-        'tcp_max_dev_mm': (pos * 1000).tolist(),
-        'tcp_max_rot_rad': rot.tolist(),
-        'stiffness_n_per_mm': float(force / max(pos[axis] * 1000, 1e-12)),
-        'closure_residual': run['closure_residual'],
-    }
+    run['setpoint'] = q0
+    metrics = disturbance_metrics(run, force, axis, float(controller.torque_limits.min()))
+    metrics['closure_residual'] = run['closure_residual']
+    return run, metrics
 
 
 def evaluate(mech, controller, substeps=4):
     """Both Table II tests; ``meets_table_ii`` is computed from the measurements."""
     steps = step_tests(mech, controller, substeps=substeps)
     _, dist = disturbance_test(mech, controller, substeps=substeps)
-    req = TABLE_II
-    checks = {
-        'overshoot': all(s['overshoot_pct'] < req['overshoot_pct'] for s in steps),
-        'rise': all(s['rise_s'] < req['rise_s'] for s in steps),
-        'settling': all(s['settling_s'] < req['settling_s'] for s in steps),
-        'joint_deviation': max(dist['max_dev_rad']) < req['joint_deviation_rad'],
-        'tcp_position': max(dist['tcp_max_dev_mm']) < req['tcp_position_m'] * 1000,
-        'tcp_orientation': max(dist['tcp_max_rot_rad']) < req['tcp_orientation_rad'],
-        'torque_limit': max(dist['max_torque_nm']) < float(controller.torque_limits.min()),
-    }
+    checks = {**step_checks(steps), **dist['disturbance_checks']}
     return {'step': steps, 'disturbance': dist, 'checks': checks,
             'meets_table_ii': all(checks.values())}

@@ -9,11 +9,10 @@ record (arrays of samples), however it was obtained: offline here, or read from 
 """
 
 import numpy as np
-import pinocchio as pin
 
 from ..control.config import load_params
 from ..control.loop import WallLoop
-from ..control.requirements import TABLE_II, step_tests
+from ..control.requirements import disturbance_metrics, step_checks, step_tests
 from ..linear import linearize
 from ..resources import config_path
 from .closed_loop import run_device
@@ -65,45 +64,15 @@ def run_experiment(mech, kind, params=None, model=None, push=None, substeps=4):
     return record, loop
 
 
-def _rotation_deviation(tcp):
-    ref = pin.rpy.rpyToMatrix(tcp[0, 3:])
-    return np.max([np.abs(pin.log3(pin.rpy.rpyToMatrix(p[3:]) @ ref.T)) for p in tcp], axis=0)
-
-
 def record_metrics(record, force=PUSH['force_n'], axis=PUSH['axis'], torque_limit=2.0):
-    """Table III and Table II (disturbance part) numbers of a record.
-
-    The deviations are from the set-point (joints) and from the first sample (TCP).
-    """
-    dev = np.abs(record['q'] - record['setpoint']).max(axis=0)
-    tcp_pos = np.abs(record['tcp'][:, :3] - record['tcp'][0, :3]).max(axis=0)
-    tcp_rot = _rotation_deviation(record['tcp'])
-    metrics = {
-        'max_dev_rad': dev.tolist(),
-        'max_torque_nm': np.abs(record['tau']).max(axis=0).tolist(),
-        'tcp_max_dev_mm': (tcp_pos * 1000).tolist(),
-        'tcp_max_rot_rad': tcp_rot.tolist(),
-        'stiffness_n_per_mm': float(force / max(tcp_pos[axis] * 1000, 1e-12)),
-        'samples': int(len(record['t'])),
-    }
-    metrics['disturbance_checks'] = {
-        'joint_deviation': bool(dev.max() < TABLE_II['joint_deviation_rad']),
-        'tcp_position': bool(tcp_pos.max() < TABLE_II['tcp_position_m']),
-        'tcp_orientation': bool(tcp_rot.max() < TABLE_II['tcp_orientation_rad']),
-        'torque_limit': bool(np.abs(record['tau']).max() < torque_limit),
-    }
-    return metrics
+    """Table III and Table II (disturbance part) numbers of a record (offline or a bag's)."""
+    return disturbance_metrics(record, force, axis, torque_limit)
 
 
 def step_compliance(mech, loop):
     """Table II's step-reference part for the loop's controller (offline, nonlinear plant)."""
     steps = step_tests(mech, loop.controller)
-    checks = {
-        'overshoot': all(s['overshoot_pct'] < TABLE_II['overshoot_pct'] for s in steps),
-        'rise': all(s['rise_s'] < TABLE_II['rise_s'] for s in steps),
-        'settling': all(s['settling_s'] < TABLE_II['settling_s'] for s in steps),
-    }
-    return steps, checks
+    return steps, step_checks(steps)
 
 
 def table_iii(metrics_mimo, metrics_siso):
