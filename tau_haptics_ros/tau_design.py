@@ -16,7 +16,8 @@
 """Reconstructed TAU geometry and the generator of ``urdf/tau.urdf``.
 
 Run ``python -m tau_haptics_ros.tau_design --write urdf/tau.urdf`` to regenerate the URDF from
-:data:`TAU_GEOMETRY`; a test checks that the committed file matches.
+:data:`TAU_GEOMETRY`; a test checks that the committed file matches. ``--search`` runs the
+numerical search that chose the free parameters.
 """
 
 from dataclasses import dataclass, field
@@ -27,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 __all__ = ['TableI', 'TauGeometry', 'TAU_GEOMETRY', 'home_points', 'tau_urdf',
-           'bounding_box', 'column_clearance', 'link_clearance']
+           'bounding_box', 'column_clearance', 'link_clearance', 'search_cost', 'search']
 
 
 @dataclass(frozen=True)
@@ -339,11 +340,98 @@ def tau_urdf(geo=None):
 TAU_GEOMETRY = TauGeometry()
 
 
+def geometry_from_vector(x, elbow_up):
+    """TauGeometry from the search vector [column_distance, 3 attach angles, 3 plane rpy]."""
+    return TauGeometry(column_distance=float(x[0]), attach_angles=tuple(map(float, x[1:4])),
+                       platform_rpy=tuple(map(float, x[4:7])), elbow_up=tuple(elbow_up))
+
+
+def search_cost(geo, poses, box=(0.250, 0.250, 0.300), min_gap=0.015, min_column=0.0):
+    """Cost of a candidate geometry: log of the worst condition number over ``poses``.
+
+    Plus penalties (per mm) for leaving the box, link tubes of different chains closer than
+    ``min_gap`` and links closer than ``min_column`` to the column; 1e3 if it cannot be
+    built, 500 + penalties if a pose is unreachable.
+    """
+    import os
+    import tempfile
+    from . import kinematics
+    from .mechanism import Mechanism
+    try:
+        chains = home_points(geo)
+    except ValueError:
+        return 1e3
+    size = bounding_box(geo, chains)
+    penalty = 1000 * (sum(max(0.0, b - lim) for b, lim in zip(size, box))
+                      + max(0.0, min_gap - link_clearance(geo, chains))
+                      + max(0.0, min_column - column_clearance(geo, chains)))
+    fd, path = tempfile.mkstemp(suffix='.urdf')
+    try:
+        with os.fdopen(fd, 'w') as f:
+            f.write(tau_urdf(geo))
+        mech = Mechanism.from_urdf(path)
+    except ValueError:
+        return 1e3
+    finally:
+        os.unlink(path)
+    worst = kinematics.condition_number(kinematics.tcp_jacobian(mech, mech.q_home),
+                                        mech.length_scale)
+    for pose in poses:
+        try:
+            q = kinematics.inverse_kinematics(mech, pose)
+        except kinematics.KinematicsError:
+            return 500.0 + penalty
+        worst = max(worst, kinematics.condition_number(kinematics.tcp_jacobian(mech, q),
+                                                       mech.length_scale))
+    return math.log(worst) + penalty
+
+
+def search(samples=250, refine=3, max_evals=300, seed=0, elbows=None, report=print):
+    """Random starts + Nelder-Mead over the free geometry, per elbow configuration.
+
+    The cost is :func:`search_cost` on the 64 corner poses of the workspace grid; the best
+    candidates are reported with their worst condition number on the whole 729-pose grid.
+    This is how :data:`TAU_GEOMETRY` was chosen (then refined from the best candidate and
+    rounded); expect minutes per elbow configuration.
+    """
+    import itertools
+    from scipy.optimize import minimize
+    from . import kinematics
+    rng = np.random.default_rng(seed)
+    corners = kinematics.workspace_grid(levels=2)
+    full = kinematics.workspace_grid()
+    results = []
+    for up in ([tuple(elbows)] if elbows else itertools.product((1, -1), repeat=3)):
+        def cost(x, poses=corners, up=up):
+            return search_cost(geometry_from_vector(x, up), poses)
+        starts = [np.concatenate([[rng.uniform(0.15, 0.23)], rng.uniform(-math.pi, math.pi, 6)])
+                  for _ in range(samples)]
+        starts.sort(key=cost)
+        for x0 in starts[:refine]:
+            res = minimize(cost, x0, method='Nelder-Mead',
+                           options={'maxfev': max_evals, 'xatol': 1e-5, 'fatol': 1e-5})
+            full_cost = cost(res.x, full)
+            entry = {'elbow_up': list(up), 'x': res.x.tolist(), 'cost_full': full_cost,
+                     'cond_worst': math.exp(full_cost) if full_cost < 100 else None}
+            results.append(entry)
+            report(entry)
+    return sorted(results, key=lambda e: e['cost_full'])
+
+
 def main(argv=None):
-    """Write (or print) the TAU URDF."""
+    """Write (or print) the TAU URDF, or search the free geometry."""
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument('--write', metavar='PATH', help='write the URDF here (default: print)')
+    parser.add_argument('--search', action='store_true',
+                        help='search the free geometry (minutes) and print candidates')
+    parser.add_argument('--samples', type=int, default=250)
+    parser.add_argument('--seed', type=int, default=0)
     args = parser.parse_args(argv)
+    if args.search:
+        import json
+        search(samples=args.samples, seed=args.seed,
+               report=lambda e: print(json.dumps(e), flush=True))
+        return
     text = tau_urdf()
     if args.write:
         with open(args.write, 'w', encoding='utf-8') as f:

@@ -1,5 +1,6 @@
 """Shared fixtures: the TAU mechanism and the test mechanisms, loaded once per session."""
 
+import gc
 import os
 import pathlib
 
@@ -36,5 +37,6 @@ def ros_node():
     rclpy.init(context=context)
     node = rclpy.create_node('test_probe', context=context)
     yield node
+    gc.collect()  # executors the test made go first, while their context is alive
     node.destroy_node()
     rclpy.shutdown(context=context)

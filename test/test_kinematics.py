@@ -122,3 +122,14 @@ def test_reconstructed_geometry_clearances():
     assert tau_design.column_clearance(geo) > 0.0        # no link through the column
     box = tau_design.bounding_box(geo)
     assert box[0] <= 0.250 and box[1] <= 0.250 and box[2] <= 0.300
+
+
+def test_search_cost_of_the_shipped_geometry(tau):
+    """The search's cost is the log of the worst condition number (plus small penalties)."""
+    from tau_haptics_ros.workspace import model_summary
+    cost = tau_design.search_cost(tau_design.TAU_GEOMETRY, K.workspace_grid())
+    worst = model_summary(tau)['cond_worst']
+    assert np.log(worst) <= cost < np.log(worst) + 0.1  # 14.9 mm gap vs the 15 mm asked
+    found = tau_design.search(samples=2, refine=1, max_evals=3, elbows=(1, 1, -1),
+                              report=lambda entry: None)
+    assert len(found) == 1 and np.isfinite(found[0]['cost_full'])

@@ -111,12 +111,16 @@ class WallLoop:
                 q_full = kinematics.solve_closure(self.mech, q, self.mech.q_home)
             except kinematics.KinematicsError as err:
                 return self.safe_command(f'cannot assemble the measured position: {err}')
-            self.q_full = q_full
-            self.controller.set_feedforward(dynamics.equilibrium_torque(self.mech, q_full))
             if self.setpoint is None:
+                self.q_full = q_full
+                self.controller.set_feedforward(dynamics.equilibrium_torque(self.mech, q_full))
                 self.last_q = q
                 self.last_qd = qd
                 self._set_configuration(q_full)
+            elif self.designed:
+                # a set-point given before any measurement: start from where the device is
+                # (set-point weighting and derivative filter see the measured start)
+                self.controller.reset(self.setpoint, q=q)
         if not self.designed:
             tau = self.safe_command('waiting for a linear model (linear_model/*) to design '
                                     'the LQR')
