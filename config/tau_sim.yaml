@@ -6,7 +6,7 @@ tau_sim:
     period: 0.001                 # s: I/O at 1 kHz
     substeps: 4                   # RK4 steps per period (integration at 4 kHz)
     mode: lockstep                # lockstep: one period per command; free: wall-clock rate
-    command_timeout: 0.5          # s: lockstep waits this long before counting a missed step
+    command_timeout: 2.0          # s: lockstep waits this long before counting a missed step
     duration: 0.6                 # s of simulated time; 0 runs forever
     wait_for_subscribers: 1       # start once joint_states has this many subscribers
     start_timeout: 30.0           # s: start anyway after this

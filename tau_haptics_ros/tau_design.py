@@ -341,7 +341,7 @@ TAU_GEOMETRY = TauGeometry()
 
 
 def geometry_from_vector(x, elbow_up):
-    """TauGeometry from the search vector [column_distance, 3 attach angles, 3 plane rpy]."""
+    """Build a TauGeometry from [column_distance, 3 attach angles, 3 plane rpy] (m, rad)."""
     return TauGeometry(column_distance=float(x[0]), attach_angles=tuple(map(float, x[1:4])),
                        platform_rpy=tuple(map(float, x[4:7])), elbow_up=tuple(elbow_up))
 

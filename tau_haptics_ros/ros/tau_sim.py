@@ -40,6 +40,8 @@ from .runner import run_node
 
 __all__ = ['TauSimNode', 'main']
 
+START_SETTLE = 0.5  # s between seeing the subscribers and publishing the first state
+
 
 def _stamp(msg, t):
     msg.sec = int(t)
@@ -101,6 +103,7 @@ class TauSimNode(Node):
         self.started = False
         self.done = False
         self.created = time.monotonic()
+        self.matched_at = None
 
         self.js_pub = self.create_publisher(JointState, 'joint_states', 10)
         self.pose_pub = self.create_publisher(PoseStamped, 'tcp_pose', 10)
@@ -139,13 +142,22 @@ class TauSimNode(Node):
 
     # -- stepping -------------------------------------------------------------------------
     def _ready_to_start(self):
+        # Discovery matches each side on its own: once we see the subscribers and a
+        # commands publisher, give the other sides START_SETTLE s to see us too, so that
+        # the first state and its answer are not lost.
         wanted = int(self.p['wait_for_subscribers'])
         ok = (self.js_pub.get_subscription_count() >= wanted
               and self.cmd_sub.get_publisher_count() >= 1)
-        if not ok and time.monotonic() - self.created > self.p['start_timeout']:
-            self.get_logger().warning('starting without the expected subscribers')
-            return True
-        return ok
+        now = time.monotonic()
+        if not ok:
+            self.matched_at = None
+            if now - self.created > self.p['start_timeout']:
+                self.get_logger().warning('starting without the expected subscribers')
+                return True
+            return False
+        if self.matched_at is None:
+            self.matched_at = now
+        return now - self.matched_at >= START_SETTLE
 
     def _finished(self):
         return self.p['duration'] > 0 and self.device.t >= self.p['duration'] - 1e-12
