@@ -33,14 +33,16 @@ def _skew(v):
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def _update(mech, q):
-    pin.forwardKinematics(mech.model, mech.data, q)
-    pin.computeJointJacobians(mech.model, mech.data, q)
+def _update(mech, q, jacobians):
+    if jacobians:
+        pin.computeJointJacobians(mech.model, mech.data, q)  # also the forward kinematics
+    else:
+        pin.forwardKinematics(mech.model, mech.data, q)
     pin.updateFramePlacements(mech.model, mech.data)
 
 
 def _closure_terms(mech, q, with_jacobian):
-    _update(mech, q)
+    _update(mech, q, with_jacobian)
     res, jac = [], []
     for spec, ends in zip(mech.closures, mech._closure_frames):
         frames = [mech.data.oMi[j] * placement for j, placement in ends]

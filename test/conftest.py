@@ -8,11 +8,13 @@ import pytest
 
 from tau_haptics_ros.mechanism import Mechanism
 from tau_haptics_ros.resources import urdf_path
+from tau_haptics_ros.ros.experiment import ros_environment
 
 # DDS for every ROS test and node process: loopback only, a domain of this run's own
-# (`make test` sets both; these defaults keep a bare `pytest` run off the network too).
-os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
+# (`make test` sets both; the package's defaults keep a bare `pytest` run off the network).
+_dds = ros_environment()
+for _name in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID'):
+    os.environ[_name] = _dds[_name]
 
 TEST_DIR = pathlib.Path(__file__).resolve().parent
 

@@ -14,7 +14,8 @@ from tau_haptics_ros.control.pid import siso_plants
 from tau_haptics_ros.control.requirements import TABLE_II, evaluate, step_metrics
 from tau_haptics_ros.linear import linearize
 from tau_haptics_ros.resources import config_path
-from tau_haptics_ros.sim.closed_loop import run_closed_loop, step_wrench
+from tau_haptics_ros.sim.closed_loop import run_closed_loop
+from tau_haptics_ros.sim.device import WrenchProfile
 
 
 @pytest.fixture(scope='module')
@@ -62,7 +63,7 @@ def test_integral_action_removes_constant_disturbance(tau, model, kind):
     c = _controller(kind, model)
     q0 = tau.q_home[tau.actuated_idx]
     c.reset(q0)
-    run = run_closed_loop(tau, c, 0.8, wrench=step_wrench(5.0, 0.0, 10.0))
+    run = run_closed_loop(tau, c, 0.8, wrench=WrenchProfile.step(5.0, 0.0, 10.0))
     err = np.abs(run['q'] - q0)
     assert err.max() > 1e-6                  # the push did move it
     assert err[-1].max() < 0.01 * err.max()  # and the integrator took it back
@@ -85,7 +86,7 @@ def _push_and_release(tau, controller, force=24.0, push=0.1, duration=0.6):
     """
     q0 = tau.q_home[tau.actuated_idx]
     controller.reset(q0)
-    run = run_closed_loop(tau, controller, duration, wrench=step_wrench(force, 0.0, push))
+    run = run_closed_loop(tau, controller, duration, wrench=WrenchProfile.step(force, 0.0, push))
     saturated = (np.abs(run['tau']) >= controller.torque_limits - 1e-12).sum(axis=0)
     j = int(np.argmax(saturated))
     dev = run['q'][:, j] - q0[j]

@@ -9,7 +9,8 @@ import numpy as np
 import pinocchio as pin
 
 from .. import dynamics, kinematics
-from ..sim.closed_loop import run_closed_loop, step_wrench
+from ..sim.closed_loop import run_closed_loop
+from ..sim.device import WrenchProfile
 
 __all__ = ['TABLE_II', 'step_metrics', 'step_tests', 'step_checks', 'disturbance_metrics',
            'disturbance_test', 'evaluate']
@@ -122,8 +123,8 @@ def disturbance_test(mech, controller, force=PUSH_N, start=PUSH_START, stop=PUSH
     """
     q0 = mech.q_home[mech.actuated_idx]
     _hold(mech, controller, q0)
-    run = run_closed_loop(mech, controller, end, wrench=step_wrench(force, start, stop, axis),
-                          substeps=substeps)
+    push = WrenchProfile.step(force, start, stop, axis)
+    run = run_closed_loop(mech, controller, end, wrench=push, substeps=substeps)
     run['setpoint'] = q0
     metrics = disturbance_metrics(run, force, axis, float(controller.torque_limits.min()))
     metrics['closure_residual'] = run['closure_residual']

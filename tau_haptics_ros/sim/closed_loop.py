@@ -8,14 +8,9 @@ actuated joints' positions and velocities and its torque is held over the period
 import numpy as np
 
 from .. import kinematics
-from .device import VirtualDevice, WrenchProfile
+from .device import VirtualDevice
 
-__all__ = ['run_closed_loop', 'step_wrench', 'run_device']
-
-
-def step_wrench(force, start, stop, axis=2):
-    """Wrench profile: ``force`` (N) along world ``axis`` at the TCP, ``start`` to ``stop`` (s)."""
-    return WrenchProfile.step(force, start, stop, axis)
+__all__ = ['run_closed_loop', 'run_device']
 
 
 def run_device(device, command, duration):
@@ -55,7 +50,5 @@ def run_closed_loop(mech, controller, duration, q0=None, wrench=None, substeps=4
 
     ``wrench`` is a WrenchProfile (or any callable of t) applied at the TCP.
     """
-    device = VirtualDevice(mech, controller.period, substeps, q0)
-    if wrench is not None:
-        device.profile = wrench
+    device = VirtualDevice(mech, controller.period, substeps, q0, profile=wrench)
     return run_device(device, controller.step, duration)

@@ -74,7 +74,6 @@ class VirtualDevice:
         self.profile = WrenchProfile() if profile is None else profile
         self.steps = 0
         self.applied = np.zeros(len(mech.actuated_idx))
-        self.wrench = self.profile(0.0)
 
     @property
     def t(self):
@@ -106,7 +105,6 @@ class VirtualDevice:
         wrench = self.profile(self.t)
         if extra_wrench is not None:
             wrench = wrench + np.asarray(extra_wrench, dtype=float)
-        self.wrench = wrench
         for _ in range(self.substeps):
             self.sim.step(tau, wrench if np.any(wrench) else None)
         self.applied = tau

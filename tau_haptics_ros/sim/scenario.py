@@ -12,7 +12,8 @@ import numpy as np
 
 from ..control.config import load_params
 from ..control.loop import WallLoop
-from ..control.requirements import disturbance_metrics, step_checks, step_tests
+from ..control.requirements import (PUSH_END, PUSH_N, PUSH_START, PUSH_STOP,
+                                    disturbance_metrics, step_checks, step_tests)
 from ..linear import linearize
 from ..resources import config_path
 from .closed_loop import run_device
@@ -22,7 +23,8 @@ __all__ = ['PAPER_TABLE_III', 'PUSH', 'paper_profile', 'run_experiment', 'record
            'step_compliance', 'table_iii', 'format_table_iii', 'HOME_POSE']
 
 #: The paper's disturbance: 5 N along z at the TCP from 0.05 s to 0.30 s; 0.6 s simulated.
-PUSH = {'force_n': 5.0, 'start_s': 0.05, 'stop_s': 0.30, 'duration_s': 0.60, 'axis': 2}
+PUSH = {'force_n': PUSH_N, 'start_s': PUSH_START, 'stop_s': PUSH_STOP, 'duration_s': PUSH_END,
+        'axis': 2}
 HOME_POSE = np.zeros(6)
 
 #: Table III of the paper: per joint, max deviation (1e-5 rad) and max torque (N m).
