@@ -18,6 +18,10 @@ experiment
 bench
     Time linearisation, the control laws and the simulated device, as ratios to their
     budgets measured in one run.
+faults
+    Break the ROS graph mid-contact (tau_sim or the controller killed and restarted, the
+    linearizer late, the controller frozen) and measure how long the wall takes to be held
+    again; every command is checked against the torque limit.
 golden
     Record the golden bag of the regression test: the PID experiment over ROS, cut to its
     wall set-point and the first joint states and commands.
@@ -276,6 +280,25 @@ def _cmd_bench(args):
     return 0
 
 
+def _cmd_faults(args):
+    from .ros.faults import HOLD_STATES, HOLD_TOL, SCENARIOS, run_faults
+    progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
+    results = run_faults(args.out, args.scenario or SCENARIOS, progress)
+    if args.json:
+        print(json.dumps(results, indent=2))
+    else:
+        print(f'Held again = every joint within {HOLD_TOL:g} rad of the wall for '
+              f'{HOLD_STATES} states, under a 5 N push.')
+        print(f"{'scenario':20s} {'ctrl':4s} {'recovery wall s':>16s} {'device s':>9s} "
+              f"{'max dev rad':>12s} {'max |tau| N m':>14s}")
+        for name, r in results.items():
+            print(f"{name:20s} {r['controller']:4s} {r['recovery_wall_s']:16.2f} "
+                  f"{r['recovery_sim_s']:9.3f} {r['max_deviation_rad']:12.2e} "
+                  f"{r['max_abs_torque']:14.3f}")
+    ok = all(r['max_abs_torque'] <= r['torque_limit'] for r in results.values())
+    return 0 if ok else 1
+
+
 GOLDEN_TOPICS = ['/wall_setpoint', '/joint_states', '/effort_controller/commands']
 
 
@@ -330,6 +353,13 @@ def build_parser():
     bench.add_argument('--urdf', help='URDF with loop closures (default: installed TAU)')
     bench.add_argument('--json', action='store_true', help='print one JSON object')
     bench.set_defaults(func=_cmd_bench)
+    flt = verbs.add_parser('faults', help='faults over ROS 2 mid-contact, and the recovery')
+    flt.add_argument('--scenario', action='append',
+                     choices=('sim_restart', 'controller_restart', 'linearizer_late',
+                              'controller_stall'), help='run only this one (repeatable)')
+    flt.add_argument('--out', default='out', help='folder for bags and logs (out/faults/)')
+    flt.add_argument('--json', action='store_true', help='print one JSON object')
+    flt.set_defaults(func=_cmd_faults)
     gold = verbs.add_parser('golden', help='record the golden bag of the regression test')
     gold.add_argument('--controller', choices=('lqr', 'pid'), default='pid')
     gold.add_argument('--steps', type=int, default=120, help='joint states to keep')

@@ -249,3 +249,31 @@ def workspace_grid(half_side=0.025, half_angle=np.deg2rad(10.0), levels=3, centr
     if centre is not None:
         poses = poses + np.asarray(centre, float)
     return poses
+
+
+def check_workspace(pose, half_side=0.025, half_angle=np.deg2rad(10.0), centre=None):
+    """Return ``pose`` as 6 floats if it lies in the box :func:`workspace_grid` spans.
+
+    The box is ``|p - p_c| <= half_side`` (m) per axis and ``|angle - angle_c| <=
+    half_angle`` (rad) per roll-pitch-yaw angle, around ``centre`` (default the origin):
+    the region where inverse kinematics and the conditioning are verified.
+
+    Raises
+    ------
+    ValueError
+        The pose is not 6 finite numbers, or a coordinate is outside the box (the message
+        names the coordinate, its value and the limit).
+    """
+    pose = np.asarray(pose, dtype=float)
+    if pose.shape != (6,) or not np.all(np.isfinite(pose)):
+        raise ValueError(f'TCP pose: expected 6 finite numbers [px, py, pz, alpha, beta, '
+                         f'gamma] (m, rad), got {pose.tolist()}')
+    rel = pose - (np.zeros(6) if centre is None else np.asarray(centre, float))
+    limits = np.array([half_side] * 3 + [half_angle] * 3)
+    outside = np.flatnonzero(np.abs(rel) > limits)
+    if outside.size:
+        axes = ('px', 'py', 'pz', 'alpha', 'beta', 'gamma')
+        parts = [f'{axes[i]} = {pose[i]:.6g} {"m" if i < 3 else "rad"} '
+                 f'(limit +-{limits[i]:.6g})' for i in outside]
+        raise ValueError('TCP pose outside the workspace: ' + ', '.join(parts))
+    return pose

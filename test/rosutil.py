@@ -12,6 +12,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from tau_haptics_ros.ros.experiment import ros_environment
+from tau_haptics_ros.ros.linearizer import LATCHED
+
+
+#: wall_controller arguments for tests that publish one state at a time and compute in
+#: between: no wall-clock gap there is a lost state, so the watchdog must not fire
+LOCKSTEP = ('-p', 'state_timeout:=5.0')
 
 
 @contextlib.contextmanager
@@ -42,7 +48,7 @@ class Probe:
         node.create_subscription(Float64MultiArray, 'effort_controller/commands',
                                  lambda m: self.commands.append(np.array(m.data)), 10)
         self.pub = node.create_publisher(JointState, 'joint_states', 10)
-        self.setpoint_pub = node.create_publisher(PoseStamped, 'wall_setpoint', 10)
+        self.setpoint_pub = node.create_publisher(PoseStamped, 'wall_setpoint', LATCHED)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
         self.executor.add_node(node)
 

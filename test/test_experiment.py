@@ -105,7 +105,7 @@ def test_golden_bag_replayed_into_wall_controller(tau, ros_node, tmp_path):
     """
     from geometry_msgs.msg import PoseStamped
 
-    from rosutil import node_process, Probe
+    from rosutil import LOCKSTEP, node_process, Probe
     from tau_haptics_ros.resources import config_path
     from tau_haptics_ros.ros.conversions import array_to_pose_msg
 
@@ -121,7 +121,7 @@ def test_golden_bag_replayed_into_wall_controller(tau, ros_node, tmp_path):
 
     log = tmp_path / 'wall_controller.log'
     with node_process('tau_haptics_ros.ros.wall_controller', '--params-file',
-                      str(config_path('pid.yaml')), log_path=log):
+                      str(config_path('pid.yaml')), *LOCKSTEP, log_path=log):
         probe = Probe(ros_node, tau)
         assert probe.wait_for_node(30.0), log.read_text()
         msg = PoseStamped(pose=array_to_pose_msg(setpoints[-1]))

@@ -7,7 +7,7 @@ node's answers can be compared with the ROS-free WallLoop fed the same states.
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 
-from rosutil import node_process, Probe
+from rosutil import LOCKSTEP, node_process, Probe
 from tau_haptics_ros import kinematics
 from tau_haptics_ros.control.config import load_params
 from tau_haptics_ros.control.loop import WallLoop
@@ -40,7 +40,7 @@ def _lockstep(probe, loop, mech, states):
 def test_pid_node_one_command_per_state_matching_offline(tau, ros_node, tmp_path):
     log = tmp_path / 'pid.log'
     with node_process('tau_haptics_ros.ros.wall_controller', '--params-file',
-                      str(config_path('pid.yaml')), log_path=log):
+                      str(config_path('pid.yaml')), *LOCKSTEP, log_path=log):
         probe = Probe(ros_node, tau)
         assert probe.wait_for_node(30.0), log.read_text()
         loop = WallLoop(tau, load_params(config_path('pid.yaml')))
@@ -63,16 +63,17 @@ def test_pid_node_one_command_per_state_matching_offline(tau, ros_node, tmp_path
         bad.velocity = bad.velocity[1:]
         count = len(probe.commands)
         probe.pub.publish(bad)
-        assert probe.spin_until(lambda: len(probe.commands) > count, 5.0)
-        assert np.allclose(probe.commands[-1], loop.controller.safe_torque())
+        # ignored: no answer (the device keeps the last command), a warning naming the joint
+        assert probe.spin_until(lambda: 'rejected' in log.read_text(), 5.0)
+        assert len(probe.commands) == count
     text = log.read_text()
-    assert 'safe torque commanded' in text and 'chain1_azimuth' in text
+    assert 'lacks joints' in text and 'chain1_azimuth' in text
 
 
 def test_lqr_node_designs_on_the_linearizer_model(tau, ros_node, tmp_path):
     with node_process('tau_haptics_ros.ros.linearizer', log_path=tmp_path / 'lin.log'), \
             node_process('tau_haptics_ros.ros.wall_controller', '--params-file',
-                         str(config_path('lqr.yaml')), log_path=tmp_path / 'lqr.log'):
+                         str(config_path('lqr.yaml')), *LOCKSTEP, log_path=tmp_path / 'lqr.log'):
         probe = Probe(ros_node, tau)
         log = tmp_path / 'lqr.log'
         assert probe.wait_for_node(30.0), log.read_text()

@@ -62,10 +62,29 @@ class Controller:
         return value
 
     def check_model(self, model):
-        """Refuse a model whose joints are not the controller's, in order."""
+        """Refuse a model that cannot be designed on, saying why.
+
+        The model's joints must be the controller's, in order; A must be 2n x 2n and B
+        2n x n, finite; (A, B) must be controllable (Popov-Belevitch-Hautus test: rank
+        [A - lambda I, B] = 2n at every eigenvalue lambda of A).
+        """
         if list(model.joint_names) != self.joint_names:
             raise ControllerError(f'model joints {model.joint_names} differ from the '
                                   f'controller joints {self.joint_names}')
+        a, b = np.asarray(model.A, dtype=float), np.asarray(model.B, dtype=float)
+        n2 = 2 * self.n
+        if a.shape != (n2, n2) or b.shape != (n2, self.n):
+            raise ControllerError(f'linear model: expected A {n2}x{n2} and B {n2}x{self.n} '
+                                  f'for {self.n} joints, got A {a.shape} and B {b.shape}')
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+            raise ControllerError('linear model: A or B has non-finite entries')
+        scale = max(np.abs(a).max(), np.abs(b).max(), 1.0)
+        for lam in np.linalg.eigvals(a):
+            sv = np.linalg.svd(np.hstack([a - lam * np.eye(n2), b]), compute_uv=False)
+            if sv[-1] <= 1e-9 * scale:
+                raise ControllerError(f'linear model: (A, B) is not controllable (the mode '
+                                      f'at eigenvalue {lam:.6g} 1/s cannot be moved by the '
+                                      f'torques)')
 
     def saturate(self, tau):
         """Clip torques at the limits; remember which joints saturated."""
@@ -80,6 +99,14 @@ class Controller:
     def set_feedforward(self, tau0):
         """Set the feed-forward torque (N m) that holds the set-point against gravity."""
         self.feedforward = self.check('feedforward', tau0)
+
+    def track(self, setpoint):
+        """Move the set-point (rad) without touching the controller's memory.
+
+        For a reference that moves a little every period (a bounded-speed approach): unlike
+        :meth:`reset`, the integral and filter states carry on.
+        """
+        self.setpoint = self.check('setpoint', setpoint)
 
     def reset(self, setpoint, q=None, qd=None, tau=None):
         """Hold ``setpoint`` (rad).

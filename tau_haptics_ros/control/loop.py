@@ -1,26 +1,44 @@
 """The wall control loop: set-points as TCP poses, models, joint states in, torques out.
 
 This is everything the ``wall_controller`` node does, without ROS, so that it runs the same
-offline and in the node:
+offline and in the node. A haptic device holds a person's hand, so the loop trusts no input:
 
-- a wall set-point is a TCP pose, turned into actuated-joint set-points by inverse
-  kinematics (warm-started at the last solution, so it stays on the same assembly branch);
-- the feed-forward is the torque holding the set-point against gravity;
-- the LQR is (re)designed on every linear model it is given (the linearizer's); the PIDs are
-  designed on the model at the set-point, linearised here;
-- until a set-point is given the loop holds the position it first measured; until the
-  controller is designed (LQR without a model yet) it commands the gravity-holding torque;
-- set-point and gain changes are bumpless: the controller continues the last torque;
-- a joint state that cannot be trusted gets the safe torque and a reason (``fault``).
+- a wall set-point is a TCP pose inside the workspace box, turned into actuated-joint
+  set-points by inverse kinematics (warm-started at the last solution, so it stays on the
+  same assembly branch); an unreachable, non-finite or out-of-workspace pose is refused and
+  the previous set-point stays;
+- a new set-point is approached along a straight line in joint space with the fastest joint
+  at ``setpoint_speed`` (rad/s), never as a step; the feed-forward (the torque holding the
+  device against gravity) is blended from the start to the target along the way;
+- the LQR is (re)designed on every linear model it is given (the linearizer's), the PIDs on
+  the model at the set-point, linearised here; a model of the wrong size, non-finite or
+  uncontrollable, or a design that fails, is refused and the previous gains stay; new gains
+  and parameters take over bumplessly (the new controller continues the last torque);
+- a joint state that cannot be trusted (wrong size, not finite, stamp going backwards, a
+  position that does not assemble) is rejected: :meth:`WallLoop.command` returns ``None``
+  and ``rejected`` says why; the device keeps the last command;
+- :meth:`WallLoop.watchdog`: after ``state_timeout`` s without a trusted state the loop
+  enters the *safe state*, the torque that holds the last measured position against gravity
+  and nothing more (saturated); the next trusted state resumes control bumplessly from it,
+  whatever its stamp (a restarted device starts its clock again), and the set-point is
+  approached again at the bounded speed;
+- until a set-point is given the loop holds the position it first measured; until the LQR
+  has a model it commands the gravity-holding torque of the measured position.
+
+Every torque returned is finite and within the torque limits.
 """
 
 import numpy as np
 
 from .. import dynamics, kinematics
 from ..linear import linearize
-from .config import build_controller
+from .base import ControllerError
+from .config import build_controller, validate_params
 
-__all__ = ['WallLoop']
+__all__ = ['WallLoop', 'MODES']
+
+#: The loop's modes, as reported on the node's status topic.
+MODES = ('waiting_for_state', 'waiting_for_model', 'approaching', 'holding', 'safe')
 
 
 class WallLoop:
@@ -31,41 +49,85 @@ class WallLoop:
     mech : Mechanism
     params : dict
         Flat controller parameters (see :mod:`tau_haptics_ros.control.config`).
+
+    Raises
+    ------
+    ControllerError
+        A parameter is invalid, or ``joint_names`` are not the mechanism's actuated joints.
     """
 
     def __init__(self, mech, params):
         self.mech = mech
-        self.params = dict(params)
+        self.params = self._checked(params)
         self.controller = build_controller(self.params)
-        names = self.controller.joint_names
-        if names != mech.actuated_joints:
-            missing = [n for n in names if n not in mech.actuated_joints]
-            raise ValueError(f'joint_names {names} must be the actuated joints of '
-                             f'{mech.source} in order: {mech.actuated_joints}'
-                             + (f' (unknown: {missing})' if missing else ''))
         self.kind = self.controller.kind
-        self.q_full = mech.q_home.copy()     # configuration of the current set-point
-        self.setpoint = None                 # actuated joints (rad)
-        self.setpoint_pose = None            # TCP pose (m, rad)
-        self.last_tau = None
-        self.last_q = None
-        self.last_qd = None
-        self.fault = None
+        self.model = None                    # last accepted linear model (LQR design)
+        self.setpoint = None                 # target, actuated joints (rad)
+        self.setpoint_pose = None            # target TCP pose (m, rad)
+        self.q_full = mech.q_home.copy()     # configuration of the target
+        self.reference = None                # where the controller is told to be now (rad)
+        self._ramp = None                    # (start reference, start ff, target ff)
+        self.q_measured = mech.q_home.copy()  # last assembled measured configuration
+        self.last_q = self.last_qd = self.last_tau = None
+        self.last_stamp = None               # s, of the last trusted state
+        self.last_valid = None               # s, caller's clock, when it arrived
         self.designed = False
+        self.mode = 'waiting_for_state'
+        self.fault = None                    # why the safe / holding torque is commanded
+        self.rejected = None                 # why the last input was refused
+        self.counts = {'rejected_states': 0, 'rejected_setpoints': 0, 'rejected_models': 0,
+                       'rejected_params': 0, 'timeouts': 0}
+        self._safe_tau = None
+
+    def _checked(self, params):
+        params = validate_params(params)
+        names = list(params['joint_names'])
+        if names != self.mech.actuated_joints:
+            missing = [n for n in names if n not in self.mech.actuated_joints]
+            raise ControllerError(f'joint_names {names} must be the actuated joints of '
+                                  f'{self.mech.source} in order: {self.mech.actuated_joints}'
+                                  + (f' (unknown: {missing})' if missing else ''))
+        return params
 
     @property
     def ready(self):
         """Tell whether the controller is designed and has a set-point to hold."""
-        return self.designed and self.setpoint is not None
+        return self.designed and self.setpoint is not None and self.mode != 'safe'
+
+    @property
+    def period(self):
+        """Return the control period, in s."""
+        return self.controller.period
+
+    def status(self):
+        """JSON-ready summary: mode, readiness, fault, last rejection, counters."""
+        return {'controller': self.kind, 'mode': self.mode, 'ready': self.ready,
+                'fault': self.fault, 'rejected': self.rejected, **self.counts,
+                'setpoint': None if self.setpoint is None else self.setpoint.tolist()}
 
     # -- inputs -------------------------------------------------------------------------
     def set_model(self, model):
-        """Design the LQR on a linear model (ignored by the PIDs, which design their own)."""
+        """Design the LQR on a linear model; the PIDs keep it but design their own.
+
+        Raises
+        ------
+        ControllerError
+            The model or the design is unusable; the previous gains stay.
+        """
+        try:
+            candidate = build_controller(self.params)
+            candidate.check_model(model)
+            if self.kind == 'lqr':
+                candidate.design(model)
+                _check_stable(candidate)
+        except (ControllerError, ValueError, np.linalg.LinAlgError) as err:
+            self.counts['rejected_models'] += 1
+            self.rejected = f'linear model refused, the previous gains stay: {err}'
+            raise ControllerError(self.rejected) from err
+        self.model = model
         if self.kind != 'lqr':
             return False
-        self.controller.design(model)
-        self.designed = True
-        self._apply_setpoint()
+        self._swap(candidate)
         return True
 
     def set_target_pose(self, pose):
@@ -73,64 +135,276 @@ class WallLoop:
 
         Raises
         ------
+        ValueError
+            The pose is not finite or outside the workspace box
+            (``workspace.half_side``, ``workspace.half_angle``).
         KinematicsError
-            The pose is unreachable; the previous set-point stays.
+            The pose is unreachable. In every case the previous set-point stays.
         """
-        q = kinematics.inverse_kinematics(self.mech, pose, q_guess=self.q_full)
-        self._set_configuration(q)
-        self.setpoint_pose = np.asarray(pose, dtype=float).copy()
+        try:
+            pose = kinematics.check_workspace(pose, self.params['workspace.half_side'],
+                                              self.params['workspace.half_angle'])
+            if self.setpoint_pose is not None and np.array_equal(pose, self.setpoint_pose):
+                return False
+            q_full = kinematics.inverse_kinematics(self.mech, pose, q_guess=self.q_full)
+            candidate = None
+            if self.kind == 'pid':
+                candidate = build_controller(self.params, linearize(self.mech, q_full))
+        except (ValueError, kinematics.KinematicsError, ControllerError) as err:
+            self.counts['rejected_setpoints'] += 1
+            self.rejected = f'wall set-point refused, the set-point stays: {err}'
+            raise
+        self.setpoint_pose = pose.copy()
+        self._set_target(q_full, candidate)
+        return True
 
-    def _set_configuration(self, q_full):
-        self.q_full = q_full
-        self.setpoint = q_full[self.mech.actuated_idx].copy()
+    def update_params(self, changes):
+        """Apply new parameter values at run time, bumplessly; all or nothing.
+
+        Raises
+        ------
+        ControllerError
+            A value is invalid, or the controller cannot be designed with it; the old
+            values and gains stay.
+        """
+        try:
+            params = self._checked({**self.params, **changes})
+            candidate = build_controller(params)
+            if candidate.kind == 'lqr' and self.model is not None:
+                candidate.design(self.model)
+                _check_stable(candidate)
+            elif candidate.kind == 'pid' and self.setpoint is not None:
+                candidate.design(linearize(self.mech, self.q_full))
+        except (ControllerError, ValueError, np.linalg.LinAlgError) as err:
+            self.counts['rejected_params'] += 1
+            self.rejected = f'parameters refused, the old values stay: {err}'
+            raise ControllerError(self.rejected) from err
+        self.params = params
+        self.kind = candidate.kind
         if self.kind == 'pid':
-            self.controller.design(linearize(self.mech, q_full))
-            self.designed = True
-        self._apply_setpoint()
-
-    def _apply_setpoint(self):
-        if self.setpoint is None or not self.designed:
-            return
-        self.controller.set_feedforward(dynamics.equilibrium_torque(self.mech, self.q_full))
-        if self.last_q is not None and self.last_tau is not None:
-            self.controller.reset(self.setpoint, self.last_q, self.last_qd, self.last_tau)
+            designed = self.setpoint is not None
         else:
-            self.controller.reset(self.setpoint)
+            designed = self.model is not None
+        if designed:
+            self._swap(candidate)
+        else:
+            self.controller, self.designed = candidate, False
+            if self.mode in ('holding', 'approaching'):
+                self.mode = 'waiting_for_model'
+        return True
 
     # -- the loop -----------------------------------------------------------------------
-    def command(self, q, qd, t):
-        """Torques (N m) for one measured state of the actuated joints (rad, rad/s, s)."""
+    def command(self, q, qd, t, now=None):
+        """Torques (N m) for one measured state of the actuated joints, or ``None``.
+
+        Parameters
+        ----------
+        q, qd : array_like
+            Positions (rad) and velocities (rad/s) of the actuated joints, in order.
+        t : float
+            The state's stamp (s); stamps must not go backwards.
+        now : float, optional
+            Arrival time on the caller's clock (s), for :meth:`watchdog` (default ``t``).
+
+        Returns
+        -------
+        numpy.ndarray or None
+            The saturated torques; ``None`` if the state was rejected (``rejected`` says
+            why): the device keeps the last command.
+        """
         try:
             q = self.controller.check('q', q)
             qd = self.controller.check('qd', qd)
-        except ValueError as err:
-            return self.safe_command(str(err))
-        if self.last_q is None:
-            # first trusted measurement: hold here until told otherwise
+            t = float(t)
+            if not np.isfinite(t):
+                raise ValueError(f'stamp: {t!r} s is not finite')
+        except (ValueError, TypeError) as err:
+            return self.reject(f'joint state rejected: {err}')
+        restart = self.mode in ('waiting_for_state', 'safe')
+        if not restart and self.last_stamp is not None and t < self.last_stamp:
+            return self.reject(f'joint state rejected: stamp {t:.9f} s is earlier than the '
+                               f'last accepted {self.last_stamp:.9f} s (stamps must not go '
+                               f'backwards)')
+        if restart:
             try:
-                q_full = kinematics.solve_closure(self.mech, q, self.mech.q_home)
+                self.q_measured = kinematics.solve_closure(self.mech, q, self.q_measured)
             except kinematics.KinematicsError as err:
-                return self.safe_command(f'cannot assemble the measured position: {err}')
-            if self.setpoint is None:
-                self.q_full = q_full
-                self.controller.set_feedforward(dynamics.equilibrium_torque(self.mech, q_full))
-                self.last_q = q
-                self.last_qd = qd
-                self._set_configuration(q_full)
-            elif self.designed:
-                # a set-point given before any measurement: start from where the device is
-                # (set-point weighting and derivative filter see the measured start)
-                self.controller.reset(self.setpoint, q=q)
+                return self.reject(f'joint state rejected: the measured position does not '
+                                   f'assemble: {err}')
+            self._start(q, qd)
+        self.last_stamp = t
+        self.last_valid = t if now is None else float(now)
         if not self.designed:
-            tau = self.safe_command('waiting for a linear model (linear_model/*) to design '
-                                    'the LQR')
+            self.mode = 'waiting_for_model'
+            self.fault = 'waiting for a linear model (linear_model/*) to design the LQR'
+            tau = self._safe_tau
         else:
+            self._advance_reference()
             tau = self.controller.step(q, qd, t)
             self.fault = self.controller.fault
+            if not np.all(np.isfinite(tau)):
+                # finite but absurd inputs (1e300 rad) can overflow the law
+                self.fault = f'the control law gave non-finite torques {tau.tolist()}'
+                tau = self._safe_tau
+        self.rejected = None
         self.last_q, self.last_qd, self.last_tau = q, qd, tau
         return tau
+
+    def watchdog(self, now):
+        """Return the safe torque if no trusted state came for ``state_timeout`` s, else None.
+
+        ``now`` is on the clock of :meth:`command`'s ``now``. Nothing is commanded before
+        the first trusted state (there is no position to hold yet).
+        """
+        if self.last_valid is None:
+            return None
+        elapsed = now - self.last_valid
+        if self.mode != 'safe' and elapsed <= self.params['state_timeout']:
+            return None
+        if self.mode != 'safe':
+            self.counts['timeouts'] += 1
+            self.mode = 'safe'
+            self.fault = (f'no trusted joint state for {elapsed:.3f} s (state_timeout '
+                          f'{self.params["state_timeout"]:g} s): safe state, holding against '
+                          f'gravity only')
+            self._safe_tau = self._gravity_torque(self.last_q)
+            self.last_tau = self._safe_tau
+        return self._safe_tau
 
     def safe_command(self, reason):
         """Return the safe torque (gravity holding, saturated), recording ``reason``."""
         self.fault = reason
-        return self.controller.safe_torque()
+        if self._safe_tau is None:
+            return self.controller.safe_torque()
+        return self._safe_tau
+
+    # -- internals ----------------------------------------------------------------------
+    def reject(self, reason):
+        """Count a rejected input and return None (nothing to command)."""
+        self.counts['rejected_states'] += 1
+        self.rejected = reason
+        return None
+
+    def _gravity_torque(self, q):
+        limits = self.controller.torque_limits
+        try:
+            q_full = kinematics.solve_closure(self.mech, q, self.q_measured)
+            tau = dynamics.equilibrium_torque(self.mech, q_full)
+        except (kinematics.KinematicsError, ValueError):
+            tau = self.controller.feedforward
+        return np.clip(tau, -limits, limits)
+
+    def _start(self, q, qd):
+        """Take responsibility at the measured state (first one, or after the safe state)."""
+        hold = dynamics.equilibrium_torque(self.mech, self.q_measured)
+        limits = self.controller.torque_limits
+        self._safe_tau = np.clip(hold, -limits, limits)
+        was_safe = self.mode == 'safe'
+        self.mode = 'holding'
+        self.fault = None
+        if self.setpoint is None:
+            # nothing to hold yet: hold here
+            self.controller.set_feedforward(hold)
+            self.last_q, self.last_qd = q, qd
+            candidate = None
+            if self.kind == 'pid':
+                candidate = build_controller(self.params, linearize(self.mech, self.q_measured))
+            self._set_target(self.q_measured.copy(), candidate)
+            return
+        if not self.designed:
+            self.reference = q.copy()
+            return
+        self.reference = q.copy()
+        target_ff = dynamics.equilibrium_torque(self.mech, self.q_full)
+        if np.abs(self.setpoint - q).max() <= self._max_step():
+            # at the set-point already (the paper's experiment starts there)
+            self.reference = self.setpoint.copy()
+            self._ramp = None
+            self.controller.set_feedforward(target_ff)
+        else:
+            self._ramp = (q.copy(), hold, target_ff)
+            self.controller.set_feedforward(hold)
+        if was_safe and self.last_tau is not None:
+            self.controller.reset(self.reference, q, qd, self.last_tau)
+        else:
+            # set-point weighting and derivative filter see the measured start
+            self.controller.reset(self.reference, q=q)
+
+    def _set_target(self, q_full, candidate):
+        """Aim at a new target configuration, approached from the current reference."""
+        self.q_full = q_full
+        self.setpoint = q_full[self.mech.actuated_idx].copy()
+        if candidate is not None:
+            self._swap(candidate, apply=False)
+        if not self.designed:
+            return
+        target_ff = dynamics.equilibrium_torque(self.mech, q_full)
+        if self.reference is None or self.last_q is None:
+            self.reference = self.setpoint.copy()
+            self._ramp = None
+            self.controller.set_feedforward(target_ff)
+            self._reset()
+            return
+        if np.abs(self.setpoint - self.reference).max() <= self._max_step():
+            self.reference = self.setpoint.copy()
+            self._ramp = None
+            self.controller.set_feedforward(target_ff)
+        else:
+            self._ramp = (self.reference.copy(), self.controller.feedforward.copy(),
+                          target_ff)
+        self._reset()
+
+    def _swap(self, candidate, apply=True):
+        """Put a designed controller in place, continuing the torque being applied."""
+        candidate.set_feedforward(self.controller.feedforward)
+        self.controller = candidate
+        self.designed = True
+        if not apply:
+            return
+        if self.mode == 'waiting_for_model' and self.setpoint is not None:
+            # start from where the device is now, held against gravity until now
+            self.mode = 'holding'
+            self.reference = self.last_q.copy()
+            self.controller.set_feedforward(self._safe_tau)
+            self._set_target(self.q_full, None)
+        else:
+            self._reset()
+
+    def _reset(self):
+        if self.reference is None:
+            if self.setpoint is None:
+                return
+            self.reference = self.setpoint.copy()
+        if self.last_q is not None and self.last_tau is not None:
+            self.controller.reset(self.reference, self.last_q, self.last_qd, self.last_tau)
+        else:
+            self.controller.reset(self.reference)
+
+    def _max_step(self):
+        return self.params['setpoint_speed'] * self.controller.period
+
+    def _advance_reference(self):
+        if self._ramp is None:
+            return
+        start, ff_start, ff_target = self._ramp
+        delta = self.setpoint - self.reference
+        largest = np.abs(delta).max()
+        if largest <= self._max_step():
+            self.reference = self.setpoint.copy()
+            self._ramp = None
+            self.controller.set_feedforward(ff_target)
+        else:
+            self.reference = self.reference + delta * (self._max_step() / largest)
+            total = np.abs(self.setpoint - start).max()
+            s = 1.0 - np.abs(self.setpoint - self.reference).max() / total
+            self.controller.set_feedforward(ff_start + s * (ff_target - ff_start))
+        self.controller.track(self.reference)
+        self.mode = 'approaching' if self._ramp is not None else 'holding'
+
+
+def _check_stable(controller):
+    """Refuse an LQR design whose closed loop is not stable."""
+    poles = controller.closed_loop_poles()
+    if not np.all(np.isfinite(poles)) or poles.real.max() >= 0:
+        raise ControllerError(f'the LQR design is not stable (closed-loop pole with real '
+                              f'part {poles.real.max():.6g} 1/s)')

@@ -161,6 +161,21 @@ class LqrController(Controller):
             rhs = -(1.0 - self.weights.setpoint_weight) * (kq @ e)
         self.xi = np.linalg.lstsq(ki, rhs, rcond=None)[0]
 
+    def track(self, setpoint):
+        """Move the set-point (rad) a little, through the set-point weight b.
+
+        A reference step of d changes the proportional part by only b K_q d; the rest,
+        (1 - b) K_q d, is moved into the integral state (as :meth:`reset` does at a
+        set-point step), so a reference ramp reaches the joints through the integrator,
+        smoothly, instead of as a kick of K_q d per period.
+        """
+        new = self.check('setpoint', setpoint)
+        if self.setpoint is not None and self.gain is not None:
+            kq, _, ki = np.split(self.gain, 3, axis=1)
+            shift = (1.0 - self.weights.setpoint_weight) * (kq @ (new - self.setpoint))
+            self.xi = self.xi + np.linalg.lstsq(ki, shift, rcond=None)[0]
+        self.setpoint = new
+
     def _law(self, q, qd, t):
         e = q - self.setpoint
         u = -self.gain @ np.concatenate([e, qd, self.xi])

@@ -80,10 +80,12 @@ def array_to_pose_msg(pose):
     return msg
 
 
-def joint_state_to_arrays(msg, names):
+def joint_state_to_arrays(msg, names, known=None):
     """Pick positions and velocities of ``names`` from a JointState, by name.
 
-    Joints in the message that are not in ``names`` (passive joints) are ignored.
+    Joints in the message that are not in ``names`` (passive joints) are ignored, as long as
+    they are in ``known`` (the device's joints, if given): a name outside it means the
+    message is from another device.
 
     Returns
     -------
@@ -93,9 +95,18 @@ def joint_state_to_arrays(msg, names):
     Raises
     ------
     ValueError
-        A joint is missing, the message's arrays disagree in length, or a value is not finite.
+        A joint is missing, unknown or named twice, the message's arrays disagree in length,
+        or a value is not finite.
     """
     index = {name: i for i, name in enumerate(msg.name)}
+    if len(index) != len(msg.name):
+        dup = sorted({n for n in msg.name if list(msg.name).count(n) > 1})
+        raise ValueError(f'JointState names joints {dup} more than once')
+    if known is not None:
+        unknown = [n for n in msg.name if n not in known]
+        if unknown:
+            raise ValueError(f'JointState has joints {unknown} that the device does not have '
+                             f'(expected names from {sorted(known)})')
     missing = [n for n in names if n not in index]
     if missing:
         raise ValueError(f'JointState lacks joints {missing} (has {list(msg.name)})')

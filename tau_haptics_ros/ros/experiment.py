@@ -50,6 +50,9 @@ TOPICS = {
 }
 
 
+LOCKSTEP_STATE_TIMEOUT = 5.0  # s: wall_controller's state_timeout in lockstep runs
+
+
 def ros_environment():
     """Environment for the node processes: DDS on loopback, this run's ROS_DOMAIN_ID."""
     env = dict(os.environ)
@@ -137,7 +140,8 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
     recorder = _Recorder(node)
-    setpoint_pub = node.create_publisher(PoseStamped, '/wall_setpoint', 10)
+    # latched, as a wall set-point should be: a controller that (re)starts later gets it
+    setpoint_pub = node.create_publisher(PoseStamped, '/wall_setpoint', LATCHED)
     procs = []
     start = time.monotonic()
 
@@ -153,7 +157,10 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
         if kind == 'lqr':
             procs.append(_start('tau_haptics_ros.ros.linearizer', [], log_dir, 'linearizer',
                                 env))
-        procs.append(_start('tau_haptics_ros.ros.wall_controller', [controller_params],
+        # lockstep: the device waits for each answer, so no wall-clock gap is a lost state;
+        # the watchdog is set beyond any such wait (the fault tests set their own)
+        procs.append(_start('tau_haptics_ros.ros.wall_controller',
+                            [controller_params, f'state_timeout:={LOCKSTEP_STATE_TIMEOUT}'],
                             log_dir, 'wall_controller', env))
         say(f'{kind}: started {"linearizer and " if kind == "lqr" else ""}wall_controller')
         home = PoseStamped(pose=array_to_pose_msg([0.0] * 6))

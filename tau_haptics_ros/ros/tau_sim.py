@@ -9,8 +9,12 @@ period, and a latched ``tau_sim/status`` (std_msgs/String, JSON: steps, missed_s
 
 Modes: ``lockstep`` advances one control period per command received, so closed-loop results
 do not depend on the machine's load; a command missing for ``command_timeout`` s is counted
-(``missed_steps``) and the last command is held for that period. ``free`` advances at
-wall-clock rate with the latest command.
+(``missed_steps``) and the last command is held for that period. A command whose DDS source
+timestamp is older than the state it would answer (a late answer to an earlier state, or a
+command sent on the controller's own initiative) is not taken as the answer
+(``stale_commands``): pairing stays one state, one answer, even after faults. Source
+timestamps are the publisher's system clock, so lockstep assumes one host (loopback).
+``free`` advances at wall-clock rate with the latest command.
 
 Parameters: ``urdf``, ``period`` (s), ``substeps``, ``mode``, ``command_timeout`` (s),
 ``duration`` (s of simulated time, 0 = forever), ``wait_for_subscribers`` (start once
@@ -98,6 +102,8 @@ class TauSimNode(Node):
         self.external = np.zeros(6)
         self.missed = 0
         self.bad_commands = 0
+        self.stale_commands = 0
+        self.sent_at_ns = 0
         self.awaiting = False
         self.sent_at = 0.0
         self.started = False
@@ -119,13 +125,19 @@ class TauSimNode(Node):
             self.timer = self.create_timer(p['period'], self._free_tick)
 
     # -- inputs -------------------------------------------------------------------------
-    def _on_command(self, msg):
+    def _on_command(self, msg, info=None):
         data = np.asarray(msg.data, dtype=float)
         if data.shape != (self.n_act,) or not np.all(np.isfinite(data)):
             self.bad_commands += 1
             self.get_logger().warning(
                 f'command ignored: expected {self.n_act} finite torques (N m), got '
                 f'{data.tolist()}; holding the last command', throttle_duration_sec=1.0)
+            return
+        sent = None if info is None else info.get('source_timestamp')
+        if self.p['mode'] == 'lockstep' and sent and sent < self.sent_at_ns:
+            # sent before the state it would answer: a late answer to an earlier state, or
+            # a command nobody asked for; taking it would shift every later answer by one
+            self.stale_commands += 1
             return
         self.command = data
         if self.p['mode'] == 'lockstep' and self.awaiting:
@@ -217,6 +229,7 @@ class TauSimNode(Node):
         if not final:
             self.awaiting = self.p['mode'] == 'lockstep'
             self.sent_at = time.monotonic()
+            self.sent_at_ns = time.time_ns()   # the clock of DDS source timestamps
         self.js_pub.publish(js)
         if dev.steps % 100 == 0:
             self._publish_status()
@@ -224,7 +237,8 @@ class TauSimNode(Node):
     def _publish_status(self):
         self.status_pub.publish(String(data=json.dumps({
             'steps': self.device.steps, 'sim_time_s': self.device.t, 'missed_steps': self.missed,
-            'bad_commands': self.bad_commands, 'started': self.started, 'done': self.done})))
+            'bad_commands': self.bad_commands, 'stale_commands': self.stale_commands,
+            'started': self.started, 'done': self.done})))
 
 
 def main(args=None):

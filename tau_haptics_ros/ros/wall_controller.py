@@ -1,23 +1,38 @@
 """Node ``wall_controller``: holds the TCP at the wall set-point (LQR or six PIDs).
 
-Subscribes ``joint_states`` (sensor_msgs/JointState; actuated joints matched by name, other
-joints ignored), ``wall_setpoint`` (geometry_msgs/PoseStamped: the TCP pose to hold) and, for
-the LQR, the linearizer's latched ``linear_model/A``, ``/B`` and ``/operating_point`` (a new
-model re-designs the gains). Publishes one std_msgs/Float64MultiArray on
-``effort_controller/commands`` per JointState received, torques in N m in ``joint_names``
-order (ros2_control's JointGroupEffortController convention). Until a set-point arrives it
-holds the position first measured (latched ``wall_controller/status``, std_msgs/String JSON,
-says whether it is ready and why not); set-point and gain changes are bumpless; a JointState
-that cannot be trusted is answered with the gravity-holding torque and a logged reason.
+Subscribes ``joint_states`` (sensor_msgs/JointState; actuated joints matched by name, the
+device's other joints ignored), ``wall_setpoint`` (geometry_msgs/PoseStamped: the TCP pose
+to hold; both volatile and transient-local publishers are heard, so a restarted controller
+gets a latched set-point back) and the linearizer's latched ``linear_model/A``, ``/B`` and
+``/operating_point`` (a new model re-designs the LQR). Publishes one
+std_msgs/Float64MultiArray on ``effort_controller/commands`` per trusted JointState, torques
+in N m in ``joint_names`` order (ros2_control's JointGroupEffortController convention),
+always within ``torque_limit``.
 
-Parameters (see config/lqr.yaml, config/pid.yaml): ``controller`` ('lqr' | 'pid'), ``urdf``,
-``joint_names``, ``period`` (s), ``torque_limit`` (N m), ``world_frame``, ``lqr.*`` weights,
-``pid.*`` design targets. They are read at start; changing one later is refused with the
-reason (restart the node with another parameter file).
+Nothing it receives is trusted blindly (see :mod:`tau_haptics_ros.control.loop`): a JointState
+with non-finite values, missing, unknown or repeated joint names, arrays of the wrong length
+or a stamp going backwards is ignored with a throttled warning; after ``state_timeout`` s
+(steady clock) without a trusted state the node commands the safe torque (gravity holding
+only) until trusted states return, then resumes bumplessly. A set-point outside the
+workspace, unreachable, non-finite or with a non-unit quaternion is refused and the previous
+one kept; a reachable one is approached at ``setpoint_speed``. A model of the wrong size,
+non-finite or uncontrollable is refused and the previous gains kept. The latched
+``wall_controller/status`` (std_msgs/String, JSON) gives the mode (waiting_for_state,
+waiting_for_model, approaching, holding, safe), readiness, the fault, the last rejection and
+counters.
+
+Parameters (see config/lqr.yaml, config/pid.yaml): ``controller`` ('lqr' | 'pid'), ``urdf``
+(read-only), ``joint_names`` (must be the URDF's actuated joints), ``period`` (s),
+``torque_limit`` (N m), ``world_frame``, ``state_timeout`` (s), ``setpoint_speed`` (rad/s),
+``workspace.half_side`` (m), ``workspace.half_angle`` (rad), ``lqr.*`` weights, ``pid.*``
+design targets. An invalid value is refused with the reason: at start-up the node exits
+with it; at run time (``ros2 param set``) the node keeps running with the old values. A
+valid change re-designs the controller, which takes over bumplessly.
 """
 
 import json
 import sys
+import time
 
 import control
 import numpy as np
@@ -28,7 +43,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from ..control.base import ControllerError
-from ..control.config import DEFAULTS
+from ..control.config import DEFAULTS, RANGES
 from ..control.loop import WallLoop
 from ..kinematics import KinematicsError
 from ..linear import LinearModel
@@ -40,22 +55,14 @@ from .runner import run_node
 
 __all__ = ['WallControllerNode', 'main']
 
-RANGES = {
-    'period': (1e-4, 0.1),
-    'torque_limit': (1e-3, 50.0),
-    'pid.natural_frequency': (1.0, 1000.0),
-    'pid.damping': (0.1, 2.0),
-    'pid.pole_ratio': (0.1, 10.0),
-    'pid.setpoint_weight_b': (0.0, 1.0),
-    'pid.setpoint_weight_c': (0.0, 1.0),
-    'pid.derivative_filter_n': (1.0, 1000.0),
-    'pid.tracking_ratio': (0.01, 100.0),
-    'lqr.setpoint_weight': (0.0, 1.0),
-}
+WARN_EVERY = 1.0  # s between repeated warnings about rejected input
 
 
 def _model_from_messages(a, b, op):
     n2 = a.shape[0]
+    if a.shape != (n2, n2) or b.shape[0] != n2:
+        raise ValueError(f'linear model of shape A {a.shape}, B {b.shape}: expected A square '
+                         f'and B with as many rows')
     sys_ = control.ss(a, b, np.eye(n2), np.zeros((n2, b.shape[1])))
     return LinearModel(sys_, list(op.name), np.array(op.position), np.array(op.effort),
                        None, None)
@@ -67,41 +74,57 @@ class WallControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('wall_controller', **kwargs)
         for name, default in DEFAULTS.items():
-            desc = ParameterDescriptor(description=f'{name}: see config/lqr.yaml, config/pid.yaml')
+            desc = ParameterDescriptor(description=f'{name}: see config/lqr.yaml, config/pid.yaml',
+                                       read_only=name == 'urdf')
             if name in RANGES:
                 lo, hi = RANGES[name]
                 desc.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi)]
             self.declare_parameter(name, default, desc)
-        self.add_on_set_parameters_callback(self._refuse_changes)
         params = {name: self.get_parameter(name).value for name in DEFAULTS}
         mech = Mechanism.from_urdf(params['urdf'] or urdf_path())
-        self.loop = WallLoop(mech, params)
-        self.names = self.loop.controller.joint_names
-        self.world_frame = params['world_frame']
+        self.loop = WallLoop(mech, params)    # raises, with the reason, on a bad parameter
+        self.known_joints = frozenset(mech.joint_names)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.pub = self.create_publisher(Float64MultiArray, 'effort_controller/commands', 10)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state, 10)
         self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, 10)
+        self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, LATCHED)
         self._model_parts = {}
-        if self.loop.kind == 'lqr':
-            for part, kind in (('A', Float64MultiArray), ('B', Float64MultiArray),
-                               ('operating_point', JointState)):
-                self.create_subscription(kind, f'linear_model/{part}',
-                                         lambda msg, p=part: self._on_model_part(p, msg),
-                                         LATCHED)
+        for part, kind in (('A', Float64MultiArray), ('B', Float64MultiArray),
+                           ('operating_point', JointState)):
+            self.create_subscription(kind, f'linear_model/{part}',
+                                     lambda msg, p=part: self._on_model_part(p, msg), LATCHED)
         self.status_pub = self.create_publisher(String, 'wall_controller/status', LATCHED)
-        self._last_fault = None
         self._status = None
+        self._last_fault = None
         self._publish_status()
-        self.started = True
-        self.get_logger().info(f'{self.loop.kind.upper()} wall controller on {self.names}')
+        self.watchdog_timer = None
+        self._start_watchdog()
+        self.get_logger().info(f'{self.loop.kind.upper()} wall controller on '
+                               f'{self.loop.controller.joint_names}')
 
-    def _refuse_changes(self, params):
-        if not getattr(self, 'started', False):
-            return SetParametersResult(successful=True)
-        names = [p.name for p in params]
-        return SetParametersResult(successful=False, reason=f'{names} are read at start: '
-                                                            f'restart the node to change them')
+    # -- parameters -------------------------------------------------------------------
+    def _on_set_parameters(self, params):
+        changes = {p.name: p.value for p in params if p.name in DEFAULTS}
+        try:
+            self.loop.update_params(changes)
+        except ControllerError as err:
+            self.get_logger().warning(str(err))
+            self._publish_status()
+            return SetParametersResult(successful=False, reason=str(err))
+        self.get_logger().info(f'parameters changed: {changes}')
+        if 'state_timeout' in changes:
+            self._start_watchdog()
+        self._publish_status()
+        return SetParametersResult(successful=True)
 
+    def _start_watchdog(self):
+        if self.watchdog_timer is not None:
+            self.destroy_timer(self.watchdog_timer)
+        period = min(max(self.loop.params['state_timeout'] / 4, 1e-3), 0.02)
+        self.watchdog_timer = self.create_timer(period, self._on_watchdog)
+
+    # -- inputs -----------------------------------------------------------------------
     def _on_model_part(self, part, msg):
         # the linearizer publishes A, B, ..., operating_point for each model: design once
         # all three parts of a model are in, then wait for the next three
@@ -113,57 +136,75 @@ class WallControllerNode(Node):
             a = msg_to_matrix(parts['A'])
             b = msg_to_matrix(parts['B'])
             model = _model_from_messages(a, b, parts['operating_point'])
-            if (a.shape[0] != 2 * len(self.names) or b.shape != (a.shape[0], len(self.names))):
-                raise ValueError(f'model of shape A {a.shape}, B {b.shape} does not fit '
-                                 f'{len(self.names)} joints')
-            self.loop.set_model(model)
+            designed = self.loop.set_model(model)
         except (ValueError, ControllerError) as err:
-            self.get_logger().warning(f'linear model ignored: {err}')
+            self.get_logger().warning(f'linear model refused, the previous gains stay: {err}')
+            self._publish_status()
             return
-        self.get_logger().info('LQR designed on the linear model at q0 = '
-                               f'{[round(v, 6) for v in model.q0]}')
+        if designed:
+            self.get_logger().info('LQR designed on the linear model at q0 = '
+                                   f'{[round(v, 6) for v in model.q0]}')
         self._publish_status()
 
     def _on_setpoint(self, msg):
-        if msg.header.frame_id not in ('', self.world_frame):
+        frame = self.loop.params['world_frame']
+        if msg.header.frame_id not in ('', frame):
             self.get_logger().warning(f'wall_setpoint in frame {msg.header.frame_id!r} '
-                                      f'ignored, expected {self.world_frame!r}')
+                                      f'refused, expected {frame!r}; the set-point stays')
             return
         try:
             pose = pose_msg_to_array(msg.pose)
-            self.loop.set_target_pose(pose)
+            changed = self.loop.set_target_pose(pose)
         except (ValueError, KinematicsError) as err:
-            self.get_logger().warning(f'wall_setpoint ignored, the set-point stays: {err}')
+            self.get_logger().warning(f'wall_setpoint refused, the set-point stays: {err}')
+            self._publish_status()
             return
-        self.get_logger().info(f'holding the TCP at {[round(v, 6) for v in pose]} (m, rad)')
+        if changed:
+            self.get_logger().info(f'holding the TCP at {[round(v, 6) for v in pose]} (m, rad)')
         self._publish_status()
 
     def _on_joint_state(self, msg):
+        now = time.monotonic()
         try:
-            q, qd = joint_state_to_arrays(msg, self.names)
+            q, qd = joint_state_to_arrays(msg, self.loop.controller.joint_names,
+                                          self.known_joints)
         except ValueError as err:
-            q = qd = None
-            reason = str(err)
-        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        if q is None:
-            tau = self.loop.safe_command(reason)
+            tau = self.loop.reject(f'joint state rejected: {err}')
         else:
-            tau = self.loop.command(q, qd, t)
+            t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            tau = self.loop.command(q, qd, t, now)
+        if tau is None:
+            self.get_logger().warning(f'{self.loop.rejected}; ignored (the device keeps the '
+                                      f'last command)', throttle_duration_sec=WARN_EVERY)
+            return
         self.pub.publish(vector_to_msg(tau))
-        if self.loop.fault != self._last_fault:
-            if self.loop.fault:
-                self.get_logger().warning(f'safe torque commanded: {self.loop.fault}')
+        self._report_fault()
+
+    def _on_watchdog(self):
+        tau = self.loop.watchdog(time.monotonic())
+        if tau is not None:
+            self.pub.publish(vector_to_msg(tau))
+        self._report_fault()
+
+    # -- reporting --------------------------------------------------------------------
+    def _report_fault(self):
+        fault = self.loop.fault
+        if fault != self._last_fault:
+            if fault:
+                self.get_logger().warning(f'safe torque commanded: {fault}')
             else:
                 self.get_logger().info('control resumed')
-            self._last_fault = self.loop.fault
+            self._last_fault = fault
+            self._publish_status()
+        elif self.loop.counts != (self._status or {}).get('_counts'):
             self._publish_status()
 
     def _publish_status(self):
-        status = {'controller': self.loop.kind, 'ready': self.loop.ready,
-                  'fault': self.loop.fault,
-                  'setpoint': None if self.loop.setpoint is None else self.loop.setpoint.tolist()}
-        if status != self._status:
-            self._status = status
+        status = self.loop.status()
+        key = {k: v for k, v in status.items() if k != 'rejected'}
+        key['_counts'] = dict(self.loop.counts)
+        if key != self._status:
+            self._status = key
             self.status_pub.publish(String(data=json.dumps(status)))
 
 

@@ -1,0 +1,262 @@
+"""Faults over the real ROS graph, and how long the wall takes to come back.
+
+Each scenario runs tau_sim (lockstep, forever), the wall controller (and the linearizer for
+the LQR) as processes on loopback, and this process as the user: it publishes the latched
+wall set-point (the TCP at home) and pushes the TCP with 5 N along z on ``tcp_wrench``
+throughout. The scenario then breaks something mid-contact:
+
+``sim_restart``
+    tau_sim is killed (SIGKILL) and started again: a new device at home, its clock at 0.
+``controller_restart``
+    the wall controller is killed and started again; the device holds the last command.
+``linearizer_late``
+    the LQR starts with no linearizer (it waits, holding the device against gravity), the
+    linearizer comes 2 s later.
+``controller_stall``
+    the wall controller is frozen (SIGSTOP) for 0.5 s, so commands are lost and tau_sim's
+    lockstep times out, then it runs again (SIGCONT).
+
+The wall is *held* when every actuated joint is within ``HOLD_TOL`` of the wall set-point
+for ``HOLD_STATES`` states in a row (under the push). Recovery time is measured from the end
+of the fault (the restarted process started, the linearizer started, SIGCONT) to the first
+state of that run, in wall time and in the device's simulated time. Every command seen is
+checked against the torque limit. Everything on the graph is recorded to a rosbag2 per
+scenario (``<out>/faults/<scenario>_bag``).
+"""
+
+import json
+import os
+import pathlib
+import shutil
+import signal
+import time
+
+import numpy as np
+import rclpy
+import rclpy.executors
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+
+from .. import kinematics
+from ..bag import write_bag
+from ..mechanism import Mechanism
+from ..resources import config_path, urdf_path
+from .conversions import array_to_pose_msg
+from .experiment import _Recorder, _start, _stop, ros_environment
+from .linearizer import LATCHED
+
+__all__ = ['SCENARIOS', 'run_fault', 'run_faults', 'HOLD_TOL', 'HOLD_STATES']
+
+SCENARIOS = ('sim_restart', 'controller_restart', 'linearizer_late', 'controller_stall')
+HOLD_TOL = 1e-4        # rad: every actuated joint this close to the wall set-point ...
+HOLD_STATES = 100      # ... for this many states in a row (0.1 s of device time)
+PUSH = (0.0, 0.0, 5.0, 0.0, 0.0, 0.0)   # N, N m: the user's push at the TCP
+STATE_TIMEOUT = 0.1    # s: the wall controller's watchdog in these runs
+# joint_states subscribers: the controller, and this process's monitor and recorder
+SIM_ARGS = ('duration:=0.0', 'command_timeout:=0.02', 'wait_for_subscribers:=3')
+
+
+class _User:
+    """The test's side of the graph: set-point, push, and what the device and controller do."""
+
+    def __init__(self, node, mech):
+        self.node = node
+        self.mech = mech
+        q_wall = kinematics.inverse_kinematics(mech, np.zeros(6))
+        self.q_wall = q_wall[mech.actuated_idx]
+        self.index = None
+        self.states = []          # (wall s, stamp s, max |q - q_wall| rad)
+        self.commands = []        # (wall s, torques)
+        self.status = {}
+        node.create_subscription(JointState, '/joint_states', self._on_state, 1000)
+        node.create_subscription(Float64MultiArray, '/effort_controller/commands',
+                                 self._on_command, 1000)
+        for name in ('wall_controller', 'tau_sim'):
+            node.create_subscription(String, f'/{name}/status',
+                                     lambda m, n=name: self.status.__setitem__(
+                                         n, json.loads(m.data)), LATCHED)
+        setpoint = PoseStamped(pose=array_to_pose_msg(np.zeros(6)))
+        setpoint.header.frame_id = 'world'
+        node.create_publisher(PoseStamped, '/wall_setpoint', LATCHED).publish(setpoint)
+        self.wrench_pub = node.create_publisher(WrenchStamped, '/tcp_wrench', 10)
+        self.push = WrenchStamped()
+        self.push.header.frame_id = 'world'
+        f, m = self.push.wrench.force, self.push.wrench.torque
+        f.x, f.y, f.z, m.x, m.y, m.z = PUSH
+        self.last_push = 0.0
+        self.pushing = True
+
+    def _on_state(self, msg):
+        if self.index is None:
+            self.index = [list(msg.name).index(n) for n in self.mech.actuated_joints]
+        q = np.array([msg.position[i] for i in self.index])
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        self.states.append((time.monotonic(), stamp, float(np.abs(q - self.q_wall).max())))
+
+    def _on_command(self, msg):
+        self.commands.append((time.monotonic(), np.array(msg.data)))
+
+    def tick(self):
+        now = time.monotonic()
+        if now - self.last_push > 0.02:      # keep pushing (a restarted device hears it too)
+            if not self.pushing:
+                return
+            self.wrench_pub.publish(self.push)
+            self.last_push = now
+
+    def held_since(self, since):
+        """Index of the first state after ``since`` (wall s) that starts a held run, or None."""
+        run = 0
+        for i, (wall, _, dev) in enumerate(self.states):
+            if wall < since:
+                continue
+            run = run + 1 if dev < HOLD_TOL else 0
+            if run >= HOLD_STATES:
+                return i - HOLD_STATES + 1
+        return None
+
+
+def run_fault(scenario, out_dir, progress=None, timeout=90.0):
+    """Run one fault scenario (see the module text); return its measurements.
+
+    Returns
+    -------
+    dict
+        ``recovery_wall_s``, ``recovery_sim_s`` (from the end of the fault to the first
+        state of the held run), ``first_answer_s`` (wall s from the first state after the
+        fault to the first command after it), ``max_deviation_rad`` (largest joint distance from the wall
+        set-point in the whole run), ``max_abs_torque`` (N m, over every command seen),
+        ``torque_limit``, the final controller and device statuses, and the bag path.
+    """
+    if scenario not in SCENARIOS:
+        raise ValueError(f'scenario {scenario!r}, expected one of {SCENARIOS}')
+    say = progress or (lambda line: None)
+    out_dir = pathlib.Path(out_dir) / 'faults'
+    out_dir.mkdir(parents=True, exist_ok=True)
+    log_dir = out_dir / f'logs_{scenario}'
+    log_dir.mkdir(exist_ok=True)
+    bag_path = out_dir / f'{scenario}_bag'
+    if bag_path.exists():
+        shutil.rmtree(bag_path)
+    env = ros_environment()
+    kind = 'pid' if scenario == 'controller_stall' else 'lqr'
+    controller_args = [config_path(f'{kind}.yaml'), f'state_timeout:={STATE_TIMEOUT}']
+    sim_args = [config_path('tau_sim.yaml'), *SIM_ARGS]
+    mech = Mechanism.from_urdf(urdf_path())
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
+    node = rclpy.create_node('fault_user', context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    recorder = _Recorder(node)
+    user = _User(node, mech)
+    procs = {}
+    starts = {}
+
+    def start(name, module, args):
+        starts[name] = starts.get(name, 0) + 1
+        procs[name] = _start(f'tau_haptics_ros.ros.{module}', args, log_dir,
+                             f'{name}_{starts[name]}', env)
+
+    def spin_until(predicate, limit, what):
+        deadline = time.monotonic() + limit
+        while time.monotonic() < deadline:
+            user.tick()
+            if predicate():
+                return
+            executor.spin_once(timeout_sec=0.005)
+        raise TimeoutError(f'{scenario}: {what} within {limit:.0f} s; node logs in {log_dir}')
+
+    def held_after(since, what):
+        spin_until(lambda: user.held_since(since) is not None, timeout, what)
+        return user.held_since(since)
+
+    try:
+        if scenario != 'linearizer_late':
+            start('linearizer', 'linearizer', [])
+        start('wall_controller', 'wall_controller', controller_args)
+        start('tau_sim', 'tau_sim', sim_args)
+        if scenario == 'linearizer_late':
+            # nobody pushes a device whose controller is not ready
+            user.pushing = False
+            spin_until(lambda: user.states and time.monotonic() - user.states[0][0] > 2.0,
+                       timeout, 'tau_sim did not run')
+            waiting = dict(user.status.get('wall_controller', {}))
+            before = max(s[2] for s in user.states)
+            say(f'{scenario}: no linearizer for 2 s ({len(user.states)} states): controller '
+                f'mode {waiting.get("mode")}, largest deviation {before:.2e} rad')
+            fault_end = time.monotonic()
+            start('linearizer', 'linearizer', [])
+            spin_until(lambda: user.status.get('wall_controller', {}).get('ready'), timeout,
+                       'the LQR was not designed after the linearizer started')
+            ready_after = time.monotonic() - fault_end
+            user.pushing = True
+        else:
+            spin_until(lambda: len(user.states) > 300, timeout, 'tau_sim did not run')
+            held = held_after(user.states[-1][0], 'the wall was not held before the fault')
+            say(f'{scenario}: holding the wall under the push at {user.states[held][1]:.3f} s')
+            fault_end = _break(scenario, procs, start, controller_args, sim_args, spin_until,
+                               user)
+            waiting = None
+        held = held_after(fault_end, 'the wall was not held again after the fault')
+        first = next(i for i, s in enumerate(user.states) if s[0] >= fault_end)
+        answered = next((w for w, _ in user.commands if w >= user.states[first][0]), None)
+        wall_recovery = user.states[held][0] - fault_end
+        sim_recovery = user.states[held][1] - user.states[first][1]
+        say(f'{scenario}: the wall is held again {wall_recovery:.2f} s (wall) / '
+            f'{sim_recovery:.3f} s (device time) after the fault ended')
+        # let the latest statuses arrive
+        deadline = time.monotonic() + 0.3
+        while time.monotonic() < deadline:
+            user.tick()
+            executor.spin_once(timeout_sec=0.01)
+    finally:
+        _stop(list(procs.values()))
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    write_bag(bag_path, recorder.messages)
+    torques = np.array([c for _, c in user.commands])
+    result = {
+        'scenario': scenario, 'controller': kind,
+        'recovery_wall_s': wall_recovery, 'recovery_sim_s': sim_recovery,
+        'max_deviation_rad': max(s[2] for s in user.states),
+        'max_abs_torque': float(np.abs(torques).max()), 'torque_limit': 2.0,
+        'first_answer_s': None if answered is None else answered - user.states[first][0],
+        'commands': len(torques), 'states': len(user.states),
+        'controller_status': user.status.get('wall_controller'),
+        'sim_status': user.status.get('tau_sim'), 'bag': str(bag_path)}
+    if waiting is not None:
+        result['waiting_status'] = waiting
+        result['deviation_while_waiting_rad'] = before
+        result['ready_after_linearizer_s'] = ready_after
+    return result
+
+
+def _break(scenario, procs, start, controller_args, sim_args, spin_until, user):
+    """Do the scenario's damage; return the wall time at which the fault ended."""
+    if scenario == 'sim_restart':
+        proc, _ = procs['tau_sim']
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        start('tau_sim', 'tau_sim', sim_args)
+        return time.monotonic()
+    if scenario == 'controller_restart':
+        proc, _ = procs['wall_controller']
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        start('wall_controller', 'wall_controller', controller_args)
+        return time.monotonic()
+    proc, _ = procs['wall_controller']            # controller_stall
+    os.kill(proc.pid, signal.SIGSTOP)
+    frozen = time.monotonic()
+    spin_until(lambda: time.monotonic() - frozen > 0.5, 5.0, '')
+    os.kill(proc.pid, signal.SIGCONT)
+    return time.monotonic()
+
+
+def run_faults(out_dir, scenarios=SCENARIOS, progress=None):
+    """Run several fault scenarios one after the other; return their results by name."""
+    return {name: run_fault(name, out_dir, progress) for name in scenarios}

@@ -1,0 +1,314 @@
+"""Bad input and faults in the ROS-free wall loop: refused with a reason, never a wild torque.
+
+Each test feeds the loop something it must not trust and checks what a device would feel:
+nothing new (the state is ignored and the loop's memory untouched, shown by a twin loop that
+never saw the bad input), the safe torque (gravity holding, recomputed independently here),
+or a bounded-speed approach; and that every torque is finite and within the limits.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+from sensor_msgs.msg import JointState
+
+from tau_haptics_ros import dynamics, kinematics
+from tau_haptics_ros.control.base import ControllerError
+from tau_haptics_ros.control.config import load_params
+from tau_haptics_ros.control.loop import WallLoop
+from tau_haptics_ros.linear import linearize
+from tau_haptics_ros.resources import config_path
+from tau_haptics_ros.ros.conversions import joint_state_to_arrays
+from tau_haptics_ros.sim.device import VirtualDevice, WrenchProfile
+
+KINDS = ['lqr', 'pid']
+LIMIT = 2.0  # N m, config/*.yaml
+
+
+@pytest.fixture(scope='module')
+def model(tau):
+    """Linear model at home."""
+    return linearize(tau)
+
+
+def _loop(tau, model, kind, **overrides):
+    loop = WallLoop(tau, {**load_params(config_path(f'{kind}.yaml')), **overrides})
+    if kind == 'lqr':
+        loop.set_model(model)
+    return loop
+
+
+def _run(loop, device, steps, on_step=None):
+    """Close the loop for ``steps`` periods; return the commanded torques (k, 6)."""
+    out = []
+    for k in range(steps):
+        q, qd = device.actuated_state()
+        tau = loop.command(q, qd, device.t)
+        assert tau is not None, loop.rejected
+        assert np.all(np.isfinite(tau)) and np.abs(tau).max() <= LIMIT
+        out.append(tau)
+        if on_step:
+            on_step(k, loop)
+        device.advance(tau)
+    return np.array(out)
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_bad_states_are_ignored_without_touching_the_loop(tau, model, kind):
+    loop, twin = _loop(tau, model, kind), _loop(tau, model, kind)
+    q0 = tau.q_home[tau.actuated_idx]
+    for k in range(5):
+        assert np.array_equal(loop.command(q0, np.zeros(6), k * 1e-3),
+                              twin.command(q0, np.zeros(6), k * 1e-3))
+    nan = q0.copy()
+    nan[3] = np.nan
+    bad = [((nan, np.zeros(6), 0.005), 'non-finite'),
+           ((q0, np.full(6, np.inf), 0.005), 'non-finite'),
+           ((q0[:4], np.zeros(6), 0.005), 'expected 6 values'),
+           ((q0, np.zeros(6), 0.002), 'backwards'),
+           ((q0, np.zeros(6), math.nan), 'stamp')]
+    for (q, qd, t), words in bad:
+        assert loop.command(q, qd, t) is None
+        assert words in loop.rejected, loop.rejected
+    assert loop.counts['rejected_states'] == len(bad)
+    # the loop's memory is untouched: it answers exactly like the twin that saw none of it
+    for k in range(5, 10):
+        assert np.array_equal(loop.command(q0, np.zeros(6), k * 1e-3),
+                              twin.command(q0, np.zeros(6), k * 1e-3))
+
+
+def test_rejections_name_the_value(tau, model):
+    loop = _loop(tau, model, 'pid')
+    q0 = tau.q_home[tau.actuated_idx]
+    loop.command(q0, np.zeros(6), 0.0)
+    q = q0.copy()
+    q[1] = np.inf
+    loop.command(q, np.zeros(6), 0.001)
+    assert 'inf' in loop.rejected and "'q'" not in loop.rejected and 'q:' in loop.rejected
+    loop.command(q0, np.zeros(6), -1.0)
+    assert '-1.000000000 s' in loop.rejected and '0.000000000 s' in loop.rejected
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_watchdog_safe_state_then_bumpless_recovery(tau, model, kind):
+    loop = _loop(tau, model, kind, state_timeout=0.02)
+    device = VirtualDevice(tau, 1e-3, 4, profile=WrenchProfile.step(5.0, 0.0, 10.0))
+    _run(loop, device, 100)
+    assert loop.watchdog(device.t + 0.015) is None          # not yet
+    safe = loop.watchdog(device.t + 0.03)
+    assert loop.mode == 'safe' and 'no trusted joint state' in loop.fault
+    # the safe torque is gravity holding at the last measured position, nothing more
+    q_full = kinematics.solve_closure(tau, loop.last_q, device.q)
+    assert np.allclose(safe, dynamics.equilibrium_torque(tau, q_full), atol=1e-9)
+    assert np.array_equal(loop.watchdog(device.t + 0.5), safe)  # stays safe, says so once
+    assert loop.counts['timeouts'] == 1 and not loop.ready
+    # the device drifts under the safe torque and the push for 50 ms
+    for _ in range(50):
+        device.advance(safe)
+    drift = np.abs(device.actuated_state()[0] - loop.setpoint).max()
+    taus = _run(loop, device, 600)
+    assert np.abs(taus[0] - safe).max() < 0.05                # resumes from the safe torque
+    assert loop.mode == 'holding' and loop.fault is None and loop.ready
+    back = np.abs(device.actuated_state()[0] - loop.setpoint).max()
+    assert back < 1e-4 < drift, (back, drift)
+
+
+def test_restarted_device_with_a_new_clock_is_taken_after_the_timeout(tau, model):
+    loop = _loop(tau, model, 'lqr', state_timeout=0.05)
+    q0 = tau.q_home[tau.actuated_idx]
+    for k in range(300):
+        loop.command(q0, np.zeros(6), 1.0 + k * 1e-3, now=k * 1e-3)
+    # the device restarts: its stamps begin at 0 again
+    assert loop.command(q0, np.zeros(6), 0.0, now=0.31) is None
+    assert 'backwards' in loop.rejected
+    assert loop.watchdog(0.36) is not None and loop.mode == 'safe'
+    assert loop.command(q0, np.zeros(6), 0.001, now=0.37) is not None
+    assert loop.mode == 'holding' and loop.last_stamp == 0.001
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_far_setpoint_is_approached_at_bounded_speed(tau, model, kind):
+    speed = 0.2
+    loop = _loop(tau, model, kind, setpoint_speed=speed)
+    device = VirtualDevice(tau, 1e-3, 4)
+    _run(loop, device, 5)
+    target = [0.0, 0.0, -0.02, 0.0, 0.05, 0.0]
+    assert loop.set_target_pose(target)
+    distance = np.abs(loop.setpoint - loop.reference).max()
+    refs = []
+    taus = _run(loop, device, int(distance / speed / 1e-3) + 400,
+                lambda k, lp: refs.append(lp.reference.copy()))
+    refs = np.array(refs)
+    ref_speed = np.abs(np.diff(refs, axis=0)).max(axis=1) / 1e-3
+    assert ref_speed.max() <= speed * (1 + 1e-9)
+    assert distance > 0.1                                      # 20 mm: some 0.13 rad
+    # no step: the torque moves by little per period, and stays well inside the limit
+    assert np.abs(np.diff(taus, axis=0)).max() < 0.15
+    assert np.abs(taus).max() < 0.6 * LIMIT
+    assert np.abs(device.tcp_pose() - target).max() < 1e-4
+    assert loop.mode == 'holding'
+    # the same set-point taken as a step (no speed bound to speak of) saturates the motors
+    step = _loop(tau, model, kind, setpoint_speed=10.0)
+    device = VirtualDevice(tau, 1e-3, 4)
+    _run(step, device, 5)
+    step.set_target_pose(target)
+    assert np.abs(_run(step, device, 50)).max() == LIMIT
+
+
+@pytest.mark.parametrize('pose, words', [
+    ([0.0, 0.0, 0.05, 0.0, 0.0, 0.0], 'pz = 0.05 m'),
+    ([0.0, 0.0, 0.0, 0.3, 0.0, 0.0], 'alpha = 0.3 rad'),
+    ([np.nan, 0.0, 0.0, 0.0, 0.0, 0.0], 'finite'),
+    ([0.0, 0.0, 0.0], '6 finite numbers'),
+])
+def test_setpoints_outside_the_workspace_are_refused(tau, model, pose, words):
+    loop = _loop(tau, model, 'pid')
+    loop.set_target_pose([0.0, 0.0, -0.01, 0.0, 0.0, 0.0])
+    before = loop.setpoint.copy()
+    with pytest.raises(ValueError, match=words):
+        loop.set_target_pose(pose)
+    assert np.array_equal(loop.setpoint, before)
+    assert loop.counts['rejected_setpoints'] == 1 and 'set-point stays' in loop.rejected
+
+
+def test_unreachable_setpoint_is_refused(tau, model):
+    loop = _loop(tau, model, 'pid', **{'workspace.half_side': 0.2})
+    loop.set_target_pose([0.0, 0.0, -0.01, 0.0, 0.0, 0.0])
+    before = loop.setpoint.copy()
+    with pytest.raises(kinematics.KinematicsError, match='not reached'):
+        loop.set_target_pose([0.0, 0.0, 0.19, 0.0, 0.0, 0.0])
+    assert np.array_equal(loop.setpoint, before)
+
+
+def _broken(model, a=None, b=None, names=None):
+    import control
+    from tau_haptics_ros.linear import LinearModel
+    a = model.A if a is None else a
+    b = model.B if b is None else b
+    sys_ = control.ss(a, b, np.eye(a.shape[0]), np.zeros((a.shape[0], b.shape[1])))
+    return LinearModel(sys_, names or model.joint_names, model.q0, model.tau0, None, None)
+
+
+def test_bad_models_are_refused_and_the_gains_stay(tau, model):
+    loop = _loop(tau, model, 'lqr')
+    gain = loop.controller.gain.copy()
+    nan_a = model.A.copy()
+    nan_a[3, 4] = np.nan
+    lame_b = model.B.copy()
+    lame_b[:, 2] = 0.0                      # motor 3 does nothing: 5 motors for 6 joints
+    cases = [(_broken(model, a=model.A[:10, :10], b=model.B[:10]), 'expected A 12x12'),
+             (_broken(model, a=nan_a), 'non-finite'),
+             (_broken(model, b=0.0 * model.B), 'not controllable'),
+             (_broken(model, b=lame_b), 'not stable'),   # the integrators cannot all settle
+             (_broken(model, names=list(reversed(model.joint_names))), 'differ')]
+    for bad, words in cases:
+        with pytest.raises(ControllerError, match=words):
+            loop.set_model(bad)
+        assert np.array_equal(loop.controller.gain, gain)
+    assert loop.counts['rejected_models'] == len(cases)
+
+
+@pytest.mark.parametrize('change, words', [
+    ({'torque_limit': 0.0}, 'torque_limit'),
+    ({'torque_limit': -1.0}, 'torque_limit'),
+    ({'lqr.effort_weight': 0.0}, 'positive definite'),
+    ({'lqr.position_weight': -1.0}, 'lqr.position_weight'),
+    ({'pid.damping': 5.0}, 'pid.damping'),
+    ({'pid.natural_frequency': 0.0}, 'pid.natural_frequency'),
+    ({'controller': 'mpc'}, "'mpc'"),
+    ({'joint_names': ['a', 'b', 'c', 'd', 'e', 'f']}, 'actuated joints'),
+    ({'state_timeout': 0.0}, 'state_timeout'),
+])
+def test_bad_parameters_are_refused_and_the_old_values_stay(tau, model, change, words):
+    loop = _loop(tau, model, 'lqr')
+    controller, params = loop.controller, dict(loop.params)
+    with pytest.raises(ControllerError, match=words):
+        loop.update_params(change)
+    assert loop.controller is controller and loop.params == params
+    with pytest.raises(ControllerError, match=words):
+        WallLoop(tau, {**params, **change})      # and at start-up
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_valid_parameter_change_takes_over_bumplessly(tau, model, kind):
+    loop = _loop(tau, model, kind)
+    device = VirtualDevice(tau, 1e-3, 4, profile=WrenchProfile.step(5.0, 0.0, 10.0))
+    before = _run(loop, device, 100)
+    change = ({'lqr.position_weight': 2e8} if kind == 'lqr'
+              else {'pid.natural_frequency': 80.0})
+    old = loop.controller
+    loop.update_params({**change, 'torque_limit': 1.5})
+    assert loop.controller is not old and loop.controller.torque_limits.max() == 1.5
+    after = _run(loop, device, 300)
+    assert np.abs(after[0] - before[-1]).max() < 0.05
+    assert np.abs(after).max() <= 1.5
+    assert np.abs(device.actuated_state()[0] - loop.setpoint).max() < 1e-4
+
+
+def test_switching_to_lqr_waits_for_a_model(tau, model):
+    loop = _loop(tau, model, 'pid')
+    q0 = tau.q_home[tau.actuated_idx]
+    loop.command(q0, np.zeros(6), 0.0)
+    loop.update_params({'controller': 'lqr'})
+    assert loop.kind == 'lqr' and not loop.designed
+    assert loop.command(q0, np.zeros(6), 0.001) is not None
+    assert loop.mode == 'waiting_for_model'
+    loop.set_model(model)
+    assert loop.ready and loop.command(q0, np.zeros(6), 0.002) is not None
+
+
+# -- property-based: whatever arrives, the output is finite and within the limits ---------
+
+_floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
+_vectors = st.one_of(st.lists(_floats, min_size=0, max_size=8),
+                     st.lists(st.floats(-4.0, 4.0), min_size=6, max_size=6))
+_LOOPS = {}
+
+
+def _shared_loop(tau, model, kind):
+    if kind not in _LOOPS:
+        _LOOPS[kind] = _loop(tau, model, kind, state_timeout=0.01)
+    return _LOOPS[kind]
+
+
+@pytest.mark.parametrize('kind', KINDS)
+@settings(max_examples=150, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(q=_vectors, qd=_vectors, t=_floats, now=st.floats(0.0, 1e3))
+def test_property_any_state_gives_a_bounded_torque(tau, model, kind, q, qd, t, now):
+    loop = _shared_loop(tau, model, kind)
+    tau_out = loop.command(q, qd, t, now=now)
+    if tau_out is None:
+        assert loop.rejected
+    else:
+        assert tau_out.shape == (6,) and np.all(np.isfinite(tau_out))
+        assert np.abs(tau_out).max() <= LIMIT
+    safe = loop.watchdog(now + 1.0)
+    assert safe is None or (np.all(np.isfinite(safe)) and np.abs(safe).max() <= LIMIT)
+
+
+_names = st.sampled_from(['chain1_azimuth', 'chain1_elevation', 'chain2_azimuth',
+                          'chain2_elevation', 'chain3_azimuth', 'chain3_elevation',
+                          'chain1_elbow', 'bogus', ''])
+
+
+@settings(max_examples=150, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(names=st.lists(_names, max_size=14), position=st.lists(_floats, max_size=14),
+       velocity=st.lists(_floats, max_size=14), sec=st.integers(0, 2 ** 31 - 1))
+def test_property_malformed_joint_states_never_reach_the_law(tau, model, names, position,
+                                                             velocity, sec):
+    loop = _shared_loop(tau, model, 'lqr')
+    msg = JointState(name=names, position=position, velocity=velocity)
+    msg.header.stamp.sec = sec
+    try:
+        q, qd = joint_state_to_arrays(msg, loop.controller.joint_names,
+                                      frozenset(tau.joint_names))
+    except ValueError as err:
+        assert str(err)                     # a reason, and nothing commanded
+        return
+    assert np.all(np.isfinite(q)) and np.all(np.isfinite(qd))
+    tau_out = loop.command(q, qd, float(sec), now=float(sec))
+    assert tau_out is None or (np.all(np.isfinite(tau_out))
+                               and np.abs(tau_out).max() <= LIMIT)
