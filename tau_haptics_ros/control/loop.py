@@ -194,7 +194,7 @@ class WallLoop:
         return True
 
     # -- the loop -----------------------------------------------------------------------
-    def command(self, q, qd, t, now=None):
+    def command(self, q, qd, t, now=None, effort=None):
         """Torques (N m) for one measured state of the actuated joints, or ``None``.
 
         Parameters
@@ -205,6 +205,10 @@ class WallLoop:
             The state's stamp (s); stamps must not go backwards.
         now : float, optional
             Arrival time on the caller's clock (s), for :meth:`watchdog` (default ``t``).
+        effort : array_like, optional
+            The torques the device reports applying (N m). Used once, when the loop takes
+            over a running device (its first trusted state): the controller starts by
+            continuing them, so a restarted controller does not let go of a push.
 
         Returns
         -------
@@ -231,7 +235,7 @@ class WallLoop:
             except kinematics.KinematicsError as err:
                 return self.reject(f'joint state rejected: the measured position does not '
                                    f'assemble: {err}')
-            self._start(q, qd)
+            self._start(q, qd, _finite_or_none(effort, self.controller.n))
         self.last_stamp = t
         self.last_valid = t if now is None else float(now)
         if not self.designed:
@@ -294,7 +298,7 @@ class WallLoop:
             tau = self.controller.feedforward
         return np.clip(tau, -limits, limits)
 
-    def _start(self, q, qd):
+    def _start(self, q, qd, effort=None):
         """Take responsibility at the measured state (first one, or after the safe state)."""
         hold = dynamics.equilibrium_torque(self.mech, self.q_measured)
         limits = self.controller.torque_limits
@@ -326,6 +330,10 @@ class WallLoop:
             self.controller.set_feedforward(hold)
         if was_safe and self.last_tau is not None:
             self.controller.reset(self.reference, q, qd, self.last_tau)
+        elif effort is not None and not was_safe and np.any(effort != 0.0):
+            # a running device (it applies torques): continue them, do not let go
+            limits = self.controller.torque_limits
+            self.controller.reset(self.reference, q, qd, np.clip(effort, -limits, limits))
         else:
             # set-point weighting and derivative filter see the measured start
             self.controller.reset(self.reference, q=q)
@@ -400,6 +408,13 @@ class WallLoop:
             self.controller.set_feedforward(ff_start + s * (ff_target - ff_start))
         self.controller.track(self.reference)
         self.mode = 'approaching' if self._ramp is not None else 'holding'
+
+
+def _finite_or_none(values, n):
+    if values is None:
+        return None
+    values = np.asarray(values, dtype=float)
+    return values if values.shape == (n,) and np.all(np.isfinite(values)) else None
 
 
 def _check_stable(controller):

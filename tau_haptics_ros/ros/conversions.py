@@ -12,7 +12,7 @@ from geometry_msgs.msg import Pose
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 __all__ = ['matrix_to_msg', 'msg_to_matrix', 'vector_to_msg', 'pose_msg_to_array',
-           'array_to_pose_msg', 'joint_state_to_arrays']
+           'array_to_pose_msg', 'joint_state_to_arrays', 'measured_effort']
 
 
 def matrix_to_msg(matrix):
@@ -123,3 +123,15 @@ def joint_state_to_arrays(msg, names, known=None):
     if bad:
         raise ValueError(f'JointState has non-finite position or velocity for {bad}')
     return q, v
+
+
+def measured_effort(msg, names):
+    """Efforts (N m) of ``names`` from a JointState, or None if it has none for all of them."""
+    if len(msg.effort) != len(msg.name):
+        return None
+    index = {name: i for i, name in enumerate(msg.name)}
+    try:
+        effort = np.array([msg.effort[index[n]] for n in names], dtype=float)
+    except KeyError:
+        return None
+    return effort if np.all(np.isfinite(effort)) else None

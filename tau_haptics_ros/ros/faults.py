@@ -19,7 +19,8 @@ throughout. The scenario then breaks something mid-contact:
 The wall is *held* when every actuated joint is within ``HOLD_TOL`` of the wall set-point
 for ``HOLD_STATES`` states in a row (under the push). Recovery time is measured from the end
 of the fault (the restarted process started, the linearizer started, SIGCONT) to the first
-state of that run, in wall time and in the device's simulated time. Every command seen is
+state of that run (for ``linearizer_late``: of a held run under the push, which starts when
+the controller is ready), in wall time and in the device's simulated time. Every command seen is
 checked against the torque limit. Everything on the graph is recorded to a rosbag2 per
 scenario (``<out>/faults/<scenario>_bag``).
 """
@@ -54,7 +55,10 @@ HOLD_STATES = 100      # ... for this many states in a row (0.1 s of device time
 PUSH = (0.0, 0.0, 5.0, 0.0, 0.0, 0.0)   # N, N m: the user's push at the TCP
 STATE_TIMEOUT = 0.1    # s: the wall controller's watchdog in these runs
 # joint_states subscribers: the controller, and this process's monitor and recorder
-SIM_ARGS = ('duration:=0.0', 'command_timeout:=0.02', 'wait_for_subscribers:=3')
+# (the push comes from this process, not from tau_sim's scripted disturbance)
+SIM_ARGS = ('duration:=0.0', 'command_timeout:=0.02', 'wait_for_subscribers:=3',
+            'disturbance.start_times:=[0.0]',
+            'disturbance.wrenches:=[0.0,0.0,0.0,0.0,0.0,0.0]')
 
 
 class _User:
@@ -193,6 +197,7 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
                        'the LQR was not designed after the linearizer started')
             ready_after = time.monotonic() - fault_end
             user.pushing = True
+            hold_from = time.monotonic()
         else:
             spin_until(lambda: len(user.states) > 300, timeout, 'tau_sim did not run')
             held = held_after(user.states[-1][0], 'the wall was not held before the fault')
@@ -200,7 +205,11 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
             fault_end = _break(scenario, procs, start, controller_args, sim_args, spin_until,
                                user)
             waiting = None
-        held = held_after(fault_end, 'the wall was not held again after the fault')
+            # held by the controller, not by the device holding a dead controller's command
+            spin_until(lambda: user.commands and user.commands[-1][0] >= fault_end, timeout,
+                       'no command after the fault')
+            hold_from = next(w for w, _ in user.commands if w >= fault_end)
+        held = held_after(hold_from, 'the wall was not held again after the fault')
         first = next(i for i, s in enumerate(user.states) if s[0] >= fault_end)
         answered = next((w for w, _ in user.commands if w >= user.states[first][0]), None)
         wall_recovery = user.states[held][0] - fault_end
@@ -237,17 +246,15 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
 
 def _break(scenario, procs, start, controller_args, sim_args, spin_until, user):
     """Do the scenario's damage; return the wall time at which the fault ended."""
-    if scenario == 'sim_restart':
-        proc, _ = procs['tau_sim']
+    if scenario in ('sim_restart', 'controller_restart'):
+        name = 'tau_sim' if scenario == 'sim_restart' else 'wall_controller'
+        proc, _ = procs[name]
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-        start('tau_sim', 'tau_sim', sim_args)
-        return time.monotonic()
-    if scenario == 'controller_restart':
-        proc, _ = procs['wall_controller']
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-        start('wall_controller', 'wall_controller', controller_args)
+        # take in what the dead process sent, so that it is not counted after the fault
+        drained = time.monotonic()
+        spin_until(lambda: time.monotonic() - drained > 0.3, 5.0, '')
+        start(name, name, sim_args if name == 'tau_sim' else controller_args)
         return time.monotonic()
     proc, _ = procs['wall_controller']            # controller_stall
     os.kill(proc.pid, signal.SIGSTOP)

@@ -1,7 +1,8 @@
 """Node ``tau_sim``: the virtual prototype of TAU in place of the hardware.
 
 Subscribes ``effort_controller/commands`` (std_msgs/Float64MultiArray, actuated-joint order,
-N m; saturated at the torque limit) and ``tcp_wrench`` (geometry_msgs/WrenchStamped, world
+N m; saturated at the torque limit), ``joint_commands`` (sensor_msgs/JointState: efforts by
+joint name, stamped with the state they answer) and ``tcp_wrench`` (geometry_msgs/WrenchStamped, world
 frame, at the TCP; added to the scripted disturbance). Publishes ``joint_states``
 (sensor_msgs/JointState, every joint; effort = applied torque), ``tcp_pose``
 (geometry_msgs/PoseStamped), ``/clock`` (rosgraph_msgs/Clock, simulated time) every control
@@ -12,8 +13,12 @@ do not depend on the machine's load; a command missing for ``command_timeout`` s
 (``missed_steps``) and the last command is held for that period. A command whose DDS source
 timestamp is older than the state it would answer (a late answer to an earlier state, or a
 command sent on the controller's own initiative) is not taken as the answer
-(``stale_commands``): pairing stays one state, one answer, even after faults. Source
-timestamps are the publisher's system clock, so lockstep assumes one host (loopback).
+(``stale_commands``). Source timestamps are the publisher's system clock, so that
+assumes one host (loopback). Once a controller answers on ``joint_commands``, lockstep pairs
+by stamp instead, which is exact: only the command stamped with the awaited state's stamp
+advances the device, any other is held as the latest command (``stale_commands``); the
+Float64MultiArray commands are then only held. Pairing stays one state, one answer, even
+when the controller sends safe torques of its own after a fault.
 ``free`` advances at wall-clock rate with the latest command.
 
 Parameters: ``urdf``, ``period`` (s), ``substeps``, ``mode``, ``command_timeout`` (s),
@@ -117,6 +122,9 @@ class TauSimNode(Node):
         self.status_pub = self.create_publisher(String, 'tau_sim/status', LATCHED)
         self.cmd_sub = self.create_subscription(Float64MultiArray, 'effort_controller/commands',
                                                 self._on_command, 10)
+        self.create_subscription(JointState, 'joint_commands', self._on_stamped_command, 10)
+        self.stamped = False          # a controller answers on joint_commands, by stamp
+        self.awaited_stamp = None
         self.create_subscription(WrenchStamped, 'tcp_wrench', self._on_wrench, 10)
         self._publish_status()
         if p['mode'] == 'lockstep':
@@ -133,11 +141,42 @@ class TauSimNode(Node):
                 f'command ignored: expected {self.n_act} finite torques (N m), got '
                 f'{data.tolist()}; holding the last command', throttle_duration_sec=1.0)
             return
+        if self.stamped and self.p['mode'] == 'lockstep':
+            # the stamped joint_commands pair commands with states; this one is only held
+            self.command = data
+            return
         sent = None if info is None else info.get('source_timestamp')
         if self.p['mode'] == 'lockstep' and sent and sent < self.sent_at_ns:
             # sent before the state it would answer: a late answer to an earlier state, or
             # a command nobody asked for; taking it would shift every later answer by one
             self.stale_commands += 1
+            return
+        self.command = data
+        if self.p['mode'] == 'lockstep' and self.awaiting:
+            self.awaiting = False
+            self._advance()
+
+    def _on_stamped_command(self, msg):
+        index = {name: i for i, name in enumerate(msg.name)}
+        names = self.device.mech.actuated_joints
+        try:
+            data = np.array([msg.effort[index[n]] for n in names], dtype=float)
+        except (KeyError, IndexError):
+            data = None
+        if data is None or not np.all(np.isfinite(data)):
+            self.bad_commands += 1
+            self.get_logger().warning(
+                f'joint_commands ignored: expected finite efforts (N m) for {names}, got '
+                f'names {list(msg.name)} and efforts {list(msg.effort)}',
+                throttle_duration_sec=1.0)
+            return
+        self.stamped = True
+        stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        if self.p['mode'] == 'lockstep' and self.awaiting and stamp != self.awaited_stamp:
+            # not the answer to the state we wait for (an earlier state's, or a safe torque
+            # the controller sent on its own): hold it, keep waiting
+            self.stale_commands += 1
+            self.command = data
             return
         self.command = data
         if self.p['mode'] == 'lockstep' and self.awaiting:
@@ -230,6 +269,7 @@ class TauSimNode(Node):
             self.awaiting = self.p['mode'] == 'lockstep'
             self.sent_at = time.monotonic()
             self.sent_at_ns = time.time_ns()   # the clock of DDS source timestamps
+            self.awaited_stamp = (js.header.stamp.sec, js.header.stamp.nanosec)
         self.js_pub.publish(js)
         if dev.steps % 100 == 0:
             self._publish_status()

@@ -7,7 +7,10 @@ gets a latched set-point back) and the linearizer's latched ``linear_model/A``, 
 ``/operating_point`` (a new model re-designs the LQR). Publishes one
 std_msgs/Float64MultiArray on ``effort_controller/commands`` per trusted JointState, torques
 in N m in ``joint_names`` order (ros2_control's JointGroupEffortController convention),
-always within ``torque_limit``.
+always within ``torque_limit``, and the same torques on ``joint_commands``
+(sensor_msgs/JointState, efforts by name, stamped with the stamp of the state answered, or
+with the node's clock for a safe torque sent on its own), which a lockstep simulator pairs
+with its states exactly.
 
 Nothing it receives is trusted blindly (see :mod:`tau_haptics_ros.control.loop`): a JointState
 with non-finite values, missing, unknown or repeated joint names, arrays of the wrong length
@@ -49,7 +52,8 @@ from ..kinematics import KinematicsError
 from ..linear import LinearModel
 from ..mechanism import Mechanism
 from ..resources import urdf_path
-from .conversions import joint_state_to_arrays, msg_to_matrix, pose_msg_to_array, vector_to_msg
+from .conversions import (joint_state_to_arrays, measured_effort, msg_to_matrix,
+                          pose_msg_to_array, vector_to_msg)
 from .linearizer import LATCHED
 from .runner import run_node
 
@@ -86,6 +90,8 @@ class WallControllerNode(Node):
         self.known_joints = frozenset(mech.joint_names)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.pub = self.create_publisher(Float64MultiArray, 'effort_controller/commands', 10)
+        self.stamped_pub = self.create_publisher(JointState, 'joint_commands', 10)
+        self._stamped = JointState(name=list(self.loop.controller.joint_names))
         self.create_subscription(JointState, 'joint_states', self._on_joint_state, 10)
         self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, 10)
         self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, LATCHED)
@@ -172,19 +178,28 @@ class WallControllerNode(Node):
             tau = self.loop.reject(f'joint state rejected: {err}')
         else:
             t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-            tau = self.loop.command(q, qd, t, now)
+            effort = None
+            if self.loop.last_q is None or self.loop.mode == 'safe':
+                effort = measured_effort(msg, self.loop.controller.joint_names)
+            tau = self.loop.command(q, qd, t, now, effort)
         if tau is None:
             self.get_logger().warning(f'{self.loop.rejected}; ignored (the device keeps the '
                                       f'last command)', throttle_duration_sec=WARN_EVERY)
             return
-        self.pub.publish(vector_to_msg(tau))
+        self._publish(tau, msg.header.stamp)
         self._report_fault()
 
     def _on_watchdog(self):
         tau = self.loop.watchdog(time.monotonic())
         if tau is not None:
-            self.pub.publish(vector_to_msg(tau))
+            self._publish(tau, self.get_clock().now().to_msg())
         self._report_fault()
+
+    def _publish(self, tau, stamp):
+        self.pub.publish(vector_to_msg(tau))
+        self._stamped.header.stamp = stamp
+        self._stamped.effort = tau.tolist()
+        self.stamped_pub.publish(self._stamped)
 
     # -- reporting --------------------------------------------------------------------
     def _report_fault(self):
@@ -195,17 +210,14 @@ class WallControllerNode(Node):
             else:
                 self.get_logger().info('control resumed')
             self._last_fault = fault
-            self._publish_status()
-        elif self.loop.counts != (self._status or {}).get('_counts'):
+        loop = self.loop
+        if (loop.mode, loop.ready, fault, tuple(loop.counts.values())) != self._status:
             self._publish_status()
 
     def _publish_status(self):
-        status = self.loop.status()
-        key = {k: v for k, v in status.items() if k != 'rejected'}
-        key['_counts'] = dict(self.loop.counts)
-        if key != self._status:
-            self._status = key
-            self.status_pub.publish(String(data=json.dumps(status)))
+        loop = self.loop
+        self._status = (loop.mode, loop.ready, loop.fault, tuple(loop.counts.values()))
+        self.status_pub.publish(String(data=json.dumps(loop.status())))
 
 
 def main(args=None):

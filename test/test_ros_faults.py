@@ -1,0 +1,56 @@
+"""Faults over the real ROS graph, mid-contact: the wall is held again, torques stay limited.
+
+Each scenario (see :mod:`tau_haptics_ros.ros.faults`, also ``python -m tau_haptics_ros
+faults``) runs tau_sim, the linearizer and the wall controller as processes on loopback while
+this process pushes the TCP with 5 N, breaks something, and measures the recovery.
+"""
+
+import pytest
+
+from tau_haptics_ros.ros.faults import run_fault
+
+
+def _common(result):
+    assert result['max_abs_torque'] <= result['torque_limit']      # also during the fault
+    status = result['controller_status']
+    assert status['mode'] == 'holding' and status['fault'] is None and status['ready']
+    assert result['recovery_wall_s'] < 30.0
+    print(f"{result['scenario']}: held again after {result['recovery_wall_s']:.2f} s wall, "
+          f"{result['recovery_sim_s']:.3f} s device time; largest deviation "
+          f"{result['max_deviation_rad']:.2e} rad; largest torque "
+          f"{result['max_abs_torque']:.3f} N m")
+
+
+def test_device_restarted_mid_contact(tmp_path):
+    result = run_fault('sim_restart', tmp_path)
+    _common(result)
+    # the new device's clock starts at 0: its states were refused as going backwards until
+    # the watchdog's safe state, which takes any clock
+    status = result['controller_status']
+    assert status['timeouts'] >= 1
+    assert result['first_answer_s'] is not None and result['first_answer_s'] < 5.0
+
+
+def test_controller_restarted_mid_contact(tmp_path):
+    result = run_fault('controller_restart', tmp_path)
+    _common(result)
+    # the device held the last command while no controller answered
+    assert result['sim_status']['missed_steps'] > 10
+
+
+def test_lqr_waits_for_a_late_linearizer_holding_position(tmp_path):
+    result = run_fault('linearizer_late', tmp_path)
+    _common(result)
+    assert result['waiting_status']['mode'] == 'waiting_for_model'
+    assert not result['waiting_status']['ready']
+    assert result['deviation_while_waiting_rad'] < 1e-6     # gravity holding at home
+    assert result['ready_after_linearizer_s'] < 30.0
+
+
+@pytest.mark.parametrize('scenario', ['controller_stall'])
+def test_commands_lost_while_the_controller_is_frozen(tmp_path, scenario):
+    result = run_fault(scenario, tmp_path)
+    _common(result)
+    sim = result['sim_status']
+    assert sim['missed_steps'] >= 10                  # lockstep timed out: commands lost
+    assert result['recovery_wall_s'] < 5.0
