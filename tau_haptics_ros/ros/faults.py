@@ -129,8 +129,9 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
     dict
         ``recovery_wall_s``, ``recovery_sim_s`` (from the end of the fault to the first
         state of the held run), ``first_answer_s`` (wall s from the first state after the
-        fault to the first command after it), ``max_deviation_rad`` (largest joint distance from the wall
-        set-point in the whole run), ``max_abs_torque`` (N m, over every command seen),
+        fault to the first command after it), ``max_deviation_rad`` (largest joint
+        distance from the wall set-point in the whole run), ``max_abs_torque`` (N m, over
+        every command seen),
         ``torque_limit``, the final controller and device statuses, and the bag path.
     """
     if scenario not in SCENARIOS:

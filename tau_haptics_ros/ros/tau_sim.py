@@ -2,9 +2,10 @@
 
 Subscribes ``effort_controller/commands`` (std_msgs/Float64MultiArray, actuated-joint order,
 N m; saturated at the torque limit), ``joint_commands`` (sensor_msgs/JointState: efforts by
-joint name, stamped with the state they answer) and ``tcp_wrench`` (geometry_msgs/WrenchStamped, world
-frame, at the TCP; added to the scripted disturbance). Publishes ``joint_states``
-(sensor_msgs/JointState, every joint; effort = applied torque), ``tcp_pose``
+joint name, stamped with the state they answer) and ``tcp_wrench``
+(geometry_msgs/WrenchStamped, world frame, at the TCP; added to the scripted disturbance).
+Publishes ``joint_states`` (sensor_msgs/JointState, every joint; effort = applied torque),
+``tcp_pose``
 (geometry_msgs/PoseStamped), ``/clock`` (rosgraph_msgs/Clock, simulated time) every control
 period, and a latched ``tau_sim/status`` (std_msgs/String, JSON: steps, missed_steps, done).
 
