@@ -168,7 +168,7 @@ class Mechanism:
         The tree.
     closures : list of ClosureSpec
         The closures as declared.
-    constraint_models, constraint_datas : list
+    constraint_models, constraint_datas : pinocchio.StdVec_RigidConstraintModel, ...Data
         Pinocchio RigidConstraintModel / RigidConstraintData, parallel to ``closures``.
     actuated_joints : list of str
         Actuated joint names, in command order.
@@ -242,7 +242,15 @@ class Mechanism:
              for i in self.actuated_idx])
 
         self.data = model.createData()
-        self.constraint_datas = [cm.createData() for cm in self.constraint_models]
+        # Pinocchio's own std::vector containers, not Python lists: a list is converted (its
+        # models and datas copied) on every call, which doubles the cost of constraintDynamics
+        models = pin.StdVec_RigidConstraintModel()
+        for cmodel in self.constraint_models:
+            models.append(cmodel)
+        self.constraint_models = models
+        self.constraint_datas = pin.StdVec_RigidConstraintData()
+        for cmodel in self.constraint_models:
+            self.constraint_datas.append(cmodel.createData())
         pin.initConstraintDynamics(model, self.data, self.constraint_models,
                                    self.constraint_datas)
 
