@@ -89,6 +89,10 @@ class Simulator:
     Runge-Kutta method, the closures kept by Baumgarte stabilisation inside
     ``constraintDynamics``. Torque inputs are held constant over a step (zero-order hold).
 
+    The hot path (:meth:`advance`, four ``constraintDynamics`` calls per step) works in
+    buffers allocated once, on the stacked state x = [q; v], in the same floating-point
+    order as the plain formula ``x + dt / 6 (k1 + 2 k2 + 2 k3 + k4)``.
+
     Parameters
     ----------
     mech : Mechanism
@@ -105,10 +109,46 @@ class Simulator:
             raise ValueError(f'dt: expected a positive step in s, got {dt!r}')
         self.mech = mech
         self.dt = float(dt)
-        self.q = np.array(mech.q_home if q0 is None else q0, dtype=float)
-        self.v = np.zeros(mech.nv) if v0 is None else np.array(v0, dtype=float)
+        nv = mech.nv
+        self._x = np.zeros(2 * nv)
+        self._x[:nv] = mech.q_home if q0 is None else np.asarray(q0, dtype=float)
+        if v0 is not None:
+            self._x[nv:] = np.asarray(v0, dtype=float)
         self.t = 0.0
         self.saturate = torque_limits
+        self._neg_damping = -np.asarray(mech.model.damping, dtype=float)
+        self._tau_tree = np.zeros(nv)    # actuator torques scattered into the tree's joints
+        self._forces = np.zeros(nv)      # generalized forces of one stage
+        self._wrench_force = np.zeros(nv)
+        self._stage_buf = np.zeros(3 * nv)       # [q_s; v_s; a_s]
+        self._xs = self._stage_buf[:2 * nv]      # stage state [q_s; v_s]
+        self._k = self._stage_buf[nv:]           # stage derivative [v_s; a_s]
+        self._nv = nv
+        self._model, self._data = mech.model, mech.data
+        self._cmodels, self._cdatas = mech.constraint_models, mech.constraint_datas
+        self._prox, self._tcp_frame = mech.proximal_settings, mech.tcp_frame
+        self._acc = np.zeros(2 * nv)     # k1 + 2 k2 + 2 k3 + k4
+        self._tmp = np.zeros(2 * nv)
+
+    @property
+    def q(self):
+        """Every joint's position (rad); a view of the state, replaced at each step."""
+        return self._x[:self.mech.nv]
+
+    @q.setter
+    def q(self, value):
+        self._x = self._x.copy()
+        self._x[:self.mech.nv] = value
+
+    @property
+    def v(self):
+        """Every joint's velocity (rad/s); a view of the state, replaced at each step."""
+        return self._x[self.mech.nv:]
+
+    @v.setter
+    def v(self, value):
+        self._x = self._x.copy()
+        self._x[self.mech.nv:] = value
 
     def applied_torque(self, tau_act):
         """Return the actuator torque the device applies for a command (saturated, N m)."""
@@ -118,25 +158,66 @@ class Simulator:
             tau = np.clip(tau, -lim, lim)
         return tau
 
-    def _f(self, q, v, tau, wrench):
-        return v, forward_dynamics(self.mech, q, v, tau, wrench)
+    def _stage(self, wrench):
+        # self._stage_buf = [q_s; v_s; a_s]: fill a_s = a(q_s, v_s, tau), tau = -d v_s +
+        # tau_act (+ J_tcp(q_s)^T w); then k_s = [v_s; a_s] is the buffer's last 2 nv entries
+        nv, buf, forces = self._nv, self._stage_buf, self._forces
+        q, v = buf[:nv], buf[nv:2 * nv]
+        np.multiply(self._neg_damping, v, out=forces)
+        np.add(forces, self._tau_tree, out=forces)
+        if wrench is not None:
+            jac = pin.computeFrameJacobian(self._model, self._data, q, self._tcp_frame,
+                                           pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            np.dot(jac.T, wrench, out=self._wrench_force)
+            np.add(forces, self._wrench_force, out=forces)
+        buf[2 * nv:] = pin.constraintDynamics(self._model, self._data, q, v, forces,
+                                              self._cmodels, self._cdatas, self._prox)
+
+    def _rk4(self, wrench):
+        dt, x, acc, tmp = self.dt, self._x, self._acc, self._tmp
+        xs, k = self._xs, self._k
+        half = 0.5 * dt
+        np.copyto(xs, x)
+        self._stage(wrench)                                  # k1
+        np.copyto(acc, k)
+        np.multiply(k, half, out=tmp)
+        np.add(x, tmp, out=xs)
+        for weight in (half, dt):                            # k2, k3
+            self._stage(wrench)
+            np.multiply(k, 2.0, out=tmp)
+            np.add(acc, tmp, out=acc)
+            np.multiply(k, weight, out=tmp)
+            np.add(x, tmp, out=xs)
+        self._stage(wrench)                                  # k4
+        np.add(acc, k, out=acc)
+        np.multiply(acc, dt / 6.0, out=tmp)
+        self._x = np.add(x, tmp)  # a new array: q and v handed out earlier stay as they were
+        self.t += dt
+
+    def _set_inputs(self, tau_act, wrench):
+        tau = self.applied_torque(tau_act)
+        self._tau_tree[self.mech.actuated_idx] = tau
+        if wrench is not None:
+            wrench = np.asarray(wrench, dtype=float)
+            if not np.any(wrench):
+                wrench = None
+        return tau, wrench
 
     def step(self, tau_act, wrench=None):
         """Advance one step with constant actuator torque and TCP wrench; return (q, v)."""
-        tau = self.applied_torque(tau_act)
-        dt, q, v = self.dt, self.q, self.v
-        k1q, k1v = self._f(q, v, tau, wrench)
-        k2q, k2v = self._f(q + 0.5 * dt * k1q, v + 0.5 * dt * k1v, tau, wrench)
-        k3q, k3v = self._f(q + 0.5 * dt * k2q, v + 0.5 * dt * k2v, tau, wrench)
-        k4q, k4v = self._f(q + dt * k3q, v + dt * k3v, tau, wrench)
-        self.q = q + dt / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q)
-        self.v = v + dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        self.t += dt
+        _, wrench = self._set_inputs(tau_act, wrench)
+        self._rk4(wrench)
         return self.q, self.v
+
+    def advance(self, tau_act, wrench=None, steps=1):
+        """Advance ``steps`` steps with constant inputs; return the applied (saturated) torque."""
+        tau, wrench = self._set_inputs(tau_act, wrench)
+        for _ in range(int(steps)):
+            self._rk4(wrench)
+        return tau
 
     def run(self, duration, tau_act, wrench=None):
         """Advance ``duration`` seconds with constant inputs; return the number of steps."""
         steps = int(round(duration / self.dt))
-        for _ in range(steps):
-            self.step(tau_act, wrench)
+        self.advance(tau_act, wrench, steps)
         return steps

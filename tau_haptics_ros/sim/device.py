@@ -93,7 +93,7 @@ class VirtualDevice:
     def actuated_state(self):
         """(q, qd) of the actuated joints, in command order."""
         act = self.mech.actuated_idx
-        return self.sim.q[act].copy(), self.sim.v[act].copy()
+        return self.sim.q[act], self.sim.v[act]  # fancy indexing: copies
 
     def tcp_pose(self):
         """TCP pose [px, py, pz, alpha, beta, gamma] (m, rad)."""
@@ -101,12 +101,10 @@ class VirtualDevice:
 
     def advance(self, command, extra_wrench=None):
         """Hold ``command`` (N m, saturated) for one period; return the applied torque."""
-        tau = self.sim.applied_torque(command)
         wrench = self.profile(self.t)
         if extra_wrench is not None:
             wrench = wrench + np.asarray(extra_wrench, dtype=float)
-        for _ in range(self.substeps):
-            self.sim.step(tau, wrench if np.any(wrench) else None)
+        tau = self.sim.advance(command, wrench, self.substeps)
         self.applied = tau
         self.steps += 1
         return tau

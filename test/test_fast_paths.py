@@ -1,0 +1,52 @@
+"""The optimised hot paths compute what the plain formulas compute."""
+
+import numpy as np
+
+from tau_haptics_ros import dynamics as D
+from tau_haptics_ros import kinematics as K
+from tau_haptics_ros.linear import linearize
+from tau_haptics_ros.sim.device import VirtualDevice, WrenchProfile
+
+
+def _plain_rk4(mech, q, v, tau, wrench, dt):
+    """Textbook RK4 on forward_dynamics: the Simulator before it worked in buffers."""
+    def f(q, v):
+        return v, D.forward_dynamics(mech, q, v, tau, wrench)
+    k1q, k1v = f(q, v)
+    k2q, k2v = f(q + 0.5 * dt * k1q, v + 0.5 * dt * k1v)
+    k3q, k3v = f(q + 0.5 * dt * k2q, v + 0.5 * dt * k2v)
+    k4q, k4v = f(q + dt * k3q, v + dt * k3v)
+    return (q + dt / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q),
+            v + dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v))
+
+
+def test_device_matches_plain_rk4(tau):
+    """The device's trajectory under torques and a push equals textbook RK4 to 1e-12."""
+    profile = WrenchProfile([0.01, 0.03], [[1.0, -2.0, 5.0, 0.05, 0.0, -0.1], [0.0] * 6])
+    device = VirtualDevice(tau, 1e-3, 4, profile=profile)
+    rng = np.random.default_rng(7)
+    q, v = tau.q_home.copy(), np.zeros(tau.nv)
+    lim = tau.torque_limits
+    kept = []
+    for k in range(40):
+        command = rng.uniform(-3.0, 3.0, 6)  # beyond the 2 N m limits: saturation too
+        w = profile(k * 1e-3)
+        applied = device.advance(command)
+        tau_sat = np.clip(command, -lim, lim)
+        assert np.array_equal(applied, tau_sat)
+        for _ in range(4):
+            q, v = _plain_rk4(tau, q, v, tau_sat, w if np.any(w) else None, 2.5e-4)
+        assert np.abs(device.q - q).max() < 1e-12
+        assert np.abs(device.v - v).max() < 1e-12 * max(1.0, np.abs(v).max())
+        kept.append(device.q)
+    # states handed out earlier are not overwritten by later steps
+    assert not np.array_equal(kept[0], kept[-1])
+    assert np.abs(K.closure_residual(tau, device.q)).max() < 1e-6
+
+
+def test_simulator_state_setters_copy(tau):
+    sim = D.Simulator(tau)
+    q_before = sim.q
+    sim.q = tau.q_home + 0.01
+    assert np.array_equal(q_before, tau.q_home)
+    assert np.array_equal(sim.q, tau.q_home + 0.01)
