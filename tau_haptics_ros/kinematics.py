@@ -195,12 +195,14 @@ def inverse_kinematics(mech, pose, q_guess=None, tol=1e-10, max_iter=60):
         f'outside the workspace or at a singularity')
 
 
-def tangent_basis(mech, q):
+def tangent_basis(mech, q, closure_jacobian=None):
     """Basis S (nv x n_act) of the velocities compatible with the closures at ``q``.
 
     ``qdot = S @ qdot_act``; ``closure_jacobian(q) @ S == 0``; ``S[actuated_idx] == I``.
+    A ``closure_jacobian`` already computed at ``q`` is used instead of computing it again.
     """
-    jc = closure_jacobian(mech, q)
+    jc = _closure_terms(mech, np.asarray(q, float), True)[1] if closure_jacobian is None \
+        else closure_jacobian
     n_act = len(mech.actuated_idx)
     s = np.zeros((mech.nv, n_act))
     s[mech.actuated_idx] = np.eye(n_act)

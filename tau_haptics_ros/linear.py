@@ -146,22 +146,38 @@ def reduced_acceleration(mech, q_act, v_act, tau_act, q_guess):
     return dynamics.forward_dynamics(mech, q, v, tau_act)[mech.actuated_idx]
 
 
-def _fixed_force_stiffness(mech, joint, point, force):
+def _cross(a, b):
+    """Cross product over the last axis (length 3) with broadcasting: np.cross's arithmetic.
+
+    ``numpy.cross`` spends most of its time moving axes for arrays this small; this is the
+    same products and differences, in the same order, so the results are identical.
+    """
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    np.subtract(a1 * b2, a2 * b1, out=out[..., 0])
+    np.subtract(a2 * b0, a0 * b2, out=out[..., 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[..., 2])
+    return out
+
+
+def _fixed_force_stiffness(mech, joint, point, force, twists):
     """d/dq of J_p(q)^T f for a world-fixed force f (N) at a point p (m) of a joint's body.
 
     With xi_k = [v_k; w_k] the world-frame twist column of joint k, the generalized force is
     Q_k = (v_k + w_k x p) . f over the joints k supporting the body, and on that support
     d xi_k / d q_m = [xi_m, xi_k] = [w_m x v_k + v_m x w_k; w_m x w_k] (m before k, else 0)
-    and d p / d q_m = v_m + w_m x p. Returns the (nv x nv) matrix dQ/dq.
+    and d p / d q_m = v_m + w_m x p. ``twists`` (6 x nv) are the world-frame joint twists
+    of ``computeJointJacobians`` at the configuration. Returns the (nv x nv) matrix dQ/dq.
     """
     support = [mech.model.joints[j].idx_v for j in mech.model.supports[joint][1:]]
-    xi = mech.data.J[:, support]  # world-frame twists, from computeJointJacobians
+    xi = twists[:, support]
     v, w = xi[:3].T, xi[3:].T     # (s, 3) each; row i is joint support[i]
     before = np.triu(np.ones((len(support), len(support))), 1)[:, :, None]  # [m, k]: m < k
-    dv = (np.cross(w[:, None], v[None]) + np.cross(v[:, None], w[None])) * before
-    dw = np.cross(w[:, None], w[None]) * before
-    dp = v + np.cross(w, point)                                   # [m]
-    dq_dm = dv + np.cross(dw, point) + np.cross(w[None], dp[:, None])  # [m, k]
+    dv = (_cross(w[:, None], v[None]) + _cross(v[:, None], w[None])) * before
+    dw = _cross(w[:, None], w[None]) * before
+    dp = v + _cross(w, point)                                     # [m]
+    dq_dm = dv + _cross(dw, point) + _cross(w[None], dp[:, None])    # [m, k]
     out = np.zeros((mech.nv, mech.nv))
     out[np.ix_(support, support)] = (dq_dm @ force).T                # [k, m]
     return out
@@ -183,7 +199,14 @@ def analytic_ab(mech, q, tau0):
             'analytic linearization supports 3-D (point) closures only; this mechanism has '
             f'{[s.name for s in mech.closures if s.kind != "3d"]} as 6-D: use method="fd"')
     n = len(mech.actuated_idx)
-    s = kinematics.tangent_basis(mech, q)
+    # one closure Jacobian serves S and the closure forces; it leaves the joint twists and
+    # placements at q in mech.data, kept before the dynamics calls below overwrite them
+    jc = kinematics.closure_jacobian(mech, q)
+    s = kinematics.tangent_basis(mech, q, closure_jacobian=jc)
+    twists = mech.data.J.copy()
+    ends = [[(joint, (mech.data.oMi[joint] * placement).translation, sign)
+             for (joint, placement), sign in zip(pair, (1.0, -1.0))]
+            for pair in mech._closure_frames]
     v = np.zeros(mech.nv)
     tau = dynamics.generalized_forces(mech, q, v, tau0)
     pin.constraintDynamics(mech.model, mech.data, q, v, tau, mech.constraint_models,
@@ -197,14 +220,12 @@ def analytic_ab(mech, q, tau0):
     # statics g(q) = tau + J_c^T lambda0: the passive rows give the closure forces (world, N)
     g = pin.computeGeneralizedGravity(mech.model, mech.data, q)
     dg = pin.computeGeneralizedGravityDerivatives(mech.model, mech.data, q)
-    jc = kinematics.closure_jacobian(mech, q)  # also leaves joint Jacobians in mech.data
     lam = np.linalg.lstsq(jc[:, mech.passive_idx].T, (g - tau)[mech.passive_idx], rcond=None)[0]
     stiff = dg.copy()
-    for i, ends in enumerate(mech._closure_frames):
+    for i, pair in enumerate(ends):
         force = lam[3 * i:3 * i + 3]
-        for (joint, placement), sign in zip(ends, (1.0, -1.0)):
-            point = (mech.data.oMi[joint] * placement).translation
-            stiff -= _fixed_force_stiffness(mech, joint, point, sign * force)
+        for joint, point, sign in pair:
+            stiff -= _fixed_force_stiffness(mech, joint, point, sign * force, twists)
     k_red = s.T @ stiff @ s
 
     a = np.zeros((2 * n, 2 * n))

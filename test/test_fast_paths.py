@@ -4,7 +4,7 @@ import numpy as np
 
 from tau_haptics_ros import dynamics as D
 from tau_haptics_ros import kinematics as K
-from tau_haptics_ros.linear import linearize
+from tau_haptics_ros import linear as L
 from tau_haptics_ros.sim.device import VirtualDevice, WrenchProfile
 
 
@@ -50,3 +50,20 @@ def test_simulator_state_setters_copy(tau):
     sim.q = tau.q_home + 0.01
     assert np.array_equal(q_before, tau.q_home)
     assert np.array_equal(sim.q, tau.q_home + 0.01)
+
+
+def test_cross_is_numpy_cross():
+    """linear._cross gives numpy.cross's results exactly, broadcasting included."""
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=(5, 1, 3)), rng.normal(size=(1, 5, 3))
+    assert np.array_equal(L._cross(a, b), np.cross(a, b))
+    assert np.array_equal(L._cross(a[:, 0], b[0, 0]), np.cross(a[:, 0], b[0, 0]))
+
+
+def test_analytic_linearization_with_one_closure_jacobian(tau):
+    """S from the one closure Jacobian is the tangent basis; A, B agree with fd as before."""
+    q = K.inverse_kinematics(tau, [0.01, -0.02, 0.015, 0.05, -0.1, 0.08])
+    jc = K.closure_jacobian(tau, q)
+    assert np.array_equal(K.tangent_basis(tau, q, closure_jacobian=jc), K.tangent_basis(tau, q))
+    model = L.linearize(tau, q, check=True)
+    assert model.info['fd_vs_analytic_rel_err'] < 1e-5
