@@ -44,6 +44,7 @@ class Controller:
             raise ControllerError(f'torque_limits: expected positive limits in N m, got '
                                   f'{limits.tolist()}')
         self.n = n
+        self._shape = (n,)
         self.period = float(period)
         self.torque_limits = limits
         self.setpoint = None
@@ -54,6 +55,8 @@ class Controller:
     def check(self, name, value):
         """Return ``value`` as n finite floats, else raise ValueError naming it."""
         value = np.asarray(value, dtype=float)
+        if value.shape == self._shape and np.isfinite(value).all():
+            return value  # the per-step path: no wrapper functions, no message
         if value.shape != (self.n,):
             raise ValueError(f'{name}: expected {self.n} values ({self.joint_names}), got shape '
                              f'{value.shape}')
@@ -69,7 +72,8 @@ class Controller:
 
     def saturate(self, tau):
         """Clip torques at the limits; remember which joints saturated."""
-        out = np.clip(tau, -self.torque_limits, self.torque_limits)
+        # np.clip's result, without its Python wrapper (a third of a control step)
+        out = np.minimum(np.maximum(tau, -self.torque_limits), self.torque_limits)
         self.saturated = out != tau
         return out
 

@@ -99,6 +99,7 @@ class LqrController(Controller):
         self.anti_windup = anti_windup
         self.gain = None
         self.xi = np.zeros(self.n)
+        self._z = np.zeros(3 * self.n)
         self.model = None
         if model is not None:
             self.design(model)
@@ -163,7 +164,10 @@ class LqrController(Controller):
 
     def _law(self, q, qd, t):
         e = q - self.setpoint
-        u = -self.gain @ np.concatenate([e, qd, self.xi])
+        n, z = self.n, self._z
+        z[:n], z[n:2 * n], z[2 * n:] = e, qd, self.xi   # z = [q - r; qd; xi], reused
+        u = self.gain @ z
+        np.negative(u, out=u)                           # u = -K z, exactly as (-K) z
         tau = self.saturate(self.feedforward + u)
         if not (self.anti_windup and self.saturated.any()):
             self.xi = self.xi - self.period * e
