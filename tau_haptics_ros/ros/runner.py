@@ -1,11 +1,32 @@
-"""The ``main`` of every node: ``--help``, init, spin, guaranteed shutdown."""
+"""The ``main`` of every node: ``--help``, init, spin, guaranteed shutdown.
 
+The executor: rclpy's C++ ``EventsExecutor`` by default, which serves a 1 kHz
+subscription-to-publication loop with about half the latency of the Python
+``SingleThreadedExecutor`` (measured by ``python -m tau_haptics_ros bench``); the
+environment variable ``TAU_HAPTICS_EXECUTOR=single`` selects the latter.
+"""
+
+import os
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-__all__ = ['run_node']
+__all__ = ['run_node', 'make_executor', 'EXECUTORS']
+
+#: Executors a node can spin in, by the name ``TAU_HAPTICS_EXECUTOR`` gives.
+EXECUTORS = ('events', 'single')
+
+
+def make_executor(kind=None, context=None):
+    """Return an executor: ``kind`` 'events' or 'single' (default: TAU_HAPTICS_EXECUTOR)."""
+    kind = kind or os.environ.get('TAU_HAPTICS_EXECUTOR', 'events')
+    if kind not in EXECUTORS:
+        raise ValueError(f'TAU_HAPTICS_EXECUTOR: expected one of {EXECUTORS}, got {kind!r}')
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
 
 
 def run_node(node_factory, doc, args=None):
@@ -22,12 +43,23 @@ def run_node(node_factory, doc, args=None):
         return 0
     rclpy.init(args=argv)
     node = None
+    executor = None
     try:
         node = node_factory()
-        rclpy.spin(node)
+        executor = make_executor()
+        executor.add_node(node)
+        if isinstance(executor, SingleThreadedExecutor):
+            executor.spin()
+        else:
+            # spin_once in a loop, not spin(): rclpy 7.1.6's EventsExecutor.spin() serves no
+            # callback and ignores shutdown when called from a node process's main thread
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         if rclpy.ok():
