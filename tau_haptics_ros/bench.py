@@ -1,21 +1,35 @@
-"""Benchmarks of the hot paths, reported as ratios measured in one run.
+"""Benchmarks of the hot paths, each beside the limit of the part it builds on, in one run.
 
 The machines are shared and noisy, so absolute times mean little; what is reported is each
-cost relative to the budget it must fit (the 1 ms control period) or to its alternative
-(analytic vs finite-difference linearisation), all measured in the same process and run.
+cost beside its budget (the 1 ms control period) or beside the limit of the part underneath,
+measured in the same run:
+
+- ``sim_rtf``: simulated seconds per wall second of the paper's closed-loop experiment
+  offline (PID wall loop, 1 kHz control, 4 RK4 steps per period: what ``tau_sim`` runs), and
+  ``sim_floor_rtf``: the same number of bare Pinocchio ``constraintDynamics`` calls per
+  simulated second, timed alone; ``sim_floor_over_rtf`` is the price of everything else;
+- ``linearize_analytic_ms`` / ``linearize_fd_ms``: ``linearize`` at home;
+- ``lqr_step_us`` / ``pid_step_us``: one ``step`` of each controller object;
+- with ROS (:func:`~tau_haptics_ros.ros.bench_ros.run_ros_benchmarks`): round trips through
+  the ``wall_controller`` node and through a bare ``echo`` node, interleaved; missed steps of
+  a lockstep run; the peak resident memory of each node.
+
+Timings are the best of several repeats (the least disturbed by other load).
 """
 
+import os
+import platform
 import resource
 import time
 
 import numpy as np
+import pinocchio as pin
 
 from .control.config import build_controller, load_params
 from .linear import linearize
 from .resources import config_path
-from .sim.device import VirtualDevice
 
-__all__ = ['run_benchmarks']
+__all__ = ['run_benchmarks', 'machine', 'sim_benchmark']
 
 
 def _best_of(fn, repeat, number):
@@ -28,25 +42,100 @@ def _best_of(fn, repeat, number):
     return best
 
 
-def run_benchmarks(mech, repeat=5):
-    """Time linearisation, both control laws and the simulated device; return ratios."""
-    t_analytic = _best_of(lambda: linearize(mech), repeat, 3)
+def machine():
+    """Describe the machine: logical CPUs, CPU model, Python and Pinocchio versions."""
+    model = platform.processor() or 'unknown'
+    try:
+        with open('/proc/cpuinfo') as cpuinfo:
+            for line in cpuinfo:
+                if line.startswith('model name'):
+                    model = line.split(':', 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {'nproc': os.cpu_count(), 'cpu': model, 'python': platform.python_version(),
+            'pinocchio': pin.__version__}
+
+
+def sim_benchmark(mech, kind='pid', repeat=3, substeps=4):
+    """Time the paper's closed-loop experiment offline and the bare dynamics calls in it.
+
+    Returns ``sim_rtf`` (simulated s per wall s, best of ``repeat``), ``sim_floor_rtf`` (as
+    many bare ``constraintDynamics`` calls as the run makes per simulated second: 4 RK4
+    stages x ``substeps`` per 1 ms period) and their ratio.
+    """
+    from .control.loop import WallLoop
+    from .sim.closed_loop import run_device
+    from .sim.device import VirtualDevice
+    from .sim.scenario import HOME_POSE, PUSH, paper_profile
+    best = np.inf
+    for _ in range(repeat):
+        loop = WallLoop(mech, load_params(config_path(f'{kind}.yaml')))
+        if kind == 'lqr':
+            loop.set_model(linearize(mech))
+        loop.set_target_pose(HOME_POSE)
+        device = VirtualDevice(mech, loop.controller.period, substeps, profile=paper_profile())
+        start = time.perf_counter()
+        run_device(device, loop.command, PUSH['duration_s'])
+        best = min(best, time.perf_counter() - start)
+    period = loop.controller.period
+    calls_per_sim_s = 4 * substeps / period
+    q, v, tau = mech.q_home.copy(), np.zeros(mech.nv), np.zeros(mech.nv)
+    args = (mech.model, mech.data, q, v, tau, mech.constraint_models, mech.constraint_datas,
+            mech.proximal_settings)
+    call = _best_of(lambda: pin.constraintDynamics(*args), repeat, 4000)
+    rtf = PUSH['duration_s'] / best
+    floor = 1.0 / (calls_per_sim_s * call)
+    return {'sim_rtf': rtf, 'sim_floor_rtf': floor, 'sim_floor_over_rtf': floor / rtf,
+            'sim_period_us': 1e6 * best / round(PUSH['duration_s'] / period),
+            'constraint_dynamics_us': 1e6 * call, 'sim_substeps': substeps}
+
+
+def run_benchmarks(mech, repeat=5, ros=True, quick=False, progress=None):
+    """Run every benchmark once; return a flat dict of figures (see the module docstring).
+
+    Parameters
+    ----------
+    mech : Mechanism
+    repeat : int
+        Repeats of each offline timing (the best is kept).
+    ros : bool
+        Also run the ROS benchmarks (node processes over DDS on loopback).
+    quick : bool
+        Fewer repeats, 200 round trips and a 1 s lockstep run (for tests; noisier figures).
+    progress : callable, optional
+        Called with one line of text at each stage.
+    """
+    say = progress or (lambda line: None)
+    if quick:
+        repeat = 2
+    out = {'machine': machine(), 'quick': bool(quick)}
+    say('offline: closed-loop experiment and bare constraintDynamics')
+    out.update(sim_benchmark(mech, repeat=max(1, repeat - 2)))
+    say('offline: linearisation')
+    t_analytic = _best_of(lambda: linearize(mech), repeat, 10)
     t_fd = _best_of(lambda: linearize(mech, method='fd'), repeat, 3)
+    out.update({'linearize_analytic_ms': 1e3 * t_analytic, 'linearize_fd_ms': 1e3 * t_fd,
+                'fd_over_analytic': t_fd / t_analytic})
     model = linearize(mech)
-    out = {'linearize_analytic_s': t_analytic, 'linearize_fd_s': t_fd,
-           'fd_over_analytic': t_fd / t_analytic}
     q0 = mech.q_home[mech.actuated_idx]
     qd = np.zeros(len(q0))
+    q = q0 + 1e-4  # off the set-point: the control law does its full work
+    say('offline: control steps')
     for kind in ('lqr', 'pid'):
         controller = build_controller(load_params(config_path(f'{kind}.yaml')), model)
         controller.reset(q0)
-        t_step = _best_of(lambda: controller.step(q0, qd, 0.0), repeat, 2000)
-        out[f'{kind}_step_s'] = t_step
+        t_step = _best_of(lambda: controller.step(q, qd, 0.0), repeat, 2000)
+        out[f'{kind}_step_us'] = 1e6 * t_step
         out[f'{kind}_step_over_period'] = t_step / controller.period
-    device = VirtualDevice(mech, 1e-3, 4)
-    zero = np.zeros(len(q0))
-    t_period = _best_of(lambda: device.advance(zero), repeat, 50)
-    out['sim_period_s'] = t_period
-    out['sim_real_time_factor'] = 1e-3 / t_period
-    out['peak_rss_mb'] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    rss = {'bench': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
+    if ros:
+        from .ros.bench_ros import run_ros_benchmarks
+        figures = run_ros_benchmarks(mech, round_trips=200 if quick else 2000,
+                                     warmup=50 if quick else 200,
+                                     lockstep_s=1.0 if quick else 10.0, progress=say)
+        for key in [k for k in figures if k.startswith('peak_rss_mb_')]:
+            rss[key[len('peak_rss_mb_'):]] = figures.pop(key)
+        out.update(figures)
+    out['peak_rss_mb'] = rss
     return out

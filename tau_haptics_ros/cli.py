@@ -16,8 +16,9 @@ experiment
     linearizer and wall_controller as processes, recorded to rosbag2): Table III beside the
     paper's, Table II compliance, rendered stiffness, Figure 3 as a PNG.
 bench
-    Time linearisation, the control laws and the simulated device, as ratios to their
-    budgets measured in one run.
+    Time the offline closed loop beside its bare Pinocchio calls, linearisation, the control
+    laws, and (over ROS 2) round trips through the wall controller beside a bare echo node,
+    a lockstep run and each node's peak memory, all in one run.
 golden
     Record the golden bag of the regression test: the PID experiment over ROS, cut to its
     wall set-point and the first joint states and commands.
@@ -260,19 +261,32 @@ def _cmd_experiment(args):
 
 def _cmd_bench(args):
     from .bench import run_benchmarks
-    result = run_benchmarks(_load(args))
+    progress = None if args.json else (lambda line: print(f'  ... {line}', flush=True))
+    r = run_benchmarks(_load(args), ros=not args.no_ros, quick=args.quick, progress=progress)
     if args.json:
-        print(json.dumps(result, indent=2))
+        print(json.dumps(r, indent=2))
         return 0
-    print(f"linearize: analytic {1e3 * result['linearize_analytic_s']:.2f} ms, finite "
-          f"differences {1e3 * result['linearize_fd_s']:.2f} ms "
-          f"(fd / analytic = {result['fd_over_analytic']:.1f})")
+    m = r['machine']
+    print(f"machine: {m['nproc']} x {m['cpu']}, Python {m['python']}, "
+          f"Pinocchio {m['pinocchio']}{' (quick run)' if r['quick'] else ''}")
+    print(f"closed-loop experiment offline: sim_rtf {r['sim_rtf']:.2f} (floor of the bare "
+          f"constraintDynamics calls {r['sim_floor_rtf']:.2f}, {r['sim_floor_over_rtf']:.2f}x; "
+          f"{r['sim_period_us']:.0f} us per 1 ms period)")
+    print(f"linearize: analytic {r['linearize_analytic_ms']:.2f} ms, finite differences "
+          f"{r['linearize_fd_ms']:.2f} ms (fd / analytic = {r['fd_over_analytic']:.1f})")
     for kind in ('lqr', 'pid'):
-        print(f"{kind} control step: {1e6 * result[f'{kind}_step_s']:.1f} us = "
-              f"{100 * result[f'{kind}_step_over_period']:.2f} % of the 1 ms period")
-    print(f"simulated device: {1e3 * result['sim_period_s']:.2f} ms per 1 ms period "
-          f"(real-time factor {result['sim_real_time_factor']:.2f})")
-    print(f"peak resident memory {result['peak_rss_mb']:.0f} MB")
+        print(f"{kind} control step: {r[f'{kind}_step_us']:.1f} us = "
+              f"{100 * r[f'{kind}_step_over_period']:.2f} % of the 1 ms period")
+    if 'rtt_ratio_p50' in r:
+        print(f"round trip JointState -> command: wall_controller p50 {r['ros_rtt_p50_us']:.0f} "
+              f"us, p99 {r['ros_rtt_p99_us']:.0f} us; echo p50 {r['echo_rtt_p50_us']:.0f} us, "
+              f"p99 {r['echo_rtt_p99_us']:.0f} us; ratio p50 {r['rtt_ratio_p50']:.2f}, "
+              f"p99 {r['rtt_ratio_p99']:.2f}")
+        print(f"lockstep over ROS: {r['lockstep_missed_steps']} missed of "
+              f"{r['lockstep_steps']} steps ({r['lockstep_sim_s']:g} s simulated, "
+              f"{r['lockstep_rtf']:.2f} x real time)")
+    memory = ', '.join(f'{name} {mb:.0f} MB' for name, mb in r['peak_rss_mb'].items())
+    print(f'peak resident memory: {memory}')
     return 0
 
 
@@ -329,6 +343,10 @@ def build_parser():
     bench = verbs.add_parser('bench', help='benchmarks, as ratios measured in one run')
     bench.add_argument('--urdf', help='URDF with loop closures (default: installed TAU)')
     bench.add_argument('--json', action='store_true', help='print one JSON object')
+    bench.add_argument('--quick', action='store_true',
+                       help='fewer repeats and round trips, 1 s lockstep (noisier; for tests)')
+    bench.add_argument('--no-ros', action='store_true',
+                       help='offline figures only (no node processes)')
     bench.set_defaults(func=_cmd_bench)
     gold = verbs.add_parser('golden', help='record the golden bag of the regression test')
     gold.add_argument('--controller', choices=('lqr', 'pid'), default='pid')

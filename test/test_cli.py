@@ -67,9 +67,21 @@ def test_experiment_json_offline(tmp_path):
     assert (tmp_path / 'figure3.png').stat().st_size > 10_000
 
 
-def test_bench_json_reports_ratios():
-    """The benchmark runs and reports its ratios (their values are not asserted: noisy)."""
-    data = json.loads(_run('bench', '--json').stdout)
-    for key in ('fd_over_analytic', 'lqr_step_over_period', 'pid_step_over_period',
-                'sim_real_time_factor', 'peak_rss_mb'):
-        assert np.isfinite(data[key]) and data[key] > 0
+def test_bench_json_reports_every_figure():
+    """``bench --quick --json`` runs (nodes included) and reports every figure with a sane type.
+
+    The values are not asserted beyond being positive and finite: timings are noisy. The
+    missed steps are a count, so that one is a non-negative integer.
+    """
+    data = json.loads(_run('bench', '--quick', '--json').stdout)
+    for key in ('sim_rtf', 'sim_floor_rtf', 'sim_floor_over_rtf', 'linearize_analytic_ms',
+                'linearize_fd_ms', 'fd_over_analytic', 'lqr_step_us', 'pid_step_us',
+                'lqr_step_over_period', 'pid_step_over_period', 'ros_rtt_p50_us',
+                'ros_rtt_p99_us', 'echo_rtt_p50_us', 'echo_rtt_p99_us', 'rtt_ratio_p50',
+                'rtt_ratio_p99', 'lockstep_rtf'):
+        assert isinstance(data[key], float) and np.isfinite(data[key]) and data[key] > 0, key
+    assert isinstance(data['lockstep_missed_steps'], int) and data['lockstep_missed_steps'] >= 0
+    assert data['lockstep_steps'] == 1000
+    assert set(data['peak_rss_mb']) == {'bench', 'wall_controller', 'echo', 'tau_sim'}
+    assert all(mb > 0 for mb in data['peak_rss_mb'].values())
+    assert data['machine']['nproc'] >= 1 and data['machine']['python']

@@ -15,7 +15,6 @@ loopback, a domain of this run's own (:func:`~tau_haptics_ros.ros.experiment.ros
 import json
 import os
 import pathlib
-import resource
 import subprocess
 import sys
 import tempfile
@@ -105,9 +104,9 @@ def run_ros_benchmarks(mech, round_trips=2000, warmup=200, lockstep_s=10.0, time
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
     node = rclpy.create_node('bench_probe', context=context)
-    executor = make_executor(os.environ.get('TAU_HAPTICS_BENCH_EXECUTOR', 'single'), context=context)
+    executor = make_executor('events', context=context)  # the least overhead on our side
     executor.add_node(node)
-    out = {'executor': os.environ.get('TAU_HAPTICS_EXECUTOR', 'events')}
+    out = {'node_executor': os.environ.get('TAU_HAPTICS_EXECUTOR', 'events')}
     procs = {}
     statuses = {}
 
@@ -192,7 +191,6 @@ def run_ros_benchmarks(mech, round_trips=2000, warmup=200, lockstep_s=10.0, time
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=context)
-    out['peak_rss_mb_bench'] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return out
 
 
