@@ -62,23 +62,35 @@ def sim_benchmark(mech, kind='pid', repeat=3, substeps=4):
 
     Returns ``sim_rtf`` (simulated s per wall s, best of ``repeat``), ``sim_floor_rtf`` (as
     many bare ``constraintDynamics`` calls as the run makes per simulated second: 4 RK4
-    stages x ``substeps`` per 1 ms period) and their ratio.
+    stages x ``substeps`` per 1 ms period) and their ratio; and the same experiment with one
+    RK4 step per period (``sim_rtf_substeps_1``) with the largest differences of its joint
+    positions and torques from the shipped rate's, beside the largest joint deviation.
     """
     from .control.loop import WallLoop
     from .sim.closed_loop import run_device
     from .sim.device import VirtualDevice
     from .sim.scenario import HOME_POSE, PUSH, paper_profile
-    best = np.inf
-    for _ in range(repeat):
-        loop = WallLoop(mech, load_params(config_path(f'{kind}.yaml')))
-        if kind == 'lqr':
-            loop.set_model(linearize(mech))
-        loop.set_target_pose(HOME_POSE)
-        device = VirtualDevice(mech, loop.controller.period, substeps, profile=paper_profile())
-        start = time.perf_counter()
-        run_device(device, loop.command, PUSH['duration_s'])
-        best = min(best, time.perf_counter() - start)
-    period = loop.controller.period
+
+    def experiment(steps, runs):
+        best = np.inf
+        for _ in range(runs):
+            loop = WallLoop(mech, load_params(config_path(f'{kind}.yaml')))
+            if kind == 'lqr':
+                loop.set_model(linearize(mech))
+            loop.set_target_pose(HOME_POSE)
+            device = VirtualDevice(mech, loop.controller.period, steps, profile=paper_profile())
+            start = time.perf_counter()
+            record = run_device(device, loop.command, PUSH['duration_s'])
+            best = min(best, time.perf_counter() - start)
+        return best, record, loop.controller.period
+    best, record, period = experiment(substeps, repeat)
+    # the alternative: one RK4 step per period, its trajectory beside the shipped one's
+    best_1, record_1, _ = experiment(1, repeat)
+    alternative = {
+        'sim_rtf_substeps_1': PUSH['duration_s'] / best_1,
+        'substeps_1_max_dq_rad': float(np.abs(record_1['q'] - record['q']).max()),
+        'substeps_1_max_dtau_nm': float(np.abs(record_1['tau'] - record['tau']).max()),
+        'max_deviation_rad': float(np.abs(record['q'] - record['q'][0]).max())}
     calls_per_sim_s = 4 * substeps / period
     q, v, tau = mech.q_home.copy(), np.zeros(mech.nv), np.zeros(mech.nv)
     args = (mech.model, mech.data, q, v, tau, mech.constraint_models, mech.constraint_datas,
@@ -88,7 +100,7 @@ def sim_benchmark(mech, kind='pid', repeat=3, substeps=4):
     floor = 1.0 / (calls_per_sim_s * call)
     return {'sim_rtf': rtf, 'sim_floor_rtf': floor, 'sim_floor_over_rtf': floor / rtf,
             'sim_period_us': 1e6 * best / round(PUSH['duration_s'] / period),
-            'constraint_dynamics_us': 1e6 * call, 'sim_substeps': substeps}
+            'constraint_dynamics_us': 1e6 * call, 'sim_substeps': substeps, **alternative}
 
 
 def run_benchmarks(mech, repeat=5, ros=True, quick=False, progress=None):

@@ -123,7 +123,8 @@ class Simulator:
         self._stage_buf = np.zeros(3 * nv)       # [q_s; v_s; a_s]
         self._xs = self._stage_buf[:2 * nv]      # stage state [q_s; v_s]
         self._k = self._stage_buf[nv:]           # stage derivative [v_s; a_s]
-        self._nv = nv
+        self._qs, self._vs = self._stage_buf[:nv], self._stage_buf[nv:2 * nv]
+        self._a_start = 2 * nv
         self._model, self._data = mech.model, mech.data
         self._cmodels, self._cdatas = mech.constraint_models, mech.constraint_datas
         self._prox, self._tcp_frame = mech.proximal_settings, mech.tcp_frame
@@ -161,8 +162,7 @@ class Simulator:
     def _stage(self, wrench):
         # self._stage_buf = [q_s; v_s; a_s]: fill a_s = a(q_s, v_s, tau), tau = -d v_s +
         # tau_act (+ J_tcp(q_s)^T w); then k_s = [v_s; a_s] is the buffer's last 2 nv entries
-        nv, buf, forces = self._nv, self._stage_buf, self._forces
-        q, v = buf[:nv], buf[nv:2 * nv]
+        buf, forces, q, v = self._stage_buf, self._forces, self._qs, self._vs
         np.multiply(self._neg_damping, v, out=forces)
         np.add(forces, self._tau_tree, out=forces)
         if wrench is not None:
@@ -170,8 +170,8 @@ class Simulator:
                                            pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
             np.dot(jac.T, wrench, out=self._wrench_force)
             np.add(forces, self._wrench_force, out=forces)
-        buf[2 * nv:] = pin.constraintDynamics(self._model, self._data, q, v, forces,
-                                              self._cmodels, self._cdatas, self._prox)
+        buf[self._a_start:] = pin.constraintDynamics(
+            self._model, self._data, q, v, forces, self._cmodels, self._cdatas, self._prox)
 
     def _rk4(self, wrench):
         dt, x, acc, tmp = self.dt, self._x, self._acc, self._tmp

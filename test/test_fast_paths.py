@@ -67,3 +67,27 @@ def test_analytic_linearization_with_one_closure_jacobian(tau):
     assert np.array_equal(K.tangent_basis(tau, q, closure_jacobian=jc), K.tangent_basis(tau, q))
     model = L.linearize(tau, q, check=True)
     assert model.info['fd_vs_analytic_rel_err'] < 1e-5
+
+
+def test_point_closure_residual_is_the_general_one(tau):
+    """The fast residual of point closures equals the general closure terms exactly."""
+    q = K.inverse_kinematics(tau, [0.01, -0.02, 0.015, 0.05, -0.1, 0.08]) + 1e-3
+    assert np.array_equal(K.closure_residual(tau, q), K._closure_terms(tau, q, False)[0])
+    assert np.abs(K.closure_residual(tau, q)).max() > 1e-6  # off the manifold: not trivial
+
+
+def test_pid_follows_a_setpoint_reset_in_place(tau):
+    """The PID's cached weighted set-points follow reset(), even with the same array."""
+    from tau_haptics_ros.control.config import build_controller, load_params
+    from tau_haptics_ros.resources import config_path
+    pid = build_controller(load_params(config_path('pid.yaml')), L.linearize(tau))
+    target = tau.q_home[tau.actuated_idx].copy()
+    pid.reset(target)
+    first = pid.step(target, np.zeros(6), 0.0)
+    target += 0.01
+    pid.reset(target)
+    fresh = build_controller(load_params(config_path('pid.yaml')), L.linearize(tau))
+    fresh.reset(target.copy())
+    assert np.array_equal(pid.step(target - 0.01, np.zeros(6), 0.0),
+                          fresh.step(target - 0.01, np.zeros(6), 0.0))
+    assert not np.array_equal(first, fresh.step(target - 0.01, np.zeros(6), 0.0))

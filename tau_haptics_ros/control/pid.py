@@ -132,6 +132,7 @@ class PidController(Controller):
         self.integral = np.zeros(self.n)
         self.deriv = np.zeros(self.n)
         self.prev_dy = None
+        self._weighted_for = None
         if model is not None:
             self.design(model)
 
@@ -145,6 +146,9 @@ class PidController(Controller):
         td = self.kd / self.kp
         self.ad = td / (td + self.nf * self.period)
         self.bd = self.kp * td * self.nf / (td + self.nf * self.period)
+        self._ki_t = self.ki * self.period      # grouped as in ki * period * (r - q)
+        self._t_tt = self.period / self.tt
+        self._weighted_for = None
         self.set_feedforward(model.tau0)
         self.model = model
         return self.pids
@@ -170,7 +174,8 @@ class PidController(Controller):
         """
         if self.pids is None:
             raise ControllerError('PID has no gains yet: design(model) first')
-        self.setpoint = self.check('setpoint', setpoint)
+        self.setpoint = self.check('setpoint', setpoint).copy()
+        self._weighted_for = None
         self.deriv = np.zeros(self.n)
         self.integral = np.zeros(self.n)
         self.prev_dy = None
@@ -182,16 +187,24 @@ class PidController(Controller):
             p = self.kp * (self.b * self.setpoint - y)
             self.integral = self.check('tau', tau) - self.feedforward - p
 
-    def _law(self, q, qd, t):
+    def _weighted_setpoints(self):
+        # c r and b r, recomputed when reset() (or an assignment) replaces the set-point
         r = self.setpoint
-        dy = self.c * r - q
+        if self._weighted_for is not r:
+            self._cr, self._br, self._weighted_for = self.c * r, self.b * r, r
+        return self._cr, self._br
+
+    def _law(self, q, qd, t):
+        # the module header's law; products of constants (Ki T, T / Tt) formed once at design
+        cr, br = self._weighted_setpoints()
+        dy = cr - q
         if self.prev_dy is None:
             self.prev_dy = dy
         self.deriv = self.ad * self.deriv + self.bd * (dy - self.prev_dy)
         self.prev_dy = dy
-        v = self.feedforward + self.kp * (self.b * r - q) + self.integral + self.deriv
+        v = self.feedforward + self.kp * (br - q) + self.integral + self.deriv
         u = self.saturate(v)
-        self.integral = self.integral + self.ki * self.period * (r - q)
+        self.integral = self.integral + self._ki_t * (self.setpoint - q)
         if self.anti_windup:
-            self.integral = self.integral + self.period / self.tt * (u - v)
+            self.integral = self.integral + self._t_tt * (u - v)
         return u
