@@ -156,7 +156,7 @@ class Simulator:
         tau = np.asarray(tau_act, float)
         if self.saturate:
             lim = self.mech.torque_limits
-            tau = np.clip(tau, -lim, lim)
+            tau = np.minimum(np.maximum(tau, -lim), lim)  # np.clip without its wrapper
         return tau
 
     def _stage(self, wrench):

@@ -69,11 +69,13 @@ def _closure_terms(mech, q, with_jacobian):
 
 
 def _point_ends(mech):
-    # per 3-D closure: (joint1, point in joint1, joint2, point in joint2), built once
-    ends = getattr(mech, '_closure_points', None)
-    if ends is None:
-        ends = [(j1, p1.translation.copy(), j2, p2.translation.copy())
-                for (j1, p1), (j2, p2) in mech._closure_frames]
+    # per closure: (joint1, point in joint1, joint2, point in joint2), built once; None
+    # when a closure is not a point closure (6-D: orientations too)
+    ends = getattr(mech, '_closure_points', False)
+    if ends is False:
+        ends = None if any(spec.size != 3 for spec in mech.closures) else [
+            (j1, p1.translation.copy(), j2, p2.translation.copy())
+            for (j1, p1), (j2, p2) in mech._closure_frames]
         mech._closure_points = ends
     return ends
 
@@ -81,14 +83,15 @@ def _point_ends(mech):
 def closure_residual(mech, q):
     """Closure error c(q) (m for positions, rad for orientations), stacked per closure."""
     q = np.asarray(q, float)
-    if any(spec.size != 3 for spec in mech.closures):
+    ends = _point_ends(mech)
+    if ends is None:
         return _closure_terms(mech, q, False)[0]
     # point closures only (every step of a simulation checks this): the two ends' world
     # positions from the joint placements, R p + t as in (oMi * placement).translation
     pin.forwardKinematics(mech.model, mech.data, q)
     omi = mech.data.oMi
     out = np.empty(mech.nc)
-    for i, (j1, p1, j2, p2) in enumerate(_point_ends(mech)):
+    for i, (j1, p1, j2, p2) in enumerate(ends):
         out[3 * i:3 * i + 3] = omi[j1].act(p1) - omi[j2].act(p2)
     return out
 

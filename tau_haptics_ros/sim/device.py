@@ -7,6 +7,8 @@ start of the period plus any external wrench. This object is the whole of ``tau_
 physics, and what the offline experiments run.
 """
 
+import bisect
+
 import numpy as np
 
 from .. import kinematics
@@ -33,6 +35,7 @@ class WrenchProfile:
         if not np.all(np.isfinite(w)):
             raise ValueError('wrench profile: non-finite wrench value')
         self.start_times = times
+        self._starts = times.tolist()
         self.wrenches = w.reshape(-1, 6)
 
     @classmethod
@@ -44,7 +47,7 @@ class WrenchProfile:
 
     def __call__(self, t):
         """Wrench [fx, fy, fz, mx, my, mz] (N, N m) at time ``t`` (s)."""
-        i = np.searchsorted(self.start_times, t + 1e-12, side='right') - 1
+        i = bisect.bisect_right(self._starts, t + 1e-12) - 1  # np.searchsorted, side='right'
         return self.wrenches[i].copy() if i >= 0 else np.zeros(6)
 
 
