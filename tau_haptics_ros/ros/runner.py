@@ -3,9 +3,11 @@
 The executor: rclpy's C++ ``EventsExecutor`` by default, which serves a 1 kHz
 subscription-to-publication loop with about half the latency of the Python
 ``SingleThreadedExecutor`` (measured by ``python -m tau_haptics_ros bench``); the
-environment variable ``TAU_HAPTICS_EXECUTOR=single`` selects the latter.
+environment variable ``TAU_HAPTICS_EXECUTOR=single`` selects the latter. Objects built at
+start are frozen out of the garbage collector before spinning (``gc.freeze``).
 """
 
+import gc
 import os
 import sys
 
@@ -46,6 +48,11 @@ def run_node(node_factory, doc, args=None):
     executor = None
     try:
         node = node_factory()
+        # what start-up built lives as long as the node: out of the cyclic collector's way,
+        # or one full collection (~0.1 s over the ~130 000 objects of Pinocchio, numpy,
+        # python-control) stalls the 1 kHz loop for a hundred periods
+        gc.collect()
+        gc.freeze()
         executor = make_executor()
         executor.add_node(node)
         if isinstance(executor, SingleThreadedExecutor):
