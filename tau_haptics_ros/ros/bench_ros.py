@@ -12,6 +12,7 @@ loopback, a domain of this run's own (:func:`~tau_haptics_ros.ros.experiment.ros
 - Peak resident memory (VmHWM) of each node process, read before it is stopped.
 """
 
+import gc
 import json
 import os
 import pathlib
@@ -155,6 +156,8 @@ def run_ros_benchmarks(mech, round_trips=2000, warmup=200, lockstep_s=10.0, time
         for target in targets.values():
             spin_until(lambda t=target: _answers(t, msg, executor), 30.0, 'no first answer')
         say(f'round trips: {warmup} warm-up and {round_trips} timed through each node')
+        gc.collect()
+        gc.freeze()  # as the nodes do (runner.run_node): no full collection while timing
         rtt = {'ros': [], 'echo': []}
         for k in range(warmup + round_trips):
             for name, target in targets.items():
