@@ -10,6 +10,12 @@ wall_controller:
     period: 0.001                 # s
     torque_limit: 2.0             # N m, every joint (paper, Section V)
     world_frame: world
+    # safety (README, "Safety: bad input and faults")
+    state_timeout: 0.05           # s without a trusted joint state before the safe state
+    setpoint_speed: 0.2           # rad/s: a new set-point is approached this fast (fastest joint)
+    workspace:                    # set-points accepted: TCP within this box around home
+      half_side: 0.025            # m, per axis
+      half_angle: 0.17453292519943295  # rad (10 deg), per roll-pitch-yaw angle
     pid:
       natural_frequency: 100.0    # rad/s, closed loop (paper)
       damping: 0.78               # closed loop (paper)

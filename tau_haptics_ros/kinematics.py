@@ -68,9 +68,32 @@ def _closure_terms(mech, q, with_jacobian):
     return r, (np.vstack(jac) if jac else np.zeros((0, mech.nv)))
 
 
+def _point_ends(mech):
+    # per closure: (joint1, point in joint1, joint2, point in joint2), built once; None
+    # when a closure is not a point closure (6-D: orientations too)
+    ends = getattr(mech, '_closure_points', False)
+    if ends is False:
+        ends = None if any(spec.size != 3 for spec in mech.closures) else [
+            (j1, p1.translation.copy(), j2, p2.translation.copy())
+            for (j1, p1), (j2, p2) in mech._closure_frames]
+        mech._closure_points = ends
+    return ends
+
+
 def closure_residual(mech, q):
     """Closure error c(q) (m for positions, rad for orientations), stacked per closure."""
-    return _closure_terms(mech, np.asarray(q, float), False)[0]
+    q = np.asarray(q, float)
+    ends = _point_ends(mech)
+    if ends is None:
+        return _closure_terms(mech, q, False)[0]
+    # point closures only (every step of a simulation checks this): the two ends' world
+    # positions from the joint placements, R p + t as in (oMi * placement).translation
+    pin.forwardKinematics(mech.model, mech.data, q)
+    omi = mech.data.oMi
+    out = np.empty(mech.nc)
+    for i, (j1, p1, j2, p2) in enumerate(ends):
+        out[3 * i:3 * i + 3] = omi[j1].act(p1) - omi[j2].act(p2)
+    return out
 
 
 def closure_jacobian(mech, q):
@@ -195,12 +218,14 @@ def inverse_kinematics(mech, pose, q_guess=None, tol=1e-10, max_iter=60):
         f'outside the workspace or at a singularity')
 
 
-def tangent_basis(mech, q):
+def tangent_basis(mech, q, closure_jacobian=None):
     """Basis S (nv x n_act) of the velocities compatible with the closures at ``q``.
 
     ``qdot = S @ qdot_act``; ``closure_jacobian(q) @ S == 0``; ``S[actuated_idx] == I``.
+    A ``closure_jacobian`` already computed at ``q`` is used instead of computing it again.
     """
-    jc = closure_jacobian(mech, q)
+    jc = _closure_terms(mech, np.asarray(q, float), True)[1] if closure_jacobian is None \
+        else closure_jacobian
     n_act = len(mech.actuated_idx)
     s = np.zeros((mech.nv, n_act))
     s[mech.actuated_idx] = np.eye(n_act)
