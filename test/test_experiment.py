@@ -95,6 +95,18 @@ def test_bags_open_with_a_standard_reader(ros_runs, kind):
         assert summary['/linear_model/A'][0] == 'std_msgs/msg/Float64MultiArray'
     statuses = [json.loads(msg.data) for _, _, msg in read_messages(path, ['/tau_sim/status'])]
     assert statuses[-1]['done']
+    # one answer per state, stamped with it, the same torques as the ros2_control topic
+    states, stamped, plain = [], [], []
+    for topic, _, msg in read_messages(path, ['/joint_states', '/joint_commands',
+                                              '/effort_controller/commands']):
+        if topic == '/effort_controller/commands':
+            plain.append(tuple(msg.data))
+            continue
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        (states if topic == '/joint_states' else stamped).append(
+            key if topic == '/joint_states' else (key, tuple(msg.effort)))
+    assert [key for key, _ in stamped] == states
+    assert [effort for _, effort in stamped] == plain
 
 
 def test_golden_bag_replayed_into_wall_controller(tau, ros_node, tmp_path):

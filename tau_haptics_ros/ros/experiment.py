@@ -35,6 +35,7 @@ __all__ = ['TOPICS', 'ros_environment', 'run_ros_experiment']
 TOPICS = {
     '/joint_states': (JointState, 'sensor_msgs/msg/JointState', False),
     '/effort_controller/commands': (Float64MultiArray, 'std_msgs/msg/Float64MultiArray', False),
+    '/joint_commands': (JointState, 'sensor_msgs/msg/JointState', False),
     '/tcp_pose': (PoseStamped, 'geometry_msgs/msg/PoseStamped', False),
     '/tcp_wrench': (WrenchStamped, 'geometry_msgs/msg/WrenchStamped', False),
     '/clock': (Clock, 'rosgraph_msgs/msg/Clock', False),

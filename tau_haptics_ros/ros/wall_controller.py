@@ -103,6 +103,7 @@ class WallControllerNode(Node):
         self.status_pub = self.create_publisher(String, 'wall_controller/status', LATCHED)
         self._status = None
         self._last_fault = None
+        self._warned = {}
         self._publish_status()
         self.watchdog_timer = None
         self._start_watchdog()
@@ -183,8 +184,7 @@ class WallControllerNode(Node):
                 effort = measured_effort(msg, self.loop.controller.joint_names)
             tau = self.loop.command(q, qd, t, now, effort)
         if tau is None:
-            self.get_logger().warning(f'{self.loop.rejected}; ignored (the device keeps the '
-                                      f'last command)', throttle_duration_sec=WARN_EVERY)
+            self._warn_rejected(now)
             return
         self._publish(tau, msg.header.stamp)
         self._report_fault()
@@ -202,6 +202,14 @@ class WallControllerNode(Node):
         self.stamped_pub.publish(self._stamped)
 
     # -- reporting --------------------------------------------------------------------
+    def _warn_rejected(self, now):
+        # at most once per WARN_EVERY for each kind of rejection (its first words)
+        reason = self.loop.rejected
+        kind = reason[:48]
+        if now - self._warned.get(kind, -np.inf) >= WARN_EVERY:
+            self._warned[kind] = now
+            self.get_logger().warning(f'{reason}; ignored (the device keeps the last command)')
+
     def _report_fault(self):
         fault = self.loop.fault
         if fault != self._last_fault:
