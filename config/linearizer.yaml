@@ -7,3 +7,6 @@ linearizer:
     world_frame: world            # frame_id accepted on wall_setpoint
     # initial operating point, TCP pose [px, py, pz, alpha, beta, gamma] (m, rad): home
     operating_point: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    workspace:                    # set-points served: as wall_controller accepts them
+      half_side: 0.025            # m, per axis around home
+      half_angle: 0.17453292519943295  # rad (10 deg), per roll-pitch-yaw angle

@@ -67,7 +67,7 @@ def test_linearizer_serves_latched_models(tau, ros_node, tmp_path):
         assert len(received['A']) == count  # nothing new served
         assert np.array_equal(received['A'][-1], a_new)
     text = log.read_text()
-    assert 'unreachable' in text or 'not reached' in text, text
+    assert 'outside the workspace' in text and 'px = 0.4 m' in text, text
 
 
 def test_linearizer_params_file_and_validation(tau, tmp_path):

@@ -131,6 +131,21 @@ def test_node_watchdog_commands_the_safe_torque_then_resumes(tau, ros_node, tmp_
         status = _Status(ros_node)
         assert probe.wait_for_node(30.0), log.read_text()
         assert probe.spin_until(lambda: 'LQR designed' in log.read_text(), 40.0)
+        # a model of the wrong size on the linearizer's topics: refused, the gains stay
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+        from tau_haptics_ros.ros.conversions import matrix_to_msg
+        pubs = {part: ros_node.create_publisher(kind, f'linear_model/{part}', LATCHED)
+                for part, kind in (('A', Float64MultiArray), ('B', Float64MultiArray),
+                                   ('operating_point', JointState))}
+        assert probe.spin_until(lambda: all(p.get_subscription_count() for p in
+                                            pubs.values()), 10.0)
+        pubs['A'].publish(matrix_to_msg(np.eye(10)))
+        pubs['B'].publish(matrix_to_msg(np.ones((10, 6))))
+        pubs['operating_point'].publish(JointState(name=tau.actuated_joints,
+                                                   position=[0.0] * 6, effort=[0.0] * 6))
+        assert probe.spin_until(lambda: 'linear model refused' in log.read_text(), 10.0)
+        assert probe.spin_until(lambda: status.value['rejected_models'] == 1, 5.0)
         for q, v, t in _states(tau, 3):
             probe.exchange(q, v, t)
         count = len(probe.commands)

@@ -4,8 +4,10 @@ Publishes, transient-local (latched) so that late subscribers get the current mo
 ``linear_model/A``, ``/B``, ``/C``, ``/D`` (std_msgs/Float64MultiArray, rows x cols layout),
 ``linear_model/operating_point`` (sensor_msgs/JointState: actuated joints, position q0 in rad,
 effort tau0 in N m) and ``linear_model/pose`` (geometry_msgs/PoseStamped, the TCP pose).
-Subscribes ``wall_setpoint`` (geometry_msgs/PoseStamped): a reachable pose is linearised and
-served; an unreachable or malformed one is logged with the reason, and the last model stays.
+Subscribes ``wall_setpoint`` (geometry_msgs/PoseStamped): a reachable pose inside the
+workspace box (``workspace.half_side``, ``workspace.half_angle``, the wall controller's) is
+linearised and served; an unreachable, outside or malformed one is logged with the reason,
+and the last model stays.
 
 Parameters: ``urdf`` (read-only; empty = installed urdf/tau.urdf), ``method`` ('analytic' or
 'fd'), ``world_frame`` (frame_id accepted on wall_setpoint, default 'world'),
@@ -22,6 +24,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from .. import kinematics
 from ..linear import LinearizationError, linearize
 from ..mechanism import Mechanism
 from ..resources import urdf_path
@@ -53,6 +56,14 @@ class LinearizerNode(Node):
             description='initial TCP pose [px, py, pz, alpha, beta, gamma] (m, rad), '
                         f'|p| <= {POSE_LIMIT} m, |angle| <= pi',
             floating_point_range=[FloatingPointRange(from_value=-np.pi, to_value=np.pi)]))
+        self.declare_parameter('workspace.half_side', 0.025, ParameterDescriptor(
+            description='m: set-points accepted within this box around home, per axis '
+                        '(as wall_controller)',
+            floating_point_range=[FloatingPointRange(from_value=1e-4, to_value=POSE_LIMIT)]))
+        self.declare_parameter('workspace.half_angle', float(np.deg2rad(10.0)),
+                               ParameterDescriptor(
+            description='rad: and within this angle per roll-pitch-yaw angle',
+            floating_point_range=[FloatingPointRange(from_value=1e-4, to_value=np.pi / 2)]))
         self.add_on_set_parameters_callback(self._validate)
         path = self.get_parameter('urdf').value or urdf_path()
         self.mechanism = Mechanism.from_urdf(path)
@@ -61,7 +72,9 @@ class LinearizerNode(Node):
         self.op_pub = self.create_publisher(JointState, 'linear_model/operating_point',
                                             LATCHED)
         self.pose_pub = self.create_publisher(PoseStamped, 'linear_model/pose', LATCHED)
+        # volatile and latched set-point publishers both heard (a restart gets the latched)
         self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, 10)
+        self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, LATCHED)
         self.model = None
         self.serve(np.array(self.get_parameter('operating_point').value, dtype=float))
 
@@ -117,8 +130,12 @@ class LinearizerNode(Node):
                                       f'ignored, expected {frame!r}')
             return
         try:
-            pose = pose_msg_to_array(msg.pose)
+            pose = kinematics.check_workspace(
+                pose_msg_to_array(msg.pose), self.get_parameter('workspace.half_side').value,
+                self.get_parameter('workspace.half_angle').value)
         except ValueError as err:
+            # the wall controller refuses it too: serving it would re-design the LQR at a
+            # pose it does not hold
             self.get_logger().warning(f'wall_setpoint ignored: {err}')
             return
         self.serve(pose)
