@@ -161,6 +161,16 @@ def _cross(a, b):
     return out
 
 
+def _support(mech, joint):
+    # velocity indices of the joints supporting ``joint`` and the mask [m, k]: m before k,
+    # built once per mechanism and joint
+    cache = mech.__dict__.setdefault('_support_cache', {})
+    if joint not in cache:
+        support = [mech.model.joints[j].idx_v for j in mech.model.supports[joint][1:]]
+        cache[joint] = (support, np.triu(np.ones((len(support), len(support))), 1)[:, :, None])
+    return cache[joint]
+
+
 def _fixed_force_stiffness(mech, joint, point, force, twists):
     """d/dq of J_p(q)^T f for a world-fixed force f (N) at a point p (m) of a joint's body.
 
@@ -170,12 +180,13 @@ def _fixed_force_stiffness(mech, joint, point, force, twists):
     and d p / d q_m = v_m + w_m x p. ``twists`` (6 x nv) are the world-frame joint twists
     of ``computeJointJacobians`` at the configuration. Returns the (nv x nv) matrix dQ/dq.
     """
-    support = [mech.model.joints[j].idx_v for j in mech.model.supports[joint][1:]]
+    support, before = _support(mech, joint)
     xi = twists[:, support]
     v, w = xi[:3].T, xi[3:].T     # (s, 3) each; row i is joint support[i]
-    before = np.triu(np.ones((len(support), len(support))), 1)[:, :, None]  # [m, k]: m < k
-    dv = (_cross(w[:, None], v[None]) + _cross(v[:, None], w[None])) * before
-    dw = _cross(w[:, None], w[None]) * before
+    # w_m x v_k, v_m x w_k and w_m x w_k in one product of stacked operands
+    pairs = _cross(np.stack([w, v, w])[:, :, None], np.stack([v, w, w])[:, None])
+    dv = (pairs[0] + pairs[1]) * before
+    dw = pairs[2] * before
     dp = v + _cross(w, point)                                     # [m]
     dq_dm = dv + _cross(dw, point) + _cross(w[None], dp[:, None])    # [m, k]
     out = np.zeros((mech.nv, mech.nv))
@@ -183,8 +194,8 @@ def _fixed_force_stiffness(mech, joint, point, force, twists):
     return out
 
 
-def analytic_ab(mech, q, tau0):
-    """Compute A and B at a rest point analytically.
+def analytic_ab(mech, q, tau0, basis=None):
+    """Compute A and B at a rest point analytically (``basis``: S at ``q``, if known).
 
     B and the damping block come from Pinocchio's ``computeConstraintDynamicsDerivatives``
     projected with S. The stiffness block uses the reduced Hessian of the constrained
@@ -202,7 +213,7 @@ def analytic_ab(mech, q, tau0):
     # one closure Jacobian serves S and the closure forces; it leaves the joint twists and
     # placements at q in mech.data, kept before the dynamics calls below overwrite them
     jc = kinematics.closure_jacobian(mech, q)
-    s = kinematics.tangent_basis(mech, q, closure_jacobian=jc)
+    s = kinematics.tangent_basis(mech, q, closure_jacobian=jc) if basis is None else basis
     twists = mech.data.J.copy()
     ends = [[(joint, (mech.data.oMi[joint] * placement).translation, sign)
              for (joint, placement), sign in zip(pair, (1.0, -1.0))]
@@ -288,12 +299,15 @@ def linearize(mech, operating_point=None, method='analytic', check=False):
     if method not in ('analytic', 'fd'):
         raise ValueError(f"method: expected 'analytic' or 'fd', got {method!r}")
     q = _operating_point(mech, operating_point)
-    tau0 = dynamics.equilibrium_torque(mech, q)
+    basis = kinematics.tangent_basis(mech, q)
+    tau0 = dynamics.equilibrium_torque(mech, q, basis=basis)
     results, info = {}, {}
     for name in ((method, 'fd' if method == 'analytic' else 'analytic') if check else (method,)):
         start = time.perf_counter()
-        compute = analytic_ab if name == 'analytic' else finite_difference_ab
-        results[name] = compute(mech, q, tau0)
+        if name == 'analytic':
+            results[name] = analytic_ab(mech, q, tau0, basis)
+        else:
+            results[name] = finite_difference_ab(mech, q, tau0)
         info[f'seconds_{name}'] = time.perf_counter() - start
     if check:
         info['fd_vs_analytic_rel_err'] = max(
