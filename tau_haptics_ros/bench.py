@@ -14,7 +14,9 @@ measured in the same run:
   the ``wall_controller`` node and through a bare ``echo`` node, interleaved; missed steps of
   a lockstep run; the peak resident memory of each node.
 
-Timings are the best of several repeats (the least disturbed by other load).
+Timings are the best of several repeats (the least disturbed by other load); the ``*_in_calls``
+figures express a time in bare ``constraintDynamics`` calls timed in the same run, which
+moves less with the load of a shared machine than a time does.
 """
 
 import os
@@ -124,11 +126,14 @@ def run_benchmarks(mech, repeat=5, ros=True, quick=False, progress=None):
     out = {'machine': machine(), 'quick': bool(quick)}
     say('offline: closed-loop experiment and bare constraintDynamics')
     out.update(sim_benchmark(mech, repeat=max(1, repeat - 2)))
+    call = 1e-6 * out['constraint_dynamics_us']
     say('offline: linearisation')
     t_analytic = _best_of(lambda: linearize(mech), repeat, 10)
     t_fd = _best_of(lambda: linearize(mech, method='fd'), repeat, 3)
     out.update({'linearize_analytic_ms': 1e3 * t_analytic, 'linearize_fd_ms': 1e3 * t_fd,
-                'fd_over_analytic': t_fd / t_analytic})
+                'fd_over_analytic': t_fd / t_analytic,
+                # in bare dynamics calls of the same run: steadier than ms on a shared machine
+                'linearize_analytic_in_calls': t_analytic / call})
     model = linearize(mech)
     q0 = mech.q_home[mech.actuated_idx]
     qd = np.zeros(len(q0))
@@ -140,6 +145,7 @@ def run_benchmarks(mech, repeat=5, ros=True, quick=False, progress=None):
         t_step = _best_of(lambda: controller.step(q, qd, 0.0), repeat, 2000)
         out[f'{kind}_step_us'] = 1e6 * t_step
         out[f'{kind}_step_over_period'] = t_step / controller.period
+        out[f'{kind}_step_in_calls'] = t_step / call
     rss = {'bench': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
     if ros:
         from .ros.bench_ros import run_ros_benchmarks
