@@ -282,9 +282,10 @@ def _cmd_bench(args):
               f"us, p99 {r['ros_rtt_p99_us']:.0f} us; echo p50 {r['echo_rtt_p50_us']:.0f} us, "
               f"p99 {r['echo_rtt_p99_us']:.0f} us; ratio p50 {r['rtt_ratio_p50']:.2f}, "
               f"p99 {r['rtt_ratio_p99']:.2f}")
+        rate = 'rate unseen' if r['lockstep_rtf'] is None else \
+            f"{r['lockstep_rtf']:.2f} x real time"
         print(f"lockstep over ROS: {r['lockstep_missed_steps']} missed of "
-              f"{r['lockstep_steps']} steps ({r['lockstep_sim_s']:g} s simulated, "
-              f"{r['lockstep_rtf']:.2f} x real time)")
+              f"{r['lockstep_steps']} steps ({r['lockstep_sim_s']:g} s simulated, {rate})")
     memory = ', '.join(f'{name} {mb:.0f} MB' for name, mb in r['peak_rss_mb'].items())
     print(f'peak resident memory: {memory}')
     return 0

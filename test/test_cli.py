@@ -78,11 +78,13 @@ def test_bench_json_reports_every_figure():
                 'linearize_fd_ms', 'fd_over_analytic', 'lqr_step_us', 'pid_step_us',
                 'lqr_step_over_period', 'pid_step_over_period', 'ros_rtt_p50_us',
                 'ros_rtt_p99_us', 'echo_rtt_p50_us', 'echo_rtt_p99_us', 'rtt_ratio_p50',
-                'rtt_ratio_p99', 'lockstep_rtf', 'linearize_analytic_in_calls',
+                'rtt_ratio_p99', 'linearize_analytic_in_calls',
                 'lqr_step_in_calls', 'pid_step_in_calls', 'constraint_dynamics_us',
                 'sim_rtf_substeps_1'):
         assert isinstance(data[key], float) and np.isfinite(data[key]) and data[key] > 0, key
     assert isinstance(data['lockstep_missed_steps'], int) and data['lockstep_missed_steps'] >= 0
+    # None when discovery hid every status but the last (a loaded machine)
+    assert data['lockstep_rtf'] is None or data['lockstep_rtf'] > 0
     assert data['lockstep_steps'] == 1000
     assert set(data['peak_rss_mb']) == {'bench', 'wall_controller', 'echo', 'tau_sim'}
     assert all(mb > 0 for mb in data['peak_rss_mb'].values())

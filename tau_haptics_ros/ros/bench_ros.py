@@ -111,8 +111,12 @@ def run_ros_benchmarks(mech, round_trips=2000, warmup=200, lockstep_s=10.0, time
     procs = {}
     statuses = {}
 
+    sim_progress = []  # (arrival time, simulated time) of tau_sim's statuses once started
+
     def on_status(key, msg):
         statuses[key] = json.loads(msg.data)
+        if key == 'tau_sim' and statuses[key]['started']:
+            sim_progress.append((time.monotonic(), statuses[key]['sim_time_s']))
     node.create_subscription(String, 'wall_controller/status',
                              lambda m: on_status('wall_controller', m), LATCHED)
     node.create_subscription(String, 'tau_sim/status', lambda m: on_status('tau_sim', m),
@@ -177,15 +181,16 @@ def run_ros_benchmarks(mech, round_trips=2000, warmup=200, lockstep_s=10.0, time
                                    '-p', 'wait_for_subscribers:=1'], log_dir, 'tau_sim', env)
         spin_until(lambda: statuses.get('tau_sim', {}).get('started'), 60.0,
                    'tau_sim did not start')
-        started = time.monotonic()
         spin_until(lambda: statuses.get('tau_sim', {}).get('done'), 60.0 + 30.0 * lockstep_s,
                    'tau_sim did not finish')
-        wall = time.monotonic() - started
         status = statuses['tau_sim']
         out['lockstep_sim_s'] = status['sim_time_s']
         out['lockstep_steps'] = status['steps']
         out['lockstep_missed_steps'] = status['missed_steps']
-        out['lockstep_rtf'] = status['sim_time_s'] / wall
+        # from the first status seen running to the last (statuses come every 100 steps;
+        # discovery may hide the first ones, so not from the start)
+        (t0, s0), (t1, s1) = sim_progress[0], sim_progress[-1]
+        out['lockstep_rtf'] = (s1 - s0) / (t1 - t0) if t1 > t0 and s1 > s0 else None
         for name, (proc, _) in procs.items():
             out[f'peak_rss_mb_{name}'] = peak_rss_mb(proc.pid)
     finally:
