@@ -4,7 +4,7 @@ tau_sim:
   ros__parameters:
     urdf: ""                      # empty: the installed urdf/tau.urdf
     period: 0.001                 # s: I/O at 1 kHz
-    substeps: 4                   # RK4 steps per period (integration at 4 kHz)
+    substeps: 1                   # RK4 steps per period: 1 = 1 kHz, as accurate as 4 (README)
     mode: lockstep                # lockstep: one period per command; free: wall-clock rate
     command_timeout: 2.0          # s: lockstep waits this long before counting a missed step
     duration: 0.6                 # s of simulated time; 0 runs forever

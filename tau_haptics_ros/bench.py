@@ -5,7 +5,8 @@ cost beside its budget (the 1 ms control period) or beside the limit of the part
 measured in the same run:
 
 - ``sim_rtf``: simulated seconds per wall second of the paper's closed-loop experiment
-  offline (PID wall loop, 1 kHz control, 4 RK4 steps per period: what ``tau_sim`` runs), and
+  offline (PID wall loop, 1 kHz control, ``SUBSTEPS`` RK4 steps per period: what ``tau_sim``
+  runs), and
   ``sim_floor_rtf``: the same number of bare Pinocchio ``constraintDynamics`` calls per
   simulated second, timed alone; ``sim_floor_over_rtf`` is the price of everything else;
 - ``linearize_analytic_ms`` / ``linearize_fd_ms``: ``linearize`` at home;
@@ -59,18 +60,19 @@ def machine():
             'pinocchio': pin.__version__}
 
 
-def sim_benchmark(mech, kind='pid', repeat=3, substeps=4):
+def sim_benchmark(mech, kind='pid', repeat=3, substeps=None):
     """Time the paper's closed-loop experiment offline and the bare dynamics calls in it.
 
     Returns ``sim_rtf`` (simulated s per wall s, best of ``repeat``), ``sim_floor_rtf`` (as
     many bare ``constraintDynamics`` calls as the run makes per simulated second: 4 RK4
-    stages x ``substeps`` per 1 ms period) and their ratio; and the same experiment with one
-    RK4 step per period (``sim_rtf_substeps_1``) with the largest differences of its joint
-    positions and torques from the shipped rate's, beside the largest joint deviation.
+    stages x ``substeps`` per 1 ms period, default the shipped ``SUBSTEPS``) and their ratio;
+    and the same experiment at the finer ``REFERENCE_SUBSTEPS`` (``sim_rtf_reference``) with
+    the largest differences of the shipped rate's joint positions and torques from it, beside
+    the largest joint deviation.
     """
     from .control.loop import WallLoop
     from .sim.closed_loop import run_device
-    from .sim.device import VirtualDevice
+    from .sim.device import REFERENCE_SUBSTEPS, SUBSTEPS, VirtualDevice
     from .sim.scenario import HOME_POSE, PUSH, paper_profile
 
     def experiment(steps, runs):
@@ -85,13 +87,15 @@ def sim_benchmark(mech, kind='pid', repeat=3, substeps=4):
             record = run_device(device, loop.command, PUSH['duration_s'])
             best = min(best, time.perf_counter() - start)
         return best, record, loop.controller.period
+    substeps = SUBSTEPS if substeps is None else int(substeps)
     best, record, period = experiment(substeps, repeat)
-    # the alternative: one RK4 step per period, its trajectory beside the shipped one's
-    best_1, record_1, _ = experiment(1, repeat)
+    # the finer reference rate: the shipped trajectory beside its
+    best_ref, record_ref, _ = experiment(REFERENCE_SUBSTEPS, 1)
     alternative = {
-        'sim_rtf_substeps_1': PUSH['duration_s'] / best_1,
-        'substeps_1_max_dq_rad': float(np.abs(record_1['q'] - record['q']).max()),
-        'substeps_1_max_dtau_nm': float(np.abs(record_1['tau'] - record['tau']).max()),
+        'reference_substeps': REFERENCE_SUBSTEPS,
+        'sim_rtf_reference': PUSH['duration_s'] / best_ref,
+        'reference_max_dq_rad': float(np.abs(record_ref['q'] - record['q']).max()),
+        'reference_max_dtau_nm': float(np.abs(record_ref['tau'] - record['tau']).max()),
         'max_deviation_rad': float(np.abs(record['q'] - record['q'][0]).max())}
     calls_per_sim_s = 4 * substeps / period
     q, v, tau = mech.q_home.copy(), np.zeros(mech.nv), np.zeros(mech.nv)

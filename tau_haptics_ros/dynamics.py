@@ -199,7 +199,7 @@ class Simulator:
         self._tau_tree[self.mech.actuated_idx] = tau
         if wrench is not None:
             wrench = np.asarray(wrench, dtype=float)
-            if not np.any(wrench):
+            if not wrench.any():
                 wrench = None
         return tau, wrench
 

@@ -80,7 +80,7 @@ def test_bench_json_reports_every_figure():
                 'ros_rtt_p99_us', 'echo_rtt_p50_us', 'echo_rtt_p99_us', 'rtt_ratio_p50',
                 'rtt_ratio_p99', 'linearize_analytic_in_calls',
                 'lqr_step_in_calls', 'pid_step_in_calls', 'constraint_dynamics_us',
-                'sim_rtf_substeps_1'):
+                'sim_rtf_reference'):
         assert isinstance(data[key], float) and np.isfinite(data[key]) and data[key] > 0, key
     assert isinstance(data['lockstep_missed_steps'], int) and data['lockstep_missed_steps'] >= 0
     # None when discovery hid every status but the last (a loaded machine)

@@ -1,6 +1,7 @@
 """Constrained dynamics: equilibrium torques, energy conservation, closure drift."""
 
 import numpy as np
+import pytest
 import pinocchio as pin
 
 from tau_haptics_ros import dynamics as D
@@ -82,3 +83,17 @@ def test_reduced_mass_matrix_is_symmetric_positive(tau):
     m = D.reduced_mass_matrix(tau, tau.q_home)
     assert np.allclose(m, m.T)
     assert np.linalg.eigvalsh(m).min() > 0
+
+
+@pytest.mark.parametrize('kind', ['lqr', 'pid'])
+def test_shipped_integration_rate_matches_the_finer_one(tau, kind):
+    """One RK4 step per control period (shipped) gives the paper's experiment of four."""
+    from tau_haptics_ros.sim import scenario
+    from tau_haptics_ros.sim.device import REFERENCE_SUBSTEPS, SUBSTEPS
+    shipped, _ = scenario.run_experiment(tau, kind, substeps=SUBSTEPS)
+    finer, _ = scenario.run_experiment(tau, kind, substeps=REFERENCE_SUBSTEPS)
+    deviation = np.abs(finer['q'] - finer['q'][0]).max()
+    assert deviation > 1e-5                          # the push moved the joints ...
+    assert np.abs(shipped['q'] - finer['q']).max() < 1e-12   # ... the same way
+    assert np.abs(shipped['tau'] - finer['tau']).max() < 1e-9
+    assert shipped['closure_residual'] < 1e-9

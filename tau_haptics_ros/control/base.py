@@ -11,9 +11,13 @@ never reaches the control law: ``step`` returns the safe torque (the gravity-hol
 feed-forward, saturated) and ``fault`` says why.
 """
 
+import math
+
 import numpy as np
 
 __all__ = ['Controller', 'ControllerError']
+
+_add_reduce = np.add.reduce
 
 
 class ControllerError(ValueError):
@@ -55,14 +59,16 @@ class Controller:
     def check(self, name, value):
         """Return ``value`` as n finite floats, else raise ValueError naming it."""
         value = np.asarray(value, dtype=float)
-        if value.shape == self._shape and np.isfinite(value).all():
-            return value  # the per-step path: no wrapper functions, no message
+        if value.shape == self._shape and math.isfinite(_add_reduce(value)):
+            # the per-step path: a sum is finite only if every term is (no wrappers)
+            return value
         if value.shape != (self.n,):
             raise ValueError(f'{name}: expected {self.n} values ({self.joint_names}), got shape '
                              f'{value.shape}')
         if not np.all(np.isfinite(value)):
             raise ValueError(f'{name}: non-finite value in {value.tolist()}')
-        return value
+        raise ValueError(f'{name}: values too large to be joint quantities (their sum '
+                         f'overflows): {value.tolist()}')
 
     def check_model(self, model):
         """Refuse a model that cannot be designed on, saying why.
@@ -134,6 +140,18 @@ class Controller:
             return self.safe_torque()
         self.fault = None
         return self._law(q, qd, float(t))
+
+    def law(self, q, qd, t):
+        """Return the saturated torques (N m) for a state already checked (see :meth:`check`).
+
+        The per-period path of a caller that validates its input itself (the wall loop):
+        :meth:`step` without the second check.
+        """
+        if self.setpoint is None:
+            self.fault = 'no set-point: reset(setpoint) first'
+            return self.safe_torque()
+        self.fault = None
+        return self._law(q, qd, t)
 
     def _law(self, q, qd, t):
         raise NotImplementedError

@@ -28,6 +28,8 @@ offline and in the node. A haptic device holds a person's hand, so the loop trus
 Every torque returned is finite and within the torque limits.
 """
 
+import math
+
 import numpy as np
 
 from .. import dynamics, kinematics
@@ -220,7 +222,7 @@ class WallLoop:
             q = self.controller.check('q', q)
             qd = self.controller.check('qd', qd)
             t = float(t)
-            if not np.isfinite(t):
+            if not math.isfinite(t):
                 raise ValueError(f'stamp: {t!r} s is not finite')
         except (ValueError, TypeError) as err:
             return self.reject(f'joint state rejected: {err}')
@@ -243,10 +245,11 @@ class WallLoop:
             self.fault = 'waiting for a linear model (linear_model/*) to design the LQR'
             tau = self._safe_tau
         else:
-            self._advance_reference()
-            tau = self.controller.step(q, qd, t)
+            if self._ramp is not None:
+                self._advance_reference()
+            tau = self.controller.law(q, qd, t)      # q, qd checked above
             self.fault = self.controller.fault
-            if not np.all(np.isfinite(tau)):
+            if not math.isfinite(np.add.reduce(tau)):
                 # finite but absurd inputs (1e300 rad) can overflow the law
                 self.fault = f'the control law gave non-finite torques {tau.tolist()}'
                 tau = self._safe_tau

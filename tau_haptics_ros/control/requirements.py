@@ -10,7 +10,7 @@ import pinocchio as pin
 
 from .. import dynamics, kinematics
 from ..sim.closed_loop import run_closed_loop
-from ..sim.device import WrenchProfile
+from ..sim.device import SUBSTEPS, WrenchProfile
 
 __all__ = ['TABLE_II', 'step_metrics', 'step_tests', 'step_checks', 'disturbance_metrics',
            'disturbance_test', 'evaluate']
@@ -60,7 +60,7 @@ def _hold(mech, controller, q_act):
     controller.reset(q_act, q=mech.q_home[mech.actuated_idx])
 
 
-def step_tests(mech, controller, step=STEP_RAD, duration=STEP_DURATION, substeps=4):
+def step_tests(mech, controller, step=STEP_RAD, duration=STEP_DURATION, substeps=SUBSTEPS):
     """Step of each joint's set-point alone by ``step`` rad from home, on the nonlinear plant."""
     q0 = mech.q_home[mech.actuated_idx]
     tau0 = controller.feedforward.copy()
@@ -116,7 +116,7 @@ def step_checks(steps):
 
 
 def disturbance_test(mech, controller, force=PUSH_N, start=PUSH_START, stop=PUSH_STOP,
-                     end=PUSH_END, axis=2, substeps=4):
+                     end=PUSH_END, axis=2, substeps=SUBSTEPS):
     """Run the paper's push: ``force`` N along z at the TCP from ``start`` to ``stop``, at home.
 
     Returns the run and its :func:`disturbance_metrics` (plus the largest closure residual).
@@ -131,7 +131,7 @@ def disturbance_test(mech, controller, force=PUSH_N, start=PUSH_START, stop=PUSH
     return run, metrics
 
 
-def evaluate(mech, controller, substeps=4):
+def evaluate(mech, controller, substeps=SUBSTEPS):
     """Both Table II tests; ``meets_table_ii`` is computed from the measurements."""
     steps = step_tests(mech, controller, substeps=substeps)
     _, dist = disturbance_test(mech, controller, substeps=substeps)

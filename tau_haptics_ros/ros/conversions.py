@@ -12,7 +12,8 @@ from geometry_msgs.msg import Pose
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 __all__ = ['matrix_to_msg', 'msg_to_matrix', 'vector_to_msg', 'pose_msg_to_array',
-           'array_to_pose_msg', 'joint_state_to_arrays', 'measured_effort']
+           'array_to_pose_msg', 'joint_state_to_arrays', 'JointStateReader',
+           'measured_effort']
 
 
 def matrix_to_msg(matrix):
@@ -80,6 +81,62 @@ def array_to_pose_msg(pose):
     return msg
 
 
+class JointStateReader:
+    """Picks positions and velocities of ``names`` out of JointStates, by name.
+
+    The name layout of the last message is kept: a device sends the same names in the same
+    order every time, so the per-message work is an index lookup; a new layout is checked in
+    full (see :func:`joint_state_to_arrays`).
+    """
+
+    def __init__(self, names, known=None):
+        self.names = list(names)
+        self.known = None if known is None else frozenset(known)
+        self._layout = None        # the last message's names, and the index of ``names``
+        self._idx = None
+
+    def read(self, msg):
+        """Return (positions rad, velocities rad/s) in the order of ``names``; see below.
+
+        Raises
+        ------
+        ValueError
+            As :func:`joint_state_to_arrays`.
+        """
+        names = msg.name
+        if names != self._layout:
+            self._idx = self._check_names(names)
+            self._layout = list(names)
+        n = len(names)
+        if len(msg.position) != n:
+            raise ValueError(f'JointState has {n} names but {len(msg.position)} positions')
+        if len(msg.velocity) not in (0, n):
+            raise ValueError(f'JointState has {n} names but {len(msg.velocity)} velocities')
+        q = np.asarray(msg.position, dtype=float)[self._idx]
+        v = (np.asarray(msg.velocity, dtype=float)[self._idx] if len(msg.velocity)
+             else np.zeros(len(self.names)))
+        if not (np.isfinite(q).all() and np.isfinite(v).all()):
+            bad = [n for n, a, b in zip(self.names, q, v)
+                   if not (math.isfinite(a) and math.isfinite(b))]
+            raise ValueError(f'JointState has non-finite position or velocity for {bad}')
+        return q, v
+
+    def _check_names(self, names):
+        index = {name: i for i, name in enumerate(names)}
+        if len(index) != len(names):
+            dup = sorted({n for n in names if list(names).count(n) > 1})
+            raise ValueError(f'JointState names joints {dup} more than once')
+        if self.known is not None:
+            unknown = [n for n in names if n not in self.known]
+            if unknown:
+                raise ValueError(f'JointState has joints {unknown} that the device does not '
+                                 f'have (expected names from {sorted(self.known)})')
+        missing = [n for n in self.names if n not in index]
+        if missing:
+            raise ValueError(f'JointState lacks joints {missing} (has {list(names)})')
+        return np.array([index[n] for n in self.names], dtype=np.intp)
+
+
 def joint_state_to_arrays(msg, names, known=None):
     """Pick positions and velocities of ``names`` from a JointState, by name.
 
@@ -98,31 +155,7 @@ def joint_state_to_arrays(msg, names, known=None):
         A joint is missing, unknown or named twice, the message's arrays disagree in length,
         or a value is not finite.
     """
-    index = {name: i for i, name in enumerate(msg.name)}
-    if len(index) != len(msg.name):
-        dup = sorted({n for n in msg.name if list(msg.name).count(n) > 1})
-        raise ValueError(f'JointState names joints {dup} more than once')
-    if known is not None:
-        unknown = [n for n in msg.name if n not in known]
-        if unknown:
-            raise ValueError(f'JointState has joints {unknown} that the device does not have '
-                             f'(expected names from {sorted(known)})')
-    missing = [n for n in names if n not in index]
-    if missing:
-        raise ValueError(f'JointState lacks joints {missing} (has {list(msg.name)})')
-    if len(msg.position) != len(msg.name):
-        raise ValueError(f'JointState has {len(msg.name)} names but {len(msg.position)} '
-                         f'positions')
-    if len(msg.velocity) not in (0, len(msg.name)):
-        raise ValueError(f'JointState has {len(msg.name)} names but {len(msg.velocity)} '
-                         f'velocities')
-    q = np.array([msg.position[index[n]] for n in names], dtype=float)
-    v = (np.array([msg.velocity[index[n]] for n in names], dtype=float) if msg.velocity
-         else np.zeros(len(names)))
-    bad = [n for n, a, b in zip(names, q, v) if not (math.isfinite(a) and math.isfinite(b))]
-    if bad:
-        raise ValueError(f'JointState has non-finite position or velocity for {bad}')
-    return q, v
+    return JointStateReader(names, known).read(msg)
 
 
 def measured_effort(msg, names):

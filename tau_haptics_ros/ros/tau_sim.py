@@ -43,7 +43,7 @@ from std_msgs.msg import Float64MultiArray, String
 
 from ..mechanism import Mechanism
 from ..resources import urdf_path
-from ..sim.device import VirtualDevice, WrenchProfile
+from ..sim.device import SUBSTEPS, VirtualDevice, WrenchProfile
 from .conversions import array_to_pose_msg
 from .linearizer import LATCHED
 from .runner import run_node
@@ -73,7 +73,7 @@ class TauSimNode(Node):
         d('period', 0.001, ParameterDescriptor(
             description='control period (s)', read_only=True,
             floating_point_range=[FloatingPointRange(from_value=1e-4, to_value=0.1)]))
-        d('substeps', 4, ParameterDescriptor(
+        d('substeps', SUBSTEPS, ParameterDescriptor(
             description='RK4 steps per period', read_only=True,
             integer_range=[IntegerRange(from_value=1, to_value=100, step=1)]))
         d('mode', 'lockstep', ParameterDescriptor(description="'lockstep' or 'free'",

@@ -52,8 +52,8 @@ from ..kinematics import KinematicsError
 from ..linear import LinearModel
 from ..mechanism import Mechanism
 from ..resources import urdf_path
-from .conversions import (joint_state_to_arrays, measured_effort, msg_to_matrix,
-                          pose_msg_to_array, vector_to_msg)
+from .conversions import (JointStateReader, measured_effort, msg_to_matrix,
+                          pose_msg_to_array)
 from .linearizer import LATCHED
 from .runner import run_node
 
@@ -88,8 +88,10 @@ class WallControllerNode(Node):
         mech = Mechanism.from_urdf(params['urdf'] or urdf_path())
         self.loop = WallLoop(mech, params)    # raises, with the reason, on a bad parameter
         self.known_joints = frozenset(mech.joint_names)
+        self.reader = JointStateReader(self.loop.controller.joint_names, self.known_joints)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.pub = self.create_publisher(Float64MultiArray, 'effort_controller/commands', 10)
+        self._command = Float64MultiArray()    # reused: publish() serialises at once
         self.stamped_pub = self.create_publisher(JointState, 'joint_commands', 10)
         self._stamped = JointState(name=list(self.loop.controller.joint_names))
         self.create_subscription(JointState, 'joint_states', self._on_joint_state, 10)
@@ -173,8 +175,7 @@ class WallControllerNode(Node):
     def _on_joint_state(self, msg):
         now = time.monotonic()
         try:
-            q, qd = joint_state_to_arrays(msg, self.loop.controller.joint_names,
-                                          self.known_joints)
+            q, qd = self.reader.read(msg)
         except ValueError as err:
             tau = self.loop.reject(f'joint state rejected: {err}')
         else:
@@ -196,10 +197,13 @@ class WallControllerNode(Node):
         self._report_fault()
 
     def _publish(self, tau, stamp):
-        self.pub.publish(vector_to_msg(tau))
-        self._stamped.header.stamp = stamp
-        self._stamped.effort = tau.tolist()
-        self.stamped_pub.publish(self._stamped)
+        values = tau.tolist()
+        self._command.data = values
+        self.pub.publish(self._command)
+        if self.stamped_pub.get_subscription_count():    # a lockstep simulator listens
+            self._stamped.header.stamp = stamp
+            self._stamped.effort = values
+            self.stamped_pub.publish(self._stamped)
 
     # -- reporting --------------------------------------------------------------------
     def _warn_rejected(self, now):

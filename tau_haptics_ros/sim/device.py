@@ -14,7 +14,16 @@ import numpy as np
 from .. import kinematics
 from ..dynamics import Simulator
 
-__all__ = ['WrenchProfile', 'VirtualDevice']
+__all__ = ['WrenchProfile', 'VirtualDevice', 'SUBSTEPS', 'REFERENCE_SUBSTEPS']
+
+#: RK4 steps per control period that we ship (tau_sim, the offline experiments): one, at the
+#: 1 kHz control rate. The plant's fastest own dynamics (Baumgarte closure poles at -20 1/s,
+#: open-loop poles within 6 1/s; the torque is held over the period) are slow against 1 kHz:
+#: over the paper's experiment one step per period gives the same joint positions as four to
+#: ~1e-15 rad (test_dynamics checks 1e-12), so the three extra steps bought nothing.
+SUBSTEPS = 1
+#: The finer rate the shipped one is checked against.
+REFERENCE_SUBSTEPS = 4
 
 
 class WrenchProfile:
@@ -37,6 +46,7 @@ class WrenchProfile:
         self.start_times = times
         self._starts = times.tolist()
         self.wrenches = w.reshape(-1, 6)
+        self._active = [row if row.any() else None for row in self.wrenches]
 
     @classmethod
     def step(cls, force, start, stop, axis=2):
@@ -49,6 +59,11 @@ class WrenchProfile:
         """Wrench [fx, fy, fz, mx, my, mz] (N, N m) at time ``t`` (s)."""
         i = bisect.bisect_right(self._starts, t + 1e-12) - 1  # np.searchsorted, side='right'
         return self.wrenches[i].copy() if i >= 0 else np.zeros(6)
+
+    def active(self, t):
+        """Return the wrench at ``t`` if it is not zero, else None (read-only: do not modify)."""
+        i = bisect.bisect_right(self._starts, t + 1e-12) - 1
+        return self._active[i] if i >= 0 else None
 
 
 class VirtualDevice:
@@ -67,7 +82,7 @@ class VirtualDevice:
         Scripted TCP disturbance.
     """
 
-    def __init__(self, mech, period=1e-3, substeps=4, q0=None, profile=None):
+    def __init__(self, mech, period=1e-3, substeps=SUBSTEPS, q0=None, profile=None):
         if int(substeps) < 1:
             raise ValueError(f'substeps: expected an integer >= 1, got {substeps!r}')
         self.mech = mech
@@ -104,9 +119,11 @@ class VirtualDevice:
 
     def advance(self, command, extra_wrench=None):
         """Hold ``command`` (N m, saturated) for one period; return the applied torque."""
-        wrench = self.profile(self.t)
+        active = getattr(self.profile, 'active', None)   # a WrenchProfile: None when zero
+        wrench = active(self.t) if active is not None else self.profile(self.t)
         if extra_wrench is not None:
-            wrench = wrench + np.asarray(extra_wrench, dtype=float)
+            extra = np.asarray(extra_wrench, dtype=float)
+            wrench = extra if wrench is None else wrench + extra
         tau = self.sim.advance(command, wrench, self.substeps)
         self.applied = tau
         self.steps += 1

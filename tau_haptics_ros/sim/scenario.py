@@ -17,7 +17,7 @@ from ..control.requirements import (PUSH_END, PUSH_N, PUSH_START, PUSH_STOP,
 from ..linear import linearize
 from ..resources import config_path
 from .closed_loop import run_device
-from .device import VirtualDevice, WrenchProfile
+from .device import SUBSTEPS, VirtualDevice, WrenchProfile
 
 __all__ = ['PAPER_TABLE_III', 'PUSH', 'paper_profile', 'run_experiment', 'record_metrics',
            'step_compliance', 'table_iii', 'format_table_iii', 'HOME_POSE']
@@ -42,7 +42,7 @@ def paper_profile(push=None):
     return WrenchProfile.step(p['force_n'], p['start_s'], p['stop_s'], p['axis'])
 
 
-def run_experiment(mech, kind, params=None, model=None, push=None, substeps=4):
+def run_experiment(mech, kind, params=None, model=None, push=None, substeps=SUBSTEPS):
     """Run the paper's experiment offline for one controller; return its record.
 
     Parameters
