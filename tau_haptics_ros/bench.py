@@ -106,7 +106,47 @@ def sim_benchmark(mech, kind='pid', repeat=3, substeps=None):
     floor = 1.0 / (calls_per_sim_s * call)
     return {'sim_rtf': rtf, 'sim_floor_rtf': floor, 'sim_floor_over_rtf': floor / rtf,
             'sim_period_us': 1e6 * best / round(PUSH['duration_s'] / period),
-            'constraint_dynamics_us': 1e6 * call, 'sim_substeps': substeps, **alternative}
+            'constraint_dynamics_us': 1e6 * call, 'sim_substeps': substeps, **alternative,
+            'sim_breakdown_us': sim_breakdown(mech, kind, substeps, 4 * substeps * call)}
+
+
+def sim_breakdown(mech, kind, substeps, dynamics_s):
+    """Return where one period of the offline closed loop goes (us), piece by piece.
+
+    The loop of ``run_device`` timed part by part (reading the state, the wall loop's
+    command, recording the TCP pose and wrench, the device's step), with the bare dynamics
+    calls of the same run (``dynamics_s`` per period) split out of the device's step.
+    """
+    from .control.loop import WallLoop
+    from .sim.device import VirtualDevice
+    from .sim.scenario import HOME_POSE, PUSH, paper_profile
+    loop = WallLoop(mech, load_params(config_path(f'{kind}.yaml')))
+    if kind == 'lqr':
+        loop.set_model(linearize(mech))
+    loop.set_target_pose(HOME_POSE)
+    device = VirtualDevice(mech, loop.controller.period, substeps, profile=paper_profile())
+    clock = time.perf_counter
+    parts = dict.fromkeys(('read_state', 'controller', 'record', 'device_step'), 0.0)
+    steps = round(PUSH['duration_s'] / loop.controller.period)
+    for _ in range(steps):
+        t0 = clock()
+        q, qd = device.actuated_state()
+        t1 = clock()
+        tau = loop.command(q, qd, device.t)
+        t2 = clock()
+        device.tcp_pose()
+        device.profile(device.t)
+        t3 = clock()
+        device.advance(tau)
+        t4 = clock()
+        parts['read_state'] += t1 - t0
+        parts['controller'] += t2 - t1
+        parts['record'] += t3 - t2
+        parts['device_step'] += t4 - t3
+    out = {name: 1e6 * total / steps for name, total in parts.items()}
+    out['dynamics_calls'] = 1e6 * dynamics_s
+    out['integrator_rest'] = out['device_step'] - out['dynamics_calls']
+    return out
 
 
 def run_benchmarks(mech, repeat=5, ros=True, quick=False, progress=None):

@@ -276,6 +276,8 @@ def _cmd_bench(args):
     print(f"closed-loop experiment offline: sim_rtf {r['sim_rtf']:.2f} (floor of the bare "
           f"constraintDynamics calls {r['sim_floor_rtf']:.2f}, {r['sim_floor_over_rtf']:.2f}x; "
           f"{r['sim_period_us']:.0f} us per 1 ms period)")
+    parts = r['sim_breakdown_us']
+    print('  one period, us: ' + ', '.join(f'{name} {us:.1f}' for name, us in parts.items()))
     print(f"linearize: analytic {r['linearize_analytic_ms']:.2f} ms, finite differences "
           f"{r['linearize_fd_ms']:.2f} ms (fd / analytic = {r['fd_over_analytic']:.1f})")
     for kind in ('lqr', 'pid'):

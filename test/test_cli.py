@@ -88,4 +88,8 @@ def test_bench_json_reports_every_figure():
     assert data['lockstep_steps'] == 1000
     assert set(data['peak_rss_mb']) == {'bench', 'wall_controller', 'echo', 'tau_sim'}
     assert all(mb > 0 for mb in data['peak_rss_mb'].values())
+    parts = data['sim_breakdown_us']
+    assert {'read_state', 'controller', 'record', 'device_step', 'dynamics_calls',
+            'integrator_rest'} <= set(parts)
+    assert all(parts[k] > 0 for k in ('read_state', 'controller', 'record', 'device_step'))
     assert data['machine']['nproc'] >= 1 and data['machine']['python']
