@@ -312,3 +312,29 @@ def test_property_malformed_joint_states_never_reach_the_law(tau, model, names, 
     tau_out = loop.command(q, qd, float(sec), now=float(sec))
     assert tau_out is None or (np.all(np.isfinite(tau_out))
                                and np.abs(tau_out).max() <= LIMIT)
+
+
+def test_restarted_lqr_without_a_model_continues_the_device_torque(tau, model):
+    """A controller taking over a pushed device keeps its torque until it can control it."""
+    pushed = WrenchProfile.step(5.0, 0.0, 10.0)
+    holder = _loop(tau, model, 'lqr')
+    device = VirtualDevice(tau, 1e-3, 4, profile=pushed)
+    _run(holder, device, 300)                          # the wall held under the push
+    applied = device.applied.copy()
+    fresh = WallLoop(tau, load_params(config_path('lqr.yaml')))   # no model yet
+    q, qd = device.actuated_state()
+    tau_out = fresh.command(q, qd, device.t, effort=applied)
+    assert fresh.mode == 'waiting_for_model'
+    assert np.array_equal(tau_out, applied)            # not the gravity torque alone
+    gravity = dynamics.equilibrium_torque(tau, device.q)
+    assert np.abs(applied - gravity).max() > 0.05      # (which would let go of the push)
+    start = device.actuated_state()[0]
+    for _ in range(50):
+        device.advance(tau_out)
+        q, qd = device.actuated_state()
+        tau_out = fresh.command(q, qd, device.t)
+    assert np.abs(device.actuated_state()[0] - start).max() < 1e-5
+    fresh.set_model(model)
+    fresh.set_target_pose(np.zeros(6))
+    _run(fresh, device, 300)
+    assert np.abs(device.actuated_state()[0] - fresh.setpoint).max() < 1e-4

@@ -23,7 +23,9 @@ offline and in the node. A haptic device holds a person's hand, so the loop trus
   whatever its stamp (a restarted device starts its clock again), and the set-point is
   approached again at the bounded speed;
 - until a set-point is given the loop holds the position it first measured; until the LQR
-  has a model it commands the gravity-holding torque of the measured position.
+  has a model it continues the torques a running device reports applying (a restarted
+  controller does not let go of a push), or, from a device that applies none, the
+  gravity-holding torque of the measured position.
 
 Every torque returned is finite and within the torque limits.
 """
@@ -79,7 +81,8 @@ class WallLoop:
         self.rejected = None                 # why the last input was refused
         self.counts = {'rejected_states': 0, 'rejected_setpoints': 0, 'rejected_models': 0,
                        'rejected_params': 0, 'timeouts': 0}
-        self._safe_tau = None
+        self._safe_tau = None                # gravity holding at the last start
+        self._hold_tau = None                # what is commanded while waiting for a model
 
     def _checked(self, params):
         params = validate_params(params)
@@ -243,7 +246,7 @@ class WallLoop:
         if not self.designed:
             self.mode = 'waiting_for_model'
             self.fault = 'waiting for a linear model (linear_model/*) to design the LQR'
-            tau = self._safe_tau
+            tau = self._hold_tau
         else:
             if self._ramp is not None:
                 self._advance_reference()
@@ -307,6 +310,10 @@ class WallLoop:
         limits = self.controller.torque_limits
         self._safe_tau = np.clip(hold, -limits, limits)
         was_safe = self.mode == 'safe'
+        running = effort is not None and not was_safe and bool(np.any(effort != 0.0))
+        # until the LQR has a model: continue what a running device applies (a restarted
+        # controller must not let go of a push), else hold it against gravity
+        self._hold_tau = np.clip(effort, -limits, limits) if running else self._safe_tau
         self.mode = 'holding'
         self.fault = None
         if self.setpoint is None:
@@ -333,10 +340,9 @@ class WallLoop:
             self.controller.set_feedforward(hold)
         if was_safe and self.last_tau is not None:
             self.controller.reset(self.reference, q, qd, self.last_tau)
-        elif effort is not None and not was_safe and np.any(effort != 0.0):
+        elif running:
             # a running device (it applies torques): continue them, do not let go
-            limits = self.controller.torque_limits
-            self.controller.reset(self.reference, q, qd, np.clip(effort, -limits, limits))
+            self.controller.reset(self.reference, q, qd, self._hold_tau)
         else:
             # set-point weighting and derivative filter see the measured start
             self.controller.reset(self.reference, q=q)

@@ -69,7 +69,13 @@ def run_node(node_factory, doc, args=None):
             # spin_once in a loop, not spin(): rclpy 7.1.6's EventsExecutor.spin() serves no
             # callback and ignores shutdown when called from a node process's main thread
             while rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
+                try:
+                    executor.spin_once(timeout_sec=0.1)
+                except Exception:
+                    # a callback that was running when a signal shut the context down
+                    # cannot publish any more: that is the shutdown, not an error
+                    if rclpy.ok():
+                        raise
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
