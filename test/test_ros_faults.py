@@ -39,11 +39,13 @@ def test_controller_restarted_mid_contact(tmp_path):
 
 
 def test_lqr_waits_for_a_late_linearizer_holding_position(tmp_path):
+    """The LQR without its model: PIDs hold the set-point; the LQR takes over later."""
     result = run_fault('linearizer_late', tmp_path)
     _common(result)
     assert result['waiting_status']['mode'] == 'waiting_for_model'
     assert not result['waiting_status']['ready']
-    assert result['deviation_while_waiting_rad'] < 1e-6     # gravity holding at home
+    # the PIDs held the set-point under the push meanwhile (their push deviation: 1.5e-4)
+    assert result['deviation_while_waiting_rad'] < 5e-4
     assert result['ready_after_linearizer_s'] < 30.0
 
 

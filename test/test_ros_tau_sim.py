@@ -106,7 +106,7 @@ def test_tcp_wrench_moves_the_device_as_offline(tau, ros_node, tmp_path):
         assert probe.spin_until(answer, 30.0)
         probe.spin_until(lambda: False, 0.2)
     assert probe.status['missed_steps'] == 0
-    device = VirtualDevice(tau, 1e-3, 4)
+    device = VirtualDevice(tau, 1e-3)          # the node's default rate, as shipped
     for _ in range(10):
         device.advance(np.zeros(6), push)
     final = probe.states[-1]

@@ -251,7 +251,7 @@ def test_switching_to_lqr_waits_for_a_model(tau, model):
     q0 = tau.q_home[tau.actuated_idx]
     loop.command(q0, np.zeros(6), 0.0)
     loop.update_params({'controller': 'lqr'})
-    assert loop.kind == 'lqr' and not loop.designed
+    assert loop.kind == 'lqr' and loop.fallback and not loop.ready   # PIDs hold meanwhile
     assert loop.command(q0, np.zeros(6), 0.001) is not None
     assert loop.mode == 'waiting_for_model'
     loop.set_model(model)
@@ -315,7 +315,7 @@ def test_property_malformed_joint_states_never_reach_the_law(tau, model, names, 
 
 
 def test_restarted_lqr_without_a_model_continues_the_device_torque(tau, model):
-    """A controller taking over a pushed device keeps its torque until it can control it."""
+    """A controller taking over a pushed device continues its torque; PIDs hold till the model."""
     pushed = WrenchProfile.step(5.0, 0.0, 10.0)
     holder = _loop(tau, model, 'lqr')
     device = VirtualDevice(tau, 1e-3, 4, profile=pushed)
@@ -324,8 +324,8 @@ def test_restarted_lqr_without_a_model_continues_the_device_torque(tau, model):
     fresh = WallLoop(tau, load_params(config_path('lqr.yaml')))   # no model yet
     q, qd = device.actuated_state()
     tau_out = fresh.command(q, qd, device.t, effort=applied)
-    assert fresh.mode == 'waiting_for_model'
-    assert np.array_equal(tau_out, applied)            # not the gravity torque alone
+    assert fresh.mode == 'waiting_for_model' and fresh.fallback and not fresh.ready
+    assert np.allclose(tau_out, applied, atol=1e-12)   # not the gravity torque alone
     gravity = dynamics.equilibrium_torque(tau, device.q)
     assert np.abs(applied - gravity).max() > 0.05      # (which would let go of the push)
     start = device.actuated_state()[0]

@@ -23,9 +23,11 @@ offline and in the node. A haptic device holds a person's hand, so the loop trus
   whatever its stamp (a restarted device starts its clock again), and the set-point is
   approached again at the bounded speed;
 - until a set-point is given the loop holds the position it first measured; until the LQR
-  has a model it continues the torques a running device reports applying (a restarted
-  controller does not let go of a push), or, from a device that applies none, the
-  gravity-holding torque of the measured position.
+  has a model, six PIDs (the ``pid.*`` parameters, designed here) hold the set-point, and
+  the LQR takes over bumplessly when the model comes;
+- taking over a running device (the first trusted state reports non-zero efforts: a
+  restarted controller), the controller starts by continuing those torques, so it does not
+  let go of a push.
 
 Every torque returned is finite and within the torque limits.
 """
@@ -82,7 +84,7 @@ class WallLoop:
         self.counts = {'rejected_states': 0, 'rejected_setpoints': 0, 'rejected_models': 0,
                        'rejected_params': 0, 'timeouts': 0}
         self._safe_tau = None                # gravity holding at the last start
-        self._hold_tau = None                # what is commanded while waiting for a model
+        self.fallback = False                # the LQR waits for its model: PIDs hold
 
     def _checked(self, params):
         params = validate_params(params)
@@ -97,7 +99,8 @@ class WallLoop:
     @property
     def ready(self):
         """Tell whether the controller is designed and has a set-point to hold."""
-        return self.designed and self.setpoint is not None and self.mode != 'safe'
+        return (self.designed and not self.fallback and self.setpoint is not None
+                and self.mode != 'safe')
 
     @property
     def period(self):
@@ -132,7 +135,11 @@ class WallLoop:
         self.model = model
         if self.kind != 'lqr':
             return False
+        self.fallback = False
         self._swap(candidate)
+        if self.mode == 'waiting_for_model':
+            self.mode = 'approaching' if self._ramp is not None else 'holding'
+            self.fault = None
         return True
 
     def set_target_pose(self, pose):
@@ -190,12 +197,15 @@ class WallLoop:
             designed = self.setpoint is not None
         else:
             designed = self.model is not None
+        self.fallback = False
         if designed:
             self._swap(candidate)
+        elif self.setpoint is not None:
+            # the LQR without a model yet: PIDs hold the set-point until one comes
+            self._swap(self._fallback_pid(self.q_full))
+            self.fallback = True
         else:
             self.controller, self.designed = candidate, False
-            if self.mode in ('holding', 'approaching'):
-                self.mode = 'waiting_for_model'
         return True
 
     # -- the loop -----------------------------------------------------------------------
@@ -243,10 +253,9 @@ class WallLoop:
             self._start(q, qd, _finite_or_none(effort, self.controller.n))
         self.last_stamp = t
         self.last_valid = t if now is None else float(now)
-        if not self.designed:
-            self.mode = 'waiting_for_model'
-            self.fault = 'waiting for a linear model (linear_model/*) to design the LQR'
-            tau = self._hold_tau
+        if not self.designed:       # (not reached: the LQR waits holding with PIDs)
+            self.fault = 'no controller designed'
+            tau = self._safe_tau
         else:
             if self._ramp is not None:
                 self._advance_reference()
@@ -256,6 +265,10 @@ class WallLoop:
                 # finite but absurd inputs (1e300 rad) can overflow the law
                 self.fault = f'the control law gave non-finite torques {tau.tolist()}'
                 tau = self._safe_tau
+            elif self.fallback:
+                self.mode = 'waiting_for_model'
+                self.fault = ('waiting for a linear model (linear_model/*) to design the LQR; '
+                              'PIDs hold the set-point meanwhile')
         self.rejected = None
         self.last_q, self.last_qd, self.last_tau = q, qd, tau
         return tau
@@ -310,10 +323,9 @@ class WallLoop:
         limits = self.controller.torque_limits
         self._safe_tau = np.clip(hold, -limits, limits)
         was_safe = self.mode == 'safe'
+        # a running device (it applies torques; a restarted controller): continue them, so
+        # as not to let go of a push
         running = effort is not None and not was_safe and bool(np.any(effort != 0.0))
-        # until the LQR has a model: continue what a running device applies (a restarted
-        # controller must not let go of a push), else hold it against gravity
-        self._hold_tau = np.clip(effort, -limits, limits) if running else self._safe_tau
         self.mode = 'holding'
         self.fault = None
         if self.setpoint is None:
@@ -323,11 +335,16 @@ class WallLoop:
             candidate = None
             if self.kind == 'pid':
                 candidate = build_controller(self.params, linearize(self.mech, self.q_measured))
+            elif not self.designed:
+                candidate, self.fallback = self._fallback_pid(self.q_measured), True
             self._set_target(self.q_measured.copy(), candidate)
+            if running:
+                self.controller.reset(self.reference, q, qd, np.clip(effort, -limits, limits))
             return
         if not self.designed:
-            self.reference = q.copy()
-            return
+            # the LQR has no model yet: PIDs hold the set-point until one comes
+            self._swap(self._fallback_pid(self.q_full), apply=False)
+            self.fallback = True
         self.reference = q.copy()
         target_ff = dynamics.equilibrium_torque(self.mech, self.q_full)
         if np.abs(self.setpoint - q).max() <= self._max_step():
@@ -341,8 +358,7 @@ class WallLoop:
         if was_safe and self.last_tau is not None:
             self.controller.reset(self.reference, q, qd, self.last_tau)
         elif running:
-            # a running device (it applies torques): continue them, do not let go
-            self.controller.reset(self.reference, q, qd, self._hold_tau)
+            self.controller.reset(self.reference, q, qd, np.clip(effort, -limits, limits))
         else:
             # set-point weighting and derivative filter see the measured start
             self.controller.reset(self.reference, q=q)
@@ -376,16 +392,13 @@ class WallLoop:
         candidate.set_feedforward(self.controller.feedforward)
         self.controller = candidate
         self.designed = True
-        if not apply:
-            return
-        if self.mode == 'waiting_for_model' and self.setpoint is not None:
-            # start from where the device is now, held against gravity until now
-            self.mode = 'holding'
-            self.reference = self.last_q.copy()
-            self.controller.set_feedforward(self._safe_tau)
-            self._set_target(self.q_full, None)
-        else:
+        if apply:
             self._reset()
+
+    def _fallback_pid(self, q_full):
+        """Return PIDs (the ``pid.*`` parameters) designed at ``q_full``, to hold with."""
+        return build_controller({**self.params, 'controller': 'pid'},
+                                linearize(self.mech, q_full))
 
     def _reset(self):
         if self.reference is None:

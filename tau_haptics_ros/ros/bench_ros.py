@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from ..resources import config_path
-from .experiment import ros_environment
+from .experiment import ros_environment, stop_nodes
 from .linearizer import LATCHED
 from .runner import make_executor
 
@@ -46,21 +46,10 @@ def peak_rss_mb(pid):
     return None
 
 
-def _start(module, ros_args, log_dir, name, env):
+def _launch(module, ros_args, log_dir, name, env):
     log = open(pathlib.Path(log_dir) / f'{name}.log', 'w')
     cmd = [sys.executable, '-m', module, '--ros-args', *ros_args]
     return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT), log
-
-
-def _stop(proc, log):
-    if proc.poll() is None:
-        proc.terminate()
-    try:
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-    log.close()
 
 
 class _Target:
@@ -130,11 +119,11 @@ def run_ros_benchmarks(mech, round_trips=2000, warmup=200, lockstep_s=10.0, time
             executor.spin_once(timeout_sec=0.01)
 
     try:
-        procs['wall_controller'] = _start('tau_haptics_ros.ros.wall_controller',
-                                          ['--params-file', str(config_path('pid.yaml'))],
-                                          log_dir, 'wall_controller', env)
-        procs['echo'] = _start('tau_haptics_ros.ros.echo', ['-r', '__ns:=/echo'], log_dir,
-                               'echo', env)
+        procs['wall_controller'] = _launch('tau_haptics_ros.ros.wall_controller',
+                                           ['--params-file', str(config_path('pid.yaml'))],
+                                           log_dir, 'wall_controller', env)
+        procs['echo'] = _launch('tau_haptics_ros.ros.echo', ['-r', '__ns:=/echo'], log_dir,
+                                'echo', env)
         targets = {'ros': _Target(node, ''), 'echo': _Target(node, '/echo')}
         spin_until(lambda: all(t.pub.get_subscription_count() and
                                node.count_publishers(t.pub.topic_name.replace(
@@ -175,10 +164,11 @@ def run_ros_benchmarks(mech, round_trips=2000, warmup=200, lockstep_s=10.0, time
         out['round_trips'] = round_trips
 
         say(f'lockstep: tau_sim against the wall controller for {lockstep_s:g} s simulated')
-        procs['tau_sim'] = _start('tau_haptics_ros.ros.tau_sim',
-                                  ['--params-file', str(config_path('tau_sim.yaml')),
-                                   '-p', f'duration:={float(lockstep_s)}',
-                                   '-p', 'wait_for_subscribers:=1'], log_dir, 'tau_sim', env)
+        procs['tau_sim'] = _launch('tau_haptics_ros.ros.tau_sim',
+                                   ['--params-file', str(config_path('tau_sim.yaml')),
+                                    '-p', f'duration:={float(lockstep_s)}',
+                                    '-p', 'wait_for_subscribers:=1'], log_dir, 'tau_sim',
+                                   env)
         spin_until(lambda: statuses.get('tau_sim', {}).get('started'), 60.0,
                    'tau_sim did not start')
         spin_until(lambda: statuses.get('tau_sim', {}).get('done'), 60.0 + 30.0 * lockstep_s,
@@ -194,8 +184,7 @@ def run_ros_benchmarks(mech, round_trips=2000, warmup=200, lockstep_s=10.0, time
         for name, (proc, _) in procs.items():
             out[f'peak_rss_mb_{name}'] = peak_rss_mb(proc.pid)
     finally:
-        for proc, log in procs.values():
-            _stop(proc, log)
+        stop_nodes(list(procs.values()))
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=context)

@@ -29,7 +29,8 @@ from ..resources import config_path
 from .conversions import array_to_pose_msg
 from .linearizer import LATCHED
 
-__all__ = ['TOPICS', 'ros_environment', 'run_ros_experiment']
+__all__ = ['TOPICS', 'ros_environment', 'run_ros_experiment', 'Recorder', 'start_node',
+           'stop_nodes']
 
 #: Every topic of the experiment: (message class, rosbag2 type name, latched).
 TOPICS = {
@@ -63,7 +64,7 @@ def ros_environment():
     return env
 
 
-class _Recorder:
+class Recorder:
     """Raw subscriptions to every topic; messages kept as (topic, type, t_ns, bytes)."""
 
     def __init__(self, node):
@@ -86,7 +87,11 @@ class _Recorder:
         return None if data is None else json.loads(deserialize_message(data, String).data)
 
 
-def _start(module, params, log_dir, name, env):
+def start_node(module, params, log_dir, name, env):
+    """Start ``python -m <module>`` with parameter files (.yaml) and ``name:=value``s.
+
+    Returns ``(process, log)``; the output goes to ``log_dir/<name>.log``.
+    """
     log = open(log_dir / f'{name}.log', 'w')
     cmd = [sys.executable, '-m', module, '--ros-args']
     for p in params:
@@ -94,7 +99,8 @@ def _start(module, params, log_dir, name, env):
     return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT), log
 
 
-def _stop(procs):
+def stop_nodes(procs):
+    """Stop ``(process, log)`` pairs: SIGTERM, then SIGKILL after 10 s; close the logs."""
     for proc, log in procs:
         if proc.poll() is None:
             proc.terminate()
@@ -140,7 +146,7 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
     node = rclpy.create_node('experiment_recorder', context=context)
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    recorder = _Recorder(node)
+    recorder = Recorder(node)
     # latched, as a wall set-point should be: a controller that (re)starts later gets it
     setpoint_pub = node.create_publisher(PoseStamped, '/wall_setpoint', LATCHED)
     procs = []
@@ -156,13 +162,13 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
 
     try:
         if kind == 'lqr':
-            procs.append(_start('tau_haptics_ros.ros.linearizer', [], log_dir, 'linearizer',
-                                env))
+            procs.append(start_node('tau_haptics_ros.ros.linearizer', [], log_dir, 'linearizer',
+                                    env))
         # lockstep: the device waits for each answer, so no wall-clock gap is a lost state;
         # the watchdog is set beyond any such wait (the fault tests set their own)
-        procs.append(_start('tau_haptics_ros.ros.wall_controller',
-                            [controller_params, f'state_timeout:={LOCKSTEP_STATE_TIMEOUT}'],
-                            log_dir, 'wall_controller', env))
+        procs.append(start_node('tau_haptics_ros.ros.wall_controller',
+                                [controller_params, f'state_timeout:={LOCKSTEP_STATE_TIMEOUT}'],
+                                log_dir, 'wall_controller', env))
         say(f'{kind}: started {"linearizer and " if kind == "lqr" else ""}wall_controller')
         home = PoseStamped(pose=array_to_pose_msg([0.0] * 6))
         home.header.frame_id = 'world'
@@ -176,8 +182,8 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
             return bool(status and status['ready'])
         spin_until(controller_ready, 60.0, 'the wall controller was not ready')
         say(f'{kind}: wall_controller ready (holding the TCP at home); starting tau_sim')
-        procs.append(_start('tau_haptics_ros.ros.tau_sim',
-                            [sim_params, 'wait_for_subscribers:=2'], log_dir, 'tau_sim', env))
+        procs.append(start_node('tau_haptics_ros.ros.tau_sim',
+                                [sim_params, 'wait_for_subscribers:=2'], log_dir, 'tau_sim', env))
         shown = [-1]
 
         def sim_done():
@@ -194,7 +200,7 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
             executor.spin_once(timeout_sec=0.02)
         status = recorder.status('/tau_sim/status')
     finally:
-        _stop(procs)
+        stop_nodes(procs)
         executor.remove_node(node)
         node.destroy_node()
         rclpy.shutdown(context=context)

@@ -10,8 +10,8 @@ throughout. The scenario then breaks something mid-contact:
 ``controller_restart``
     the wall controller is killed and started again; the device holds the last command.
 ``linearizer_late``
-    the LQR starts with no linearizer (it waits, holding the device against gravity), the
-    linearizer comes 2 s later.
+    the LQR starts with no linearizer (it waits, PIDs holding the set-point under the
+    push meanwhile), the linearizer comes 2 s later and the LQR takes over.
 ``controller_stall``
     the wall controller is frozen (SIGSTOP) for 0.5 s, so commands are lost and tau_sim's
     lockstep times out, then it runs again (SIGCONT).
@@ -44,7 +44,7 @@ from ..bag import write_bag
 from ..mechanism import Mechanism
 from ..resources import config_path, urdf_path
 from .conversions import array_to_pose_msg
-from .experiment import _Recorder, _start, _stop, ros_environment
+from .experiment import Recorder, ros_environment, start_node, stop_nodes
 from .linearizer import LATCHED
 
 __all__ = ['SCENARIOS', 'run_fault', 'run_faults', 'HOLD_TOL', 'HOLD_STATES']
@@ -89,7 +89,6 @@ class _User:
         f, m = self.push.wrench.force, self.push.wrench.torque
         f.x, f.y, f.z, m.x, m.y, m.z = PUSH
         self.last_push = 0.0
-        self.pushing = True
 
     def _on_state(self, msg):
         if self.index is None:
@@ -104,8 +103,6 @@ class _User:
     def tick(self):
         now = time.monotonic()
         if now - self.last_push > 0.02:      # keep pushing (a restarted device hears it too)
-            if not self.pushing:
-                return
             self.wrench_pub.publish(self.push)
             self.last_push = now
 
@@ -155,15 +152,15 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
     node = rclpy.create_node('fault_user', context=context)
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    recorder = _Recorder(node)
+    recorder = Recorder(node)
     user = _User(node, mech)
     procs = {}
     starts = {}
 
     def start(name, module, args):
         starts[name] = starts.get(name, 0) + 1
-        procs[name] = _start(f'tau_haptics_ros.ros.{module}', args, log_dir,
-                             f'{name}_{starts[name]}', env)
+        procs[name] = start_node(f'tau_haptics_ros.ros.{module}', args, log_dir,
+                                 f'{name}_{starts[name]}', env)
 
     def spin_until(predicate, limit, what):
         deadline = time.monotonic() + limit
@@ -184,12 +181,10 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
         start('wall_controller', 'wall_controller', controller_args)
         start('tau_sim', 'tau_sim', sim_args)
         if scenario == 'linearizer_late':
-            # nobody pushes a device whose controller is not ready
-            user.pushing = False
             spin_until(lambda: user.states and time.monotonic() - user.states[0][0] > 2.0,
                        timeout, 'tau_sim did not run')
             waiting = dict(user.status.get('wall_controller', {}))
-            before = max(s[2] for s in user.states)
+            before = max(s[2] for s in user.states)     # held by the PIDs, under the push
             say(f'{scenario}: no linearizer for 2 s ({len(user.states)} states): controller '
                 f'mode {waiting.get("mode")}, largest deviation {before:.2e} rad')
             fault_end = time.monotonic()
@@ -197,7 +192,6 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
             spin_until(lambda: user.status.get('wall_controller', {}).get('ready'), timeout,
                        'the LQR was not designed after the linearizer started')
             ready_after = time.monotonic() - fault_end
-            user.pushing = True
             hold_from = time.monotonic()
         else:
             spin_until(lambda: len(user.states) > 300, timeout, 'tau_sim did not run')
@@ -223,7 +217,7 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
             user.tick()
             executor.spin_once(timeout_sec=0.01)
     finally:
-        _stop(list(procs.values()))
+        stop_nodes(list(procs.values()))
         executor.remove_node(node)
         node.destroy_node()
         rclpy.shutdown(context=context)

@@ -227,6 +227,7 @@ class TauSimNode(Node):
             self.missed += 1
             self.awaiting = False
             self._advance()
+            self._publish_status()     # a miss is news: do not wait for the next 100 steps
 
     def _advance(self):
         self.device.advance(self.command, self.external)

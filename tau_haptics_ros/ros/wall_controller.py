@@ -218,7 +218,8 @@ class WallControllerNode(Node):
         fault = self.loop.fault
         if fault != self._last_fault:
             if fault:
-                self.get_logger().warning(f'safe torque commanded: {fault}')
+                what = 'safe torque commanded' if self.loop.mode == 'safe' else 'not ready'
+                self.get_logger().warning(f'{what}: {fault}')
             else:
                 self.get_logger().info('control resumed')
             self._last_fault = fault
