@@ -338,3 +338,19 @@ def test_restarted_lqr_without_a_model_continues_the_device_torque(tau, model):
     fresh.set_target_pose(np.zeros(6))
     _run(fresh, device, 300)
     assert np.abs(device.actuated_state()[0] - fresh.setpoint).max() < 1e-4
+
+
+def test_lqr_without_a_model_holds_with_pids_then_takes_over(tau, model):
+    loop = WallLoop(tau, load_params(config_path('lqr.yaml')))       # no model
+    loop.set_target_pose([0.0, 0.0, -0.005, 0.0, 0.0, 0.0])
+    device = VirtualDevice(tau, 1e-3, profile=WrenchProfile.step(5.0, 0.05, 10.0))
+    before = _run(loop, device, 600)
+    assert loop.mode == 'waiting_for_model' and not loop.ready and loop.fallback
+    assert 'PIDs hold' in loop.fault
+    assert np.abs(device.actuated_state()[0] - loop.setpoint).max() < 5e-4   # held, pushed
+    loop.set_model(model)
+    assert loop.ready and loop.kind == 'lqr' and not loop.fallback
+    after = _run(loop, device, 300)
+    assert np.abs(after[0] - before[-1]).max() < 0.05                      # bumpless
+    assert loop.mode == 'holding' and loop.fault is None
+    assert np.abs(device.actuated_state()[0] - loop.setpoint).max() < 1e-4

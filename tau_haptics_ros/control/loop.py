@@ -162,6 +162,8 @@ class WallLoop:
             candidate = None
             if self.kind == 'pid':
                 candidate = build_controller(self.params, linearize(self.mech, q_full))
+            elif self.fallback:
+                candidate = self._fallback_pid(q_full)
         except (ValueError, kinematics.KinematicsError, ControllerError) as err:
             self.counts['rejected_setpoints'] += 1
             self.rejected = f'wall set-point refused, the set-point stays: {err}'
