@@ -152,10 +152,7 @@ class TauSimNode(Node):
             # a command nobody asked for; taking it would shift every later answer by one
             self.stale_commands += 1
             return
-        self.command = data
-        if self.p['mode'] == 'lockstep' and self.awaiting:
-            self.awaiting = False
-            self._advance()
+        self._take(data)
 
     def _on_stamped_command(self, msg):
         index = {name: i for i, name in enumerate(msg.name)}
@@ -179,6 +176,10 @@ class TauSimNode(Node):
             self.stale_commands += 1
             self.command = data
             return
+        self._take(data)
+
+    def _take(self, data):
+        # the command to hold from now on; in lockstep, the answer that advances the device
         self.command = data
         if self.p['mode'] == 'lockstep' and self.awaiting:
             self.awaiting = False
