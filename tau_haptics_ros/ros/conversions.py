@@ -11,7 +11,7 @@ import pinocchio as pin
 from geometry_msgs.msg import Pose
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-__all__ = ['matrix_to_msg', 'msg_to_matrix', 'vector_to_msg', 'pose_msg_to_array',
+__all__ = ['matrix_to_msg', 'msg_to_matrix', 'pose_msg_to_array',
            'array_to_pose_msg', 'joint_state_to_arrays', 'JointStateReader',
            'measured_effort']
 
@@ -39,13 +39,6 @@ def msg_to_matrix(msg):
         raise ValueError(f'Float64MultiArray: layout says {rows}x{cols} = {rows * cols} '
                          f'values, data has {data.size}')
     return data.reshape(rows, cols)
-
-
-def vector_to_msg(values):
-    """1-D array -> Float64MultiArray (no layout: ros2_control's command convention)."""
-    msg = Float64MultiArray()
-    msg.data = [float(v) for v in values]
-    return msg
 
 
 def pose_msg_to_array(pose):
