@@ -110,6 +110,8 @@ def test_node_ignores_bad_states_refuses_bad_setpoints_and_parameters(tau, ros_n
                                    ('lqr.effort_weight', 0.0, 'lqr.effort_weight'),
                                    ('pid.natural_frequency', 0.0, 'natural_frequency'),
                                    ('controller', 'mpc', 'mpc'),
+                                   ('joint_names', ['a', 'b', 'c', 'd', 'e', 'f'],
+                                    'actuated joints'),
                                    ('urdf', '/tmp/other.urdf', 'read-only')):
             result = set_(name, value)
             assert not result.successful and words in result.reason, result.reason
