@@ -103,6 +103,11 @@ class WallLoop:
                 and self.mode != 'safe')
 
     @property
+    def taking_over(self):
+        """Tell whether the next trusted state starts control (the first one, or after safe)."""
+        return self.mode in ('waiting_for_state', 'safe')
+
+    @property
     def period(self):
         """Return the control period, in s."""
         return self.controller.period
@@ -241,7 +246,7 @@ class WallLoop:
                 raise ValueError(f'stamp: {t!r} s is not finite')
         except (ValueError, TypeError) as err:
             return self.reject(f'joint state rejected: {err}')
-        restart = self.mode in ('waiting_for_state', 'safe')
+        restart = self.taking_over
         if not restart and self.last_stamp is not None and t < self.last_stamp:
             return self.reject(f'joint state rejected: stamp {t:.9f} s is earlier than the '
                                f'last accepted {self.last_stamp:.9f} s (stamps must not go '
@@ -296,13 +301,6 @@ class WallLoop:
             self.last_tau = self._safe_tau
         return self._safe_tau
 
-    def safe_command(self, reason):
-        """Return the safe torque (gravity holding, saturated), recording ``reason``."""
-        self.fault = reason
-        if self._safe_tau is None:
-            return self.controller.safe_torque()
-        return self._safe_tau
-
     # -- internals ----------------------------------------------------------------------
     def reject(self, reason):
         """Count a rejected input and return None (nothing to command)."""
@@ -328,6 +326,7 @@ class WallLoop:
         # a running device (it applies torques; a restarted controller): continue them, so
         # as not to let go of a push
         running = effort is not None and not was_safe and bool(np.any(effort != 0.0))
+        continued = np.clip(effort, -limits, limits) if running else None
         self.mode = 'holding'
         self.fault = None
         if self.setpoint is None:
@@ -341,7 +340,7 @@ class WallLoop:
                 candidate, self.fallback = self._fallback_pid(self.q_measured), True
             self._set_target(self.q_measured.copy(), candidate)
             if running:
-                self.controller.reset(self.reference, q, qd, np.clip(effort, -limits, limits))
+                self.controller.reset(self.reference, q, qd, continued)
             return
         if not self.designed:
             # the LQR has no model yet: PIDs hold the set-point until one comes
@@ -350,17 +349,14 @@ class WallLoop:
         self.reference = q.copy()
         target_ff = dynamics.equilibrium_torque(self.mech, self.q_full)
         if np.abs(self.setpoint - q).max() <= self._max_step():
-            # at the set-point already (the paper's experiment starts there)
-            self.reference = self.setpoint.copy()
-            self._ramp = None
-            self.controller.set_feedforward(target_ff)
+            self._snap(target_ff)      # at the set-point already (the paper's experiment)
         else:
             self._ramp = (q.copy(), hold, target_ff)
             self.controller.set_feedforward(hold)
         if was_safe and self.last_tau is not None:
             self.controller.reset(self.reference, q, qd, self.last_tau)
         elif running:
-            self.controller.reset(self.reference, q, qd, np.clip(effort, -limits, limits))
+            self.controller.reset(self.reference, q, qd, continued)
         else:
             # set-point weighting and derivative filter see the measured start
             self.controller.reset(self.reference, q=q)
@@ -374,16 +370,9 @@ class WallLoop:
         if not self.designed:
             return
         target_ff = dynamics.equilibrium_torque(self.mech, q_full)
-        if self.reference is None or self.last_q is None:
-            self.reference = self.setpoint.copy()
-            self._ramp = None
-            self.controller.set_feedforward(target_ff)
-            self._reset()
-            return
-        if np.abs(self.setpoint - self.reference).max() <= self._max_step():
-            self.reference = self.setpoint.copy()
-            self._ramp = None
-            self.controller.set_feedforward(target_ff)
+        if (self.reference is None or self.last_q is None
+                or np.abs(self.setpoint - self.reference).max() <= self._max_step()):
+            self._snap(target_ff)      # nothing to approach from, or there already
         else:
             self._ramp = (self.reference.copy(), self.controller.feedforward.copy(),
                           target_ff)
@@ -412,6 +401,12 @@ class WallLoop:
         else:
             self.controller.reset(self.reference)
 
+    def _snap(self, target_ff):
+        """Put the reference at the set-point, with its feed-forward (no approach)."""
+        self.reference = self.setpoint.copy()
+        self._ramp = None
+        self.controller.set_feedforward(target_ff)
+
     def _max_step(self):
         return self.params['setpoint_speed'] * self.controller.period
 
@@ -422,9 +417,7 @@ class WallLoop:
         delta = self.setpoint - self.reference
         largest = np.abs(delta).max()
         if largest <= self._max_step():
-            self.reference = self.setpoint.copy()
-            self._ramp = None
-            self.controller.set_feedforward(ff_target)
+            self._snap(ff_target)
         else:
             self.reference = self.reference + delta * (self._max_step() / largest)
             total = np.abs(self.setpoint - start).max()

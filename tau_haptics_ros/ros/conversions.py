@@ -12,8 +12,7 @@ from geometry_msgs.msg import Pose
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 __all__ = ['matrix_to_msg', 'msg_to_matrix', 'pose_msg_to_array',
-           'array_to_pose_msg', 'joint_state_to_arrays', 'JointStateReader',
-           'measured_effort']
+           'array_to_pose_msg', 'joint_state_to_arrays', 'JointStateReader']
 
 
 def matrix_to_msg(matrix):
@@ -96,23 +95,41 @@ class JointStateReader:
         ValueError
             As :func:`joint_state_to_arrays`.
         """
-        names = msg.name
-        if names != self._layout:
-            self._idx = self._check_names(names)
-            self._layout = list(names)
-        n = len(names)
+        idx = self._index(msg.name)
+        n = len(msg.name)
         if len(msg.position) != n:
             raise ValueError(f'JointState has {n} names but {len(msg.position)} positions')
         if len(msg.velocity) not in (0, n):
             raise ValueError(f'JointState has {n} names but {len(msg.velocity)} velocities')
-        q = np.asarray(msg.position, dtype=float)[self._idx]
-        v = (np.asarray(msg.velocity, dtype=float)[self._idx] if len(msg.velocity)
+        q = np.asarray(msg.position, dtype=float)[idx]
+        v = (np.asarray(msg.velocity, dtype=float)[idx] if len(msg.velocity)
              else np.zeros(len(self.names)))
         if not (np.isfinite(q).all() and np.isfinite(v).all()):
             bad = [n for n, a, b in zip(self.names, q, v)
                    if not (math.isfinite(a) and math.isfinite(b))]
             raise ValueError(f'JointState has non-finite position or velocity for {bad}')
         return q, v
+
+    def effort(self, msg):
+        """Return the efforts (N m) of ``names`` in order (not checked for finiteness).
+
+        Raises
+        ------
+        ValueError
+            The names fail the checks of :meth:`read`, or there is not one effort per name.
+        """
+        idx = self._index(msg.name)
+        if len(msg.effort) != len(msg.name):
+            raise ValueError(f'JointState has {len(msg.name)} names but {len(msg.effort)} '
+                             f'efforts')
+        return np.asarray(msg.effort, dtype=float)[idx]
+
+    def _index(self, names):
+        # index of ``names`` in a message with these names: kept while the layout stays
+        if names != self._layout:
+            self._idx = self._check_names(names)
+            self._layout = list(names)
+        return self._idx
 
     def _check_names(self, names):
         index = {name: i for i, name in enumerate(names)}
@@ -149,15 +166,3 @@ def joint_state_to_arrays(msg, names, known=None):
         or a value is not finite.
     """
     return JointStateReader(names, known).read(msg)
-
-
-def measured_effort(msg, names):
-    """Efforts (N m) of ``names`` from a JointState, or None if it has none for all of them."""
-    if len(msg.effort) != len(msg.name):
-        return None
-    index = {name: i for i, name in enumerate(msg.name)}
-    try:
-        effort = np.array([msg.effort[index[n]] for n in names], dtype=float)
-    except KeyError:
-        return None
-    return effort if np.all(np.isfinite(effort)) else None

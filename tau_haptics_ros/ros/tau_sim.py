@@ -44,7 +44,7 @@ from std_msgs.msg import Float64MultiArray, String
 from ..mechanism import Mechanism
 from ..resources import urdf_path
 from ..sim.device import SUBSTEPS, VirtualDevice, WrenchProfile
-from .conversions import array_to_pose_msg
+from .conversions import JointStateReader, array_to_pose_msg
 from .linearizer import LATCHED
 from .runner import run_node
 
@@ -124,6 +124,7 @@ class TauSimNode(Node):
         self.cmd_sub = self.create_subscription(Float64MultiArray, 'effort_controller/commands',
                                                 self._on_command, 10)
         self.create_subscription(JointState, 'joint_commands', self._on_stamped_command, 10)
+        self.command_reader = JointStateReader(mech.actuated_joints)
         self.stamped = False          # a controller answers on joint_commands, by stamp
         self.awaited_stamp = None
         self.create_subscription(WrenchStamped, 'tcp_wrench', self._on_wrench, 10)
@@ -155,11 +156,10 @@ class TauSimNode(Node):
         self._take(data)
 
     def _on_stamped_command(self, msg):
-        index = {name: i for i, name in enumerate(msg.name)}
-        names = self.device.mech.actuated_joints
+        names = self.command_reader.names
         try:
-            data = np.array([msg.effort[index[n]] for n in names], dtype=float)
-        except (KeyError, IndexError):
+            data = self.command_reader.effort(msg)
+        except ValueError:
             data = None
         if data is None or not np.all(np.isfinite(data)):
             self.bad_commands += 1

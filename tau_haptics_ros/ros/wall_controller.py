@@ -52,8 +52,7 @@ from ..kinematics import KinematicsError
 from ..linear import LinearModel
 from ..mechanism import Mechanism
 from ..resources import urdf_path
-from .conversions import (JointStateReader, measured_effort, msg_to_matrix,
-                          pose_msg_to_array)
+from .conversions import JointStateReader, msg_to_matrix, pose_msg_to_array
 from .linearizer import LATCHED
 from .runner import run_node
 
@@ -181,8 +180,11 @@ class WallControllerNode(Node):
         else:
             t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
             effort = None
-            if self.loop.last_q is None or self.loop.mode == 'safe':
-                effort = measured_effort(msg, self.loop.controller.joint_names)
+            if self.loop.taking_over:
+                try:
+                    effort = self.reader.effort(msg)   # what a running device applies
+                except ValueError:
+                    pass                               # it reports none
             tau = self.loop.command(q, qd, t, now, effort)
         if tau is None:
             self._warn_rejected(now)
@@ -223,14 +225,17 @@ class WallControllerNode(Node):
             else:
                 self.get_logger().info('control resumed')
             self._last_fault = fault
-        loop = self.loop
-        if (loop.mode, loop.ready, fault, tuple(loop.counts.values())) != self._status:
+        if self._status_key() != self._status:
             self._publish_status()
 
-    def _publish_status(self):
+    def _status_key(self):
+        # what a status change is: mode, readiness, fault or a counter
         loop = self.loop
-        self._status = (loop.mode, loop.ready, loop.fault, tuple(loop.counts.values()))
-        self.status_pub.publish(String(data=json.dumps(loop.status())))
+        return loop.mode, loop.ready, loop.fault, tuple(loop.counts.values())
+
+    def _publish_status(self):
+        self._status = self._status_key()
+        self.status_pub.publish(String(data=json.dumps(self.loop.status())))
 
 
 def main(args=None):
