@@ -3,7 +3,6 @@
 import contextlib
 import subprocess
 import sys
-import time
 
 import numpy as np
 import rclpy.executors
@@ -11,7 +10,7 @@ from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from tau_haptics_ros.ros.experiment import ros_environment
+from tau_haptics_ros.ros.experiment import ros_environment, spin_until
 from tau_haptics_ros.ros.linearizer import LATCHED
 
 
@@ -60,10 +59,7 @@ class Probe:
                                timeout)
 
     def spin_until(self, predicate, timeout):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not predicate():
-            self.executor.spin_once(timeout_sec=0.02)
-        return predicate()
+        return spin_until(self.executor, predicate, timeout)
 
     def state(self, q_full, v_full, t, names=None):
         """Build a JointState of every joint (or of ``names``) at time ``t`` (s)."""

@@ -8,6 +8,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from rosutil import node_process
+from tau_haptics_ros.ros.experiment import spin_until
 from tau_haptics_ros.ros.linearizer import LATCHED
 
 
@@ -24,11 +25,7 @@ class SimProbe:
         self.executor.add_node(node)
 
     def spin_until(self, predicate, timeout):
-        import time
-        end = time.monotonic() + timeout
-        while time.monotonic() < end and not predicate():
-            self.executor.spin_once(timeout_sec=0.01)
-        return predicate()
+        return spin_until(self.executor, predicate, timeout, step=0.01)
 
     def done(self):
         return bool(self.status and self.status['done'])

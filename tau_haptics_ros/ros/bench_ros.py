@@ -28,6 +28,7 @@ from std_msgs.msg import Float64MultiArray, String
 
 from ..resources import config_path
 from .experiment import ros_environment, stop_nodes
+from .experiment import spin_until as spin
 from .linearizer import LATCHED
 from .runner import make_executor
 
@@ -112,11 +113,8 @@ def run_ros_benchmarks(mech, round_trips=2000, warmup=200, lockstep_s=10.0, time
                              LATCHED)
 
     def spin_until(predicate, limit, what):
-        deadline = time.monotonic() + limit
-        while not predicate():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'bench: {what} within {limit:.0f} s; logs in {log_dir}')
-            executor.spin_once(timeout_sec=0.01)
+        spin(executor, predicate, limit, f'bench: {what} within {limit:.0f} s; logs in {log_dir}',
+             step=0.01)
 
     try:
         procs['wall_controller'] = _launch('tau_haptics_ros.ros.wall_controller',

@@ -10,6 +10,7 @@ start tau_sim, which begins once the controller and this recorder subscribe its
 ``joint_states``; wait for ``tau_sim/status`` to say done; stop the nodes; write the bag.
 """
 
+import contextlib
 import json
 import os
 import pathlib
@@ -30,7 +31,7 @@ from .conversions import array_to_pose_msg
 from .linearizer import LATCHED
 
 __all__ = ['TOPICS', 'ros_environment', 'run_ros_experiment', 'Recorder', 'start_node',
-           'stop_nodes']
+           'stop_nodes', 'spin_until', 'graph_node']
 
 #: Every topic of the experiment: (message class, rosbag2 type name, latched).
 TOPICS = {
@@ -99,6 +100,44 @@ def start_node(module, params, log_dir, name, env):
     return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT), log
 
 
+@contextlib.contextmanager
+def graph_node(name, env):
+    """Yield ``(node, executor)``: a node in a context of its own, in ``env``'s ROS domain.
+
+    The node, its executor and the context are shut down when the block ends.
+    """
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
+    node = rclpy.create_node(name, context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        yield node, executor
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def spin_until(executor, predicate, limit, failure=None, step=0.02, tick=None):
+    """Spin ``executor`` until ``predicate()`` holds, for at most ``limit`` s; True if it did.
+
+    ``tick``, if given, is called before each check (to keep publishing, say). On time-out
+    a ``failure`` message raises TimeoutError with it; without one, False is returned.
+    """
+    deadline = time.monotonic() + limit
+    while True:
+        if tick is not None:
+            tick()
+        if predicate():
+            return True
+        if time.monotonic() >= deadline:
+            if failure is not None:
+                raise TimeoutError(failure)
+            return False
+        executor.spin_once(timeout_sec=step)
+
+
 def stop_nodes(procs):
     """Stop ``(process, log)`` pairs: SIGTERM, then SIGKILL after 10 s; close the logs."""
     for proc, log in procs:
@@ -141,69 +180,58 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
     controller_params = controller_params or config_path(f'{kind}.yaml')
     sim_params = sim_params or config_path('tau_sim.yaml')
 
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
-    node = rclpy.create_node('experiment_recorder', context=context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    recorder = Recorder(node)
-    # latched, as a wall set-point should be: a controller that (re)starts later gets it
-    setpoint_pub = node.create_publisher(PoseStamped, '/wall_setpoint', LATCHED)
-    procs = []
-    start = time.monotonic()
+    with graph_node('experiment_recorder', env) as (node, executor):
+        recorder = Recorder(node)
+        # latched, as a wall set-point should be: a controller that (re)starts later gets it
+        setpoint_pub = node.create_publisher(PoseStamped, '/wall_setpoint', LATCHED)
+        procs = []
+        start = time.monotonic()
 
-    def spin_until(predicate, limit, what):
-        deadline = time.monotonic() + limit
-        while time.monotonic() < deadline:
-            if predicate():
-                return
-            executor.spin_once(timeout_sec=0.02)
-        raise TimeoutError(f'{kind}: {what} within {limit:.0f} s; node logs in {log_dir}')
+        def wait_for(predicate, limit, what):
+            spin_until(executor, predicate, limit,
+                       f'{kind}: {what} within {limit:.0f} s; node logs in {log_dir}')
 
-    try:
-        if kind == 'lqr':
-            procs.append(start_node('tau_haptics_ros.ros.linearizer', [], log_dir, 'linearizer',
+        try:
+            if kind == 'lqr':
+                procs.append(start_node('tau_haptics_ros.ros.linearizer', [], log_dir,
+                                        'linearizer', env))
+            # lockstep: the device waits for each answer, so no wall-clock gap is a lost state;
+            # the watchdog is set beyond any such wait (the fault tests set their own)
+            timeout_arg = f'state_timeout:={LOCKSTEP_STATE_TIMEOUT}'
+            procs.append(start_node('tau_haptics_ros.ros.wall_controller',
+                                    [controller_params, timeout_arg], log_dir,
+                                    'wall_controller', env))
+            say(f'{kind}: started {"linearizer and " if kind == "lqr" else ""}wall_controller')
+            home = PoseStamped(pose=array_to_pose_msg([0.0] * 6))
+            home.header.frame_id = 'world'
+            last_pub = [0.0]
+
+            def controller_ready():
+                if time.monotonic() - last_pub[0] > 0.5 and setpoint_pub.get_subscription_count():
+                    setpoint_pub.publish(home)
+                    last_pub[0] = time.monotonic()
+                status = recorder.status('/wall_controller/status')
+                return bool(status and status['ready'])
+            wait_for(controller_ready, 60.0, 'the wall controller was not ready')
+            say(f'{kind}: wall_controller ready (holding the TCP at home); starting tau_sim')
+            procs.append(start_node('tau_haptics_ros.ros.tau_sim',
+                                    [sim_params, 'wait_for_subscribers:=2'], log_dir, 'tau_sim',
                                     env))
-        # lockstep: the device waits for each answer, so no wall-clock gap is a lost state;
-        # the watchdog is set beyond any such wait (the fault tests set their own)
-        procs.append(start_node('tau_haptics_ros.ros.wall_controller',
-                                [controller_params, f'state_timeout:={LOCKSTEP_STATE_TIMEOUT}'],
-                                log_dir, 'wall_controller', env))
-        say(f'{kind}: started {"linearizer and " if kind == "lqr" else ""}wall_controller')
-        home = PoseStamped(pose=array_to_pose_msg([0.0] * 6))
-        home.header.frame_id = 'world'
-        last_pub = [0.0]
+            shown = [-1]
 
-        def controller_ready():
-            if time.monotonic() - last_pub[0] > 0.5 and setpoint_pub.get_subscription_count():
-                setpoint_pub.publish(home)
-                last_pub[0] = time.monotonic()
-            status = recorder.status('/wall_controller/status')
-            return bool(status and status['ready'])
-        spin_until(controller_ready, 60.0, 'the wall controller was not ready')
-        say(f'{kind}: wall_controller ready (holding the TCP at home); starting tau_sim')
-        procs.append(start_node('tau_haptics_ros.ros.tau_sim',
-                                [sim_params, 'wait_for_subscribers:=2'], log_dir, 'tau_sim', env))
-        shown = [-1]
-
-        def sim_done():
+            def sim_done():
+                status = recorder.status('/tau_sim/status')
+                if status and status['started'] and status['steps'] // 200 != shown[0]:
+                    shown[0] = status['steps'] // 200
+                    say(f"{kind}: tau_sim at {status['sim_time_s']:.3f} s simulated "
+                        f"({status['steps']} steps, {status['missed_steps']} missed)")
+                return bool(status and status['done'])
+            wait_for(sim_done, timeout, 'tau_sim did not finish')
+            # let the answer to the last state and the final statuses arrive
+            spin_until(executor, lambda: False, 0.5)
             status = recorder.status('/tau_sim/status')
-            if status and status['started'] and status['steps'] // 200 != shown[0]:
-                shown[0] = status['steps'] // 200
-                say(f"{kind}: tau_sim at {status['sim_time_s']:.3f} s simulated "
-                    f"({status['steps']} steps, {status['missed_steps']} missed)")
-            return bool(status and status['done'])
-        spin_until(sim_done, timeout, 'tau_sim did not finish')
-        # let the answer to the last state and the final statuses arrive
-        deadline = time.monotonic() + 0.5
-        while time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.02)
-        status = recorder.status('/tau_sim/status')
-    finally:
-        stop_nodes(procs)
-        executor.remove_node(node)
-        node.destroy_node()
-        rclpy.shutdown(context=context)
+        finally:
+            stop_nodes(procs)
     write_bag(bag_path, recorder.messages)
     wall = time.monotonic() - start
     say(f'{kind}: bag written to {bag_path} ({len(recorder.messages)} messages, {wall:.1f} s)')

@@ -33,18 +33,18 @@ import signal
 import time
 
 import numpy as np
-import rclpy
-import rclpy.executors
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from .. import kinematics
 from ..bag import write_bag
+from ..control.config import load_params
 from ..mechanism import Mechanism
 from ..resources import config_path, urdf_path
 from .conversions import array_to_pose_msg
-from .experiment import Recorder, ros_environment, start_node, stop_nodes
+from .experiment import Recorder, graph_node, ros_environment, start_node, stop_nodes
+from .experiment import spin_until as spin
 from .linearizer import LATCHED
 
 __all__ = ['SCENARIOS', 'run_fault', 'run_faults', 'HOLD_TOL', 'HOLD_STATES']
@@ -147,87 +147,75 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
     sim_args = [config_path('tau_sim.yaml'), *SIM_ARGS]
     mech = Mechanism.from_urdf(urdf_path())
 
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
-    node = rclpy.create_node('fault_user', context=context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    recorder = Recorder(node)
-    user = _User(node, mech)
-    procs = {}
-    starts = {}
+    with graph_node('fault_user', env) as (node, executor):
+        recorder = Recorder(node)
+        user = _User(node, mech)
+        procs = {}
+        starts = {}
 
-    def start(name, module, args):
-        starts[name] = starts.get(name, 0) + 1
-        procs[name] = start_node(f'tau_haptics_ros.ros.{module}', args, log_dir,
-                                 f'{name}_{starts[name]}', env)
+        def start(name, module, args):
+            starts[name] = starts.get(name, 0) + 1
+            procs[name] = start_node(f'tau_haptics_ros.ros.{module}', args, log_dir,
+                                     f'{name}_{starts[name]}', env)
 
-    def spin_until(predicate, limit, what):
-        deadline = time.monotonic() + limit
-        while time.monotonic() < deadline:
-            user.tick()
-            if predicate():
-                return
-            executor.spin_once(timeout_sec=0.005)
-        raise TimeoutError(f'{scenario}: {what} within {limit:.0f} s; node logs in {log_dir}')
+        def spin_until(predicate, limit, what):
+            # the user keeps pushing while the graph is served
+            spin(executor, predicate, limit,
+                 f'{scenario}: {what} within {limit:.0f} s; node logs in {log_dir}', step=0.005,
+                 tick=user.tick)
 
-    def held_after(since, what):
-        spin_until(lambda: user.held_since(since) is not None, timeout, what)
-        return user.held_since(since)
+        def held_after(since, what):
+            spin_until(lambda: user.held_since(since) is not None, timeout, what)
+            return user.held_since(since)
 
-    try:
-        if scenario != 'linearizer_late':
-            start('linearizer', 'linearizer', [])
-        start('wall_controller', 'wall_controller', controller_args)
-        start('tau_sim', 'tau_sim', sim_args)
-        if scenario == 'linearizer_late':
-            spin_until(lambda: user.states and time.monotonic() - user.states[0][0] > 2.0,
-                       timeout, 'tau_sim did not run')
-            waiting = dict(user.status.get('wall_controller', {}))
-            before = max(s[2] for s in user.states)     # held by the PIDs, under the push
-            say(f'{scenario}: no linearizer for 2 s ({len(user.states)} states): controller '
-                f'mode {waiting.get("mode")}, largest deviation {before:.2e} rad')
-            fault_end = time.monotonic()
-            start('linearizer', 'linearizer', [])
-            spin_until(lambda: user.status.get('wall_controller', {}).get('ready'), timeout,
-                       'the LQR was not designed after the linearizer started')
-            ready_after = time.monotonic() - fault_end
-            hold_from = time.monotonic()
-        else:
-            spin_until(lambda: len(user.states) > 300, timeout, 'tau_sim did not run')
-            held = held_after(user.states[-1][0], 'the wall was not held before the fault')
-            say(f'{scenario}: holding the wall under the push at {user.states[held][1]:.3f} s')
-            fault_end = _break(scenario, procs, start, controller_args, sim_args, spin_until,
-                               user)
-            waiting = None
-            # held by the controller, not by the device holding a dead controller's command
-            spin_until(lambda: user.commands and user.commands[-1][0] >= fault_end, timeout,
-                       'no command after the fault')
-            hold_from = next(w for w, _ in user.commands if w >= fault_end)
-        held = held_after(hold_from, 'the wall was not held again after the fault')
-        first = next(i for i, s in enumerate(user.states) if s[0] >= fault_end)
-        answered = next((w for w, _ in user.commands if w >= user.states[first][0]), None)
-        wall_recovery = user.states[held][0] - fault_end
-        sim_recovery = user.states[held][1] - user.states[first][1]
-        say(f'{scenario}: the wall is held again {wall_recovery:.2f} s (wall) / '
-            f'{sim_recovery:.3f} s (device time) after the fault ended')
-        # let the latest statuses arrive
-        deadline = time.monotonic() + 0.3
-        while time.monotonic() < deadline:
-            user.tick()
-            executor.spin_once(timeout_sec=0.01)
-    finally:
-        stop_nodes(list(procs.values()))
-        executor.remove_node(node)
-        node.destroy_node()
-        rclpy.shutdown(context=context)
+        try:
+            if scenario != 'linearizer_late':
+                start('linearizer', 'linearizer', [])
+            start('wall_controller', 'wall_controller', controller_args)
+            start('tau_sim', 'tau_sim', sim_args)
+            if scenario == 'linearizer_late':
+                spin_until(lambda: user.states and time.monotonic() - user.states[0][0] > 2.0,
+                           timeout, 'tau_sim did not run')
+                waiting = dict(user.status.get('wall_controller', {}))
+                before = max(s[2] for s in user.states)     # held by the PIDs, under the push
+                say(f'{scenario}: no linearizer for 2 s ({len(user.states)} states): controller '
+                    f'mode {waiting.get("mode")}, largest deviation {before:.2e} rad')
+                fault_end = time.monotonic()
+                start('linearizer', 'linearizer', [])
+                spin_until(lambda: user.status.get('wall_controller', {}).get('ready'), timeout,
+                           'the LQR was not designed after the linearizer started')
+                ready_after = time.monotonic() - fault_end
+                hold_from = time.monotonic()
+            else:
+                spin_until(lambda: len(user.states) > 300, timeout, 'tau_sim did not run')
+                held = held_after(user.states[-1][0], 'the wall was not held before the fault')
+                say(f'{scenario}: holding the wall under the push at {user.states[held][1]:.3f} s')
+                fault_end = _break(scenario, procs, start, controller_args, sim_args, spin_until,
+                                   user)
+                waiting = None
+                # held by the controller, not by the device holding a dead controller's command
+                spin_until(lambda: user.commands and user.commands[-1][0] >= fault_end, timeout,
+                           'no command after the fault')
+                hold_from = next(w for w, _ in user.commands if w >= fault_end)
+            held = held_after(hold_from, 'the wall was not held again after the fault')
+            first = next(i for i, s in enumerate(user.states) if s[0] >= fault_end)
+            answered = next((w for w, _ in user.commands if w >= user.states[first][0]), None)
+            wall_recovery = user.states[held][0] - fault_end
+            sim_recovery = user.states[held][1] - user.states[first][1]
+            say(f'{scenario}: the wall is held again {wall_recovery:.2f} s (wall) / '
+                f'{sim_recovery:.3f} s (device time) after the fault ended')
+            # let the latest statuses arrive
+            spin(executor, lambda: False, 0.3, step=0.01, tick=user.tick)
+        finally:
+            stop_nodes(list(procs.values()))
     write_bag(bag_path, recorder.messages)
     torques = np.array([c for _, c in user.commands])
     result = {
         'scenario': scenario, 'controller': kind,
         'recovery_wall_s': wall_recovery, 'recovery_sim_s': sim_recovery,
         'max_deviation_rad': max(s[2] for s in user.states),
-        'max_abs_torque': float(np.abs(torques).max()), 'torque_limit': 2.0,
+        'max_abs_torque': float(np.abs(torques).max()),
+        'torque_limit': float(load_params(controller_args[0])['torque_limit']),
         'first_answer_s': None if answered is None else answered - user.states[first][0],
         'commands': len(torques), 'states': len(user.states),
         'controller_status': user.status.get('wall_controller'),
