@@ -70,19 +70,14 @@ def sim_benchmark(mech, kind='pid', repeat=3, substeps=None):
     the largest differences of the shipped rate's joint positions and torques from it, beside
     the largest joint deviation.
     """
-    from .control.loop import WallLoop
     from .sim.closed_loop import run_device
-    from .sim.device import REFERENCE_SUBSTEPS, SUBSTEPS, VirtualDevice
-    from .sim.scenario import HOME_POSE, PUSH, paper_profile
+    from .sim.device import REFERENCE_SUBSTEPS, SUBSTEPS
+    from .sim.scenario import PUSH, paper_setup
 
     def experiment(steps, runs):
         best = np.inf
         for _ in range(runs):
-            loop = WallLoop(mech, load_params(config_path(f'{kind}.yaml')))
-            if kind == 'lqr':
-                loop.set_model(linearize(mech))
-            loop.set_target_pose(HOME_POSE)
-            device = VirtualDevice(mech, loop.controller.period, steps, profile=paper_profile())
+            loop, device = paper_setup(mech, kind, substeps=steps)
             start = time.perf_counter()
             record = run_device(device, loop.command, PUSH['duration_s'])
             best = min(best, time.perf_counter() - start)
@@ -117,14 +112,8 @@ def sim_breakdown(mech, kind, substeps, dynamics_s):
     command, recording the TCP pose and wrench, the device's step), with the bare dynamics
     calls of the same run (``dynamics_s`` per period) split out of the device's step.
     """
-    from .control.loop import WallLoop
-    from .sim.device import VirtualDevice
-    from .sim.scenario import HOME_POSE, PUSH, paper_profile
-    loop = WallLoop(mech, load_params(config_path(f'{kind}.yaml')))
-    if kind == 'lqr':
-        loop.set_model(linearize(mech))
-    loop.set_target_pose(HOME_POSE)
-    device = VirtualDevice(mech, loop.controller.period, substeps, profile=paper_profile())
+    from .sim.scenario import PUSH, paper_setup
+    loop, device = paper_setup(mech, kind, substeps=substeps)
     clock = time.perf_counter
     parts = dict.fromkeys(('read_state', 'controller', 'record', 'device_step'), 0.0)
     steps = round(PUSH['duration_s'] / loop.controller.period)

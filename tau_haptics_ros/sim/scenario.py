@@ -19,7 +19,8 @@ from ..resources import config_path
 from .closed_loop import run_device
 from .device import SUBSTEPS, VirtualDevice, WrenchProfile
 
-__all__ = ['PAPER_TABLE_III', 'PUSH', 'paper_profile', 'run_experiment', 'record_metrics',
+__all__ = ['PAPER_TABLE_III', 'PUSH', 'paper_profile', 'paper_setup', 'run_experiment',
+           'record_metrics',
            'step_compliance', 'table_iii', 'format_table_iii', 'HOME_POSE']
 
 #: The paper's disturbance: 5 N along z at the TCP from 0.05 s to 0.30 s; 0.6 s simulated.
@@ -42,6 +43,20 @@ def paper_profile(push=None):
     return WrenchProfile.step(p['force_n'], p['start_s'], p['stop_s'], p['axis'])
 
 
+def paper_setup(mech, kind, params=None, model=None, push=None, substeps=SUBSTEPS):
+    """Return the experiment's wall loop, holding home, and its device with the push.
+
+    Arguments as :func:`run_experiment`; nothing has run yet.
+    """
+    params = load_params(config_path(f'{kind}.yaml')) if params is None else params
+    loop = WallLoop(mech, params)
+    if kind == 'lqr':
+        loop.set_model(linearize(mech) if model is None else model)
+    loop.set_target_pose(HOME_POSE)
+    p = PUSH if push is None else push
+    return loop, VirtualDevice(mech, loop.controller.period, substeps, profile=paper_profile(p))
+
+
 def run_experiment(mech, kind, params=None, model=None, push=None, substeps=SUBSTEPS):
     """Run the paper's experiment offline for one controller; return its record.
 
@@ -53,14 +68,8 @@ def run_experiment(mech, kind, params=None, model=None, push=None, substeps=SUBS
     model : LinearModel, optional
         The LQR's design model (default: linearised at home, as the linearizer serves it).
     """
-    params = load_params(config_path(f'{kind}.yaml')) if params is None else params
-    loop = WallLoop(mech, params)
-    if kind == 'lqr':
-        loop.set_model(linearize(mech) if model is None else model)
-    loop.set_target_pose(HOME_POSE)
-    p = PUSH if push is None else push
-    device = VirtualDevice(mech, loop.controller.period, substeps, profile=paper_profile(p))
-    record = run_device(device, loop.command, p['duration_s'])
+    loop, device = paper_setup(mech, kind, params, model, push, substeps)
+    record = run_device(device, loop.command, (PUSH if push is None else push)['duration_s'])
     record['setpoint'] = loop.setpoint.copy()
     record['joint_names'] = list(loop.controller.joint_names)
     return record, loop
