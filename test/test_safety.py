@@ -354,3 +354,24 @@ def test_lqr_without_a_model_holds_with_pids_then_takes_over(tau, model):
     assert np.abs(after[0] - before[-1]).max() < 0.05                      # bumpless
     assert loop.mode == 'holding' and loop.fault is None
     assert np.abs(device.actuated_state()[0] - loop.setpoint).max() < 1e-4
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_states_outside_the_urdf_limits_never_reach_the_law(tau, model, kind):
+    """A finite but absurd state (1e300 rad, 50 rad/s) is rejected, the law untouched."""
+    loop, twin = _loop(tau, model, kind), _loop(tau, model, kind)
+    q0 = tau.q_home[tau.actuated_idx]
+    for k in range(5):
+        assert np.array_equal(loop.command(q0, np.zeros(6), k * 1e-3),
+                              twin.command(q0, np.zeros(6), k * 1e-3))
+    far = q0.copy()
+    far[2] = 1e300                                   # limits are -3.1..3.1 rad
+    fast = np.zeros(6)
+    fast[4] = 50.0                                   # limit 20 rad/s
+    assert loop.command(far, np.zeros(6), 0.005) is None
+    assert 'chain2_azimuth at 1e+300 rad' in loop.rejected and '-3.1..3.1' in loop.rejected
+    assert loop.command(q0, fast, 0.005) is None
+    assert 'chain3_azimuth at 50 rad/s' in loop.rejected
+    for k in range(5, 10):                           # the law never saw them
+        assert np.array_equal(loop.command(q0, np.zeros(6), k * 1e-3),
+                              twin.command(q0, np.zeros(6), k * 1e-3))

@@ -14,9 +14,10 @@ offline and in the node. A haptic device holds a person's hand, so the loop trus
   the model at the set-point, linearised here; a model of the wrong size, non-finite or
   uncontrollable, or a design that fails, is refused and the previous gains stay; new gains
   and parameters take over bumplessly (the new controller continues the last torque);
-- a joint state that cannot be trusted (wrong size, not finite, stamp going backwards, a
-  position that does not assemble) is rejected: :meth:`WallLoop.command` returns ``None``
-  and ``rejected`` says why; the device keeps the last command;
+- a joint state that cannot be trusted (wrong size, not finite, outside the URDF's position
+  or velocity limits, stamp going backwards, a position that does not assemble) is
+  rejected: :meth:`WallLoop.command` returns ``None`` and ``rejected`` says why; the device
+  keeps the last command;
 - :meth:`WallLoop.watchdog`: after ``state_timeout`` s without a trusted state the loop
   enters the *safe state*, the torque that holds the last measured position against gravity
   and nothing more (saturated); the next trusted state resumes control bumplessly from it,
@@ -85,6 +86,12 @@ class WallLoop:
                        'rejected_params': 0, 'timeouts': 0}
         self._safe_tau = None                # gravity holding at the last start
         self.fallback = False                # the LQR waits for its model: PIDs hold
+        # the URDF's limits of the actuated joints (a velocity limit of 0 means none)
+        act = mech.actuated_idx
+        self._lower = mech.model.lowerPositionLimit[act].copy()
+        self._upper = mech.model.upperPositionLimit[act].copy()
+        vmax = mech.model.velocityLimit[act].copy()
+        self._vmax = np.where(vmax > 0, vmax, np.inf)
 
     def _checked(self, params):
         params = validate_params(params)
@@ -246,6 +253,9 @@ class WallLoop:
                 raise ValueError(f'stamp: {t!r} s is not finite')
         except (ValueError, TypeError) as err:
             return self.reject(f'joint state rejected: {err}')
+        if ((q < self._lower).any() or (q > self._upper).any()
+                or (np.abs(qd) > self._vmax).any()):
+            return self.reject(f'joint state rejected: {self._outside_limits(q, qd)}')
         restart = self.taking_over
         if not restart and self.last_stamp is not None and t < self.last_stamp:
             return self.reject(f'joint state rejected: stamp {t:.9f} s is earlier than the '
@@ -269,7 +279,9 @@ class WallLoop:
             tau = self.controller.law(q, qd, t)      # q, qd checked above
             self.fault = self.controller.fault
             if not math.isfinite(np.add.reduce(tau)):
-                # finite but absurd inputs (1e300 rad) can overflow the law
+                # finite but absurd inputs (1e300 rad) overflow the law, and its memory with
+                # it: the safe state, so that the next trusted state starts control afresh
+                self.mode = 'safe'
                 self.fault = f'the control law gave non-finite torques {tau.tolist()}'
                 tau = self._safe_tau
             elif self.fallback:
@@ -307,6 +319,15 @@ class WallLoop:
         self.counts['rejected_states'] += 1
         self.rejected = reason
         return None
+
+    def _outside_limits(self, q, qd):
+        names = self.controller.joint_names
+        parts = [f'{n} at {v:.6g} rad (URDF limits {lo:g}..{hi:g})'
+                 for n, v, lo, hi in zip(names, q, self._lower, self._upper)
+                 if not lo <= v <= hi]
+        parts += [f'{n} at {v:.6g} rad/s (URDF limit {m:g})'
+                  for n, v, m in zip(names, qd, self._vmax) if abs(v) > m]
+        return 'outside the joint limits: ' + ', '.join(parts)
 
     def _gravity_torque(self, q):
         limits = self.controller.torque_limits
