@@ -193,10 +193,14 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
                 fault_end = _break(scenario, procs, start, controller_args, sim_args, spin_until,
                                    user)
                 waiting = None
-                # held by the controller, not by the device holding a dead controller's command
+                # held by the controller, not by the device holding a dead controller's
+                # command, nor by the PIDs of an LQR still waiting for its model
                 spin_until(lambda: user.commands and user.commands[-1][0] >= fault_end, timeout,
                            'no command after the fault')
-                hold_from = next(w for w, _ in user.commands if w >= fault_end)
+                spin_until(lambda: user.status.get('wall_controller', {}).get('ready'), timeout,
+                           'the controller was not ready after the fault')
+                hold_from = max(next(w for w, _ in user.commands if w >= fault_end),
+                                time.monotonic())
             held = held_after(hold_from, 'the wall was not held again after the fault')
             first = next(i for i, s in enumerate(user.states) if s[0] >= fault_end)
             answered = next((w for w, _ in user.commands if w >= user.states[first][0]), None)
