@@ -7,7 +7,7 @@ this process pushes the TCP with 5 N, breaks something, and measures the recover
 
 import pytest
 
-from tau_haptics_ros.ros.faults import run_fault
+from tau_haptics_ros.ros.faults import STALL_MISSES, run_fault
 
 
 def _common(result):
@@ -54,5 +54,5 @@ def test_commands_lost_while_the_controller_is_frozen(tmp_path, scenario):
     result = run_fault(scenario, tmp_path)
     _common(result)
     sim = result['sim_status']
-    assert sim['missed_steps'] >= 10                  # lockstep timed out: commands lost
+    assert sim['missed_steps'] >= STALL_MISSES        # lockstep timed out: commands lost
     assert result['recovery_wall_s'] < 5.0

@@ -13,8 +13,8 @@ throughout. The scenario then breaks something mid-contact:
     the LQR starts with no linearizer (it waits, PIDs holding the set-point under the
     push meanwhile), the linearizer comes 2 s later and the LQR takes over.
 ``controller_stall``
-    the wall controller is frozen (SIGSTOP) for 0.5 s, so commands are lost and tau_sim's
-    lockstep times out, then it runs again (SIGCONT).
+    the wall controller is frozen (SIGSTOP) for 0.5 s and until tau_sim's lockstep has
+    timed out ``STALL_MISSES`` times (commands lost), then it runs again (SIGCONT).
 
 The wall is *held* when every actuated joint is within ``HOLD_TOL`` of the wall set-point
 for ``HOLD_STATES`` states in a row (under the push). Recovery time is measured from the end
@@ -54,6 +54,7 @@ HOLD_TOL = 1e-4        # rad: every actuated joint this close to the wall set-po
 HOLD_STATES = 100      # ... for this many states in a row (0.1 s of device time)
 PUSH = (0.0, 0.0, 5.0, 0.0, 0.0, 0.0)   # N, N m: the user's push at the TCP
 STATE_TIMEOUT = 0.1    # s: the wall controller's watchdog in these runs
+STALL_MISSES = 10      # lockstep time-outs the frozen controller causes at least
 # joint_states subscribers: the controller, and this process's monitor and recorder
 # (the push comes from this process, not from tau_sim's scripted disturbance)
 SIM_ARGS = ('duration:=0.0', 'command_timeout:=0.02', 'wait_for_subscribers:=3',
@@ -244,9 +245,16 @@ def _break(scenario, procs, start, controller_args, sim_args, spin_until, user):
         start(name, name, sim_args if name == 'tau_sim' else controller_args)
         return time.monotonic()
     proc, _ = procs['wall_controller']            # controller_stall
+
+    def missed():
+        return user.status.get('tau_sim', {}).get('missed_steps', 0)
+    before = missed()
     os.kill(proc.pid, signal.SIGSTOP)
     frozen = time.monotonic()
-    spin_until(lambda: time.monotonic() - frozen > 0.5, 5.0, '')
+    # frozen for 0.5 s, and until the device has lost STALL_MISSES commands (on a loaded
+    # machine tau_sim may run less often than its time-out)
+    spin_until(lambda: time.monotonic() - frozen > 0.5 and missed() >= before + STALL_MISSES,
+               30.0, f'tau_sim did not miss {STALL_MISSES} steps while the controller was frozen')
     os.kill(proc.pid, signal.SIGCONT)
     return time.monotonic()
 
