@@ -1,6 +1,7 @@
 """Helpers of the ROS tests: nodes as real processes, DDS on loopback, bounded waits."""
 
 import contextlib
+import json
 import subprocess
 import sys
 
@@ -8,10 +9,10 @@ import numpy as np
 import rclpy.executors
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
 from tau_haptics_ros.ros.experiment import ros_environment, spin_until
-from tau_haptics_ros.ros.linearizer import LATCHED
+from tau_haptics_ros.ros.qos import LATCHED
 
 
 #: wall_controller arguments for tests that publish one state at a time and compute in
@@ -39,24 +40,42 @@ def node_process(module, *ros_args, log_path=None):
 
 
 class Probe:
-    """Publishes JointStates with every joint of TAU and collects the commands."""
+    """Publishes JointStates with every joint of TAU and collects the commands.
+
+    ``status`` is the latest ``wall_controller/status`` (JSON), or None.
+    """
 
     def __init__(self, node, mech):
         self.node, self.mech = node, mech
         self.commands = []
-        node.create_subscription(Float64MultiArray, 'effort_controller/commands',
-                                 lambda m: self.commands.append(np.array(m.data)), 10)
+        self.status = None
+        self.command_sub = node.create_subscription(
+            Float64MultiArray, 'effort_controller/commands',
+            lambda m: self.commands.append(np.array(m.data)), 10)
+        node.create_subscription(String, 'wall_controller/status',
+                                 lambda m: setattr(self, 'status', json.loads(m.data)), LATCHED)
         self.pub = node.create_publisher(JointState, 'joint_states', 10)
         self.setpoint_pub = node.create_publisher(PoseStamped, 'wall_setpoint', LATCHED)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=node.context)
         self.executor.add_node(node)
 
     def wait_for_node(self, timeout):
-        """Wait until the node subscribes our topics and we subscribe its commands."""
-        return self.spin_until(lambda: self.pub.get_subscription_count() > 0
-                               and self.setpoint_pub.get_subscription_count() > 0
-                               and self.node.count_publishers('effort_controller/commands') > 0,
-                               timeout)
+        """Wait until both sides of discovery have matched, on both per-period topics.
+
+        Discovery matches each end on its own; a message sent before the receiving end has
+        matched is lost (volatile). So: our joint_states publisher and commands subscription
+        have matched the node, and the node says (``matched`` in its status) that its
+        joint_states subscription and commands publisher have matched us; and the node
+        subscribes our set-points.
+        """
+        def matched():
+            theirs = (self.status or {}).get('matched', {})
+            return (self.pub.get_subscription_count() > 0
+                    and self.command_sub.get_publisher_count() > 0
+                    and theirs.get('joint_states', 0) > 0
+                    and theirs.get('effort_controller/commands', 0) > 0
+                    and self.setpoint_pub.get_subscription_count() > 0)
+        return self.spin_until(matched, timeout)
 
     def spin_until(self, predicate, timeout):
         return spin_until(self.executor, predicate, timeout)

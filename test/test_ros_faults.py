@@ -12,6 +12,7 @@ from tau_haptics_ros.ros.faults import STALL_MISSES, run_fault
 
 def _common(result):
     assert result['max_abs_torque'] <= result['torque_limit']      # also during the fault
+    # held again by the controller running now, ready (see faults.HOLD_*)
     status = result['controller_status']
     assert status['mode'] == 'holding' and status['fault'] is None and status['ready']
     assert result['recovery_wall_s'] < 30.0
@@ -34,8 +35,12 @@ def test_device_restarted_mid_contact(tmp_path):
 def test_controller_restarted_mid_contact(tmp_path):
     result = run_fault('controller_restart', tmp_path)
     _common(result)
-    # the device held the last command while no controller answered
-    assert result['sim_status']['missed_steps'] > 10
+    # the device held the last command, timing out on every state, from the kill until the
+    # restarted controller (seconds to start) answered
+    assert result['held_steps'] >= 1 and result['held_until_s'] > 0, result
+    # held by the restarted controller, not by the latched status of the killed one
+    first, restarted = result['pids']['wall_controller']
+    assert result['controller_status']['pid'] == restarted != first
 
 
 def test_lqr_waits_for_a_late_linearizer_holding_position(tmp_path):
@@ -55,4 +60,5 @@ def test_commands_lost_while_the_controller_is_frozen(tmp_path, scenario):
     _common(result)
     sim = result['sim_status']
     assert sim['missed_steps'] >= STALL_MISSES        # lockstep timed out: commands lost
+    assert result['held_steps'] >= STALL_MISSES       # in a row, while it was frozen
     assert result['recovery_wall_s'] < 5.0

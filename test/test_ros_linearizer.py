@@ -11,7 +11,7 @@ from std_msgs.msg import Float64MultiArray
 from rosutil import node_process
 from tau_haptics_ros.linear import linearize
 from tau_haptics_ros.ros.conversions import array_to_pose_msg, msg_to_matrix
-from tau_haptics_ros.ros.linearizer import LATCHED
+from tau_haptics_ros.ros.qos import LATCHED
 
 SETPOINT = np.array([0.01, -0.02, 0.015, 0.05, -0.03, 0.02])
 
@@ -46,7 +46,9 @@ def test_linearizer_serves_latched_models(tau, ros_node, tmp_path):
         assert list(op.name) == tau.actuated_joints
         assert np.allclose(op.effort, home.tau0, rtol=0, atol=1e-12)
 
-        pub = ros_node.create_publisher(PoseStamped, 'wall_setpoint', 10)
+        # latched, as set-points are: a subscription whose end of discovery matches late
+        # still gets the set-point (a volatile one would be lost)
+        pub = ros_node.create_publisher(PoseStamped, 'wall_setpoint', LATCHED)
         msg = PoseStamped(pose=array_to_pose_msg(SETPOINT))
         msg.header.frame_id = 'world'
         assert _spin_executor(ros_node, lambda: pub.get_subscription_count() > 0, 20.0)

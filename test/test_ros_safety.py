@@ -4,7 +4,6 @@ The offline logic is tested in test_safety.py; here the same cases go through th
 topics, its parameter services (the on-set callback) and its start-up.
 """
 
-import json
 import subprocess
 import sys
 
@@ -13,14 +12,13 @@ import pytest
 from geometry_msgs.msg import PoseStamped
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from std_msgs.msg import String
 
 from rosutil import node_process, Probe
 from tau_haptics_ros import dynamics, kinematics
 from tau_haptics_ros.resources import config_path
 from tau_haptics_ros.ros.conversions import array_to_pose_msg
 from tau_haptics_ros.ros.experiment import ros_environment
-from tau_haptics_ros.ros.linearizer import LATCHED
+from tau_haptics_ros.ros.qos import LATCHED
 
 
 @pytest.mark.parametrize('override, words', [
@@ -38,13 +36,6 @@ def test_bad_parameters_refuse_start_up_with_the_reason(override, words):
     assert 'refused to start' in done.stderr and words in done.stderr, done.stderr
 
 
-class _Status:
-    def __init__(self, node):
-        self.value = None
-        node.create_subscription(String, 'wall_controller/status',
-                                 lambda m: setattr(self, 'value', json.loads(m.data)), LATCHED)
-
-
 def _states(tau, n, t0=0.0):
     s = kinematics.tangent_basis(tau, tau.q_home)
     rng = np.random.default_rng(5)
@@ -58,7 +49,6 @@ def test_node_ignores_bad_states_refuses_bad_setpoints_and_parameters(tau, ros_n
                       str(config_path('pid.yaml')), '-p', 'state_timeout:=5.0',
                       log_path=log):
         probe = Probe(ros_node, tau)
-        status = _Status(ros_node)
         assert probe.wait_for_node(30.0), log.read_text()
         for q, v, t in _states(tau, 5):
             probe.exchange(q, v, t)
@@ -74,15 +64,15 @@ def test_node_ignores_bad_states_refuses_bad_setpoints_and_parameters(tau, ros_n
         short.position = short.position[:-1]
         for msg in (nan, unknown, back, short):
             probe.pub.publish(msg)
-        assert probe.spin_until(lambda: status.value and
-                                status.value['rejected_states'] == 4, 10.0), status.value
+        assert probe.spin_until(lambda: probe.status and
+                                probe.status['rejected_states'] == 4, 10.0), probe.status
         probe.spin_until(lambda: False, 0.3)
         assert len(probe.commands) == count
         text = log.read_text()
         assert 'non-finite' in text and 'not_a_joint' in text
 
         # bad set-points: refused, the set-point stays
-        before = status.value['setpoint']
+        before = probe.status['setpoint']
         for pose, quat in (([0.0, 0.0, 0.05, 0.0, 0.0, 0.0], None),
                            ([0.0, 0.0, -0.01, 0.0, 0.0, 0.0], (0.0, 0.0, 0.5, 0.5))):
             msg = PoseStamped(pose=array_to_pose_msg(pose))
@@ -92,9 +82,9 @@ def test_node_ignores_bad_states_refuses_bad_setpoints_and_parameters(tau, ros_n
                 o.x, o.y, o.z, o.w = quat
             probe.setpoint_pub.publish(msg)
             probe.spin_until(lambda: False, 0.3)
-        assert probe.spin_until(lambda: status.value['rejected_setpoints'] >= 2, 10.0), \
-            status.value
-        assert status.value['setpoint'] == before
+        assert probe.spin_until(lambda: probe.status['rejected_setpoints'] >= 2, 10.0), \
+            probe.status
+        assert probe.status['setpoint'] == before
         text = log.read_text()
         assert 'outside the workspace' in text and 'unit quaternion' in text
 
@@ -120,7 +110,7 @@ def test_node_ignores_bad_states_refuses_bad_setpoints_and_parameters(tau, ros_n
         assert result.successful, result.reason
         answers = [probe.exchange(q, v, t) for q, v, t in _states(tau, 5, 0.1)]
         assert max(np.abs(a).max() for a in answers) <= 0.1 + 1e-12
-        assert status.value['mode'] == 'holding'
+        assert probe.status['mode'] == 'holding'
 
 
 def test_node_watchdog_commands_the_safe_torque_then_resumes(tau, ros_node, tmp_path):
@@ -130,7 +120,6 @@ def test_node_watchdog_commands_the_safe_torque_then_resumes(tau, ros_node, tmp_
                          str(config_path('lqr.yaml')), '-p', 'state_timeout:=0.2',
                          log_path=log):
         probe = Probe(ros_node, tau)
-        status = _Status(ros_node)
         assert probe.wait_for_node(30.0), log.read_text()
         assert probe.spin_until(lambda: 'LQR designed' in log.read_text(), 40.0)
         # a model of the wrong size on the linearizer's topics: refused, the gains stay
@@ -147,18 +136,18 @@ def test_node_watchdog_commands_the_safe_torque_then_resumes(tau, ros_node, tmp_
         pubs['operating_point'].publish(JointState(name=tau.actuated_joints,
                                                    position=[0.0] * 6, effort=[0.0] * 6))
         assert probe.spin_until(lambda: 'linear model refused' in log.read_text(), 10.0)
-        assert probe.spin_until(lambda: status.value['rejected_models'] == 1, 5.0)
+        assert probe.spin_until(lambda: probe.status['rejected_models'] == 1, 5.0)
         for q, v, t in _states(tau, 3):
             probe.exchange(q, v, t)
         count = len(probe.commands)
         # silence: the node sends the safe torque on its own
         assert probe.spin_until(lambda: len(probe.commands) > count, 5.0)
-        assert probe.spin_until(lambda: status.value and status.value['mode'] == 'safe', 5.0)
+        assert probe.spin_until(lambda: probe.status and probe.status['mode'] == 'safe', 5.0)
         safe = probe.commands[-1]
         assert np.allclose(safe, dynamics.equilibrium_torque(tau, tau.q_home), atol=1e-6)
         assert 'no trusted joint state' in log.read_text()
         # states again: answered, control resumes from the safe torque
         answer = probe.exchange(tau.q_home, np.zeros(tau.nv), 1.0)
         assert np.abs(answer - safe).max() < 1e-6
-        assert probe.spin_until(lambda: status.value['mode'] == 'holding', 5.0)
+        assert probe.spin_until(lambda: probe.status['mode'] == 'holding', 5.0)
         assert 'control resumed' in log.read_text()

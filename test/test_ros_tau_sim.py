@@ -4,20 +4,26 @@ import json
 
 import numpy as np
 import rclpy.executors
+from rclpy.duration import Duration
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from rosutil import node_process
 from tau_haptics_ros.ros.experiment import spin_until
-from tau_haptics_ros.ros.linearizer import LATCHED
+from tau_haptics_ros.ros.qos import LATCHED, RECORD_LATCHED
 
 
 class SimProbe:
-    """Collects joint states and the status; publishes commands."""
+    """Collects joint states and the status; publishes commands.
+
+    It subscribes the states as a recorder does (the device's transient-local history), so
+    that none is lost however late its side of discovery completes.
+    """
 
     def __init__(self, node):
         self.states, self.status = [], None
-        node.create_subscription(JointState, 'joint_states', self.states.append, 10)
+        node.create_subscription(JointState, 'joint_states', self.states.append,
+                                 RECORD_LATCHED)
         node.create_subscription(String, 'tau_sim/status',
                                  lambda m: setattr(self, 'status', json.loads(m.data)), LATCHED)
         self.cmd = node.create_publisher(Float64MultiArray, 'effort_controller/commands', 10)
@@ -30,28 +36,49 @@ class SimProbe:
     def done(self):
         return bool(self.status and self.status['done'])
 
+    def matched(self, topic):
+        """Return what the device's side of discovery has matched on ``topic`` (its status)."""
+        return (self.status or {}).get('matched', {}).get(topic, 0)
 
-def test_lockstep_counts_missed_steps_and_saturates(ros_node, tmp_path):
-    log = tmp_path / 'sim.log'
-    with node_process('tau_haptics_ros.ros.tau_sim', '-p', 'duration:=0.02', '-p',
-                      'command_timeout:=0.05', log_path=log):
-        probe = SimProbe(ros_node)
-        # answer the first 10 states with too much torque, then stop answering
+    def all_states(self):
+        """Tell whether the device is done and every state it sent (steps + 1) is here."""
+        return self.done() and len(self.states) == self.status['steps'] + 1
+
+    def answerer(self, torques, count=None):
+        """Return a predicate for :meth:`spin_until` answering each new state, ``count`` at most.
+
+        A state is answered once our commands publisher has matched the device (a command
+        sent before would be lost); true when the device is done.
+        """
         answered = 0
 
         def answer():
             nonlocal answered
-            if len(probe.states) > answered and answered < 10:
+            if (len(self.states) > answered and (count is None or answered < count)
+                    and self.cmd.get_subscription_count() > 0):
                 answered += 1
-                probe.cmd.publish(Float64MultiArray(data=[5.0, -5.0, 0.5, 0.0, 0.0, 0.0]))
-            return probe.done()
-        assert probe.spin_until(answer, 30.0), log.read_text()
+                self.cmd.publish(Float64MultiArray(data=list(torques)))
+            return self.done()
+        return answer
+
+
+def test_lockstep_counts_missed_steps_and_saturates(ros_node, tmp_path):
+    log = tmp_path / 'sim.log'
+    # 13 steps: 10 answered (within the 1 s time-out, however loaded the machine), 3 not
+    with node_process('tau_haptics_ros.ros.tau_sim', '-p', 'duration:=0.013', '-p',
+                      'command_timeout:=1.0', log_path=log):
+        probe = SimProbe(ros_node)
+        # answer the first 10 states with too much torque, then stop answering
+        assert probe.spin_until(probe.answerer([5.0, -5.0, 0.5, 0.0, 0.0, 0.0], 10), 30.0), \
+            log.read_text()
+        assert probe.spin_until(probe.all_states, 10.0), (len(probe.states), probe.status)
         bad = Float64MultiArray(data=[1.0, 2.0])
         probe.cmd.publish(bad)
-        probe.spin_until(lambda: probe.status and probe.status['bad_commands'] > 0, 1.0)
-    assert probe.status['steps'] == 20
-    assert probe.status['missed_steps'] == 10  # the ten steps nobody answered
-    assert len(probe.states) == 21
+        assert probe.spin_until(lambda: probe.status['bad_commands'] == 1, 10.0), probe.status
+    assert 'command ignored: expected 6 finite torques' in log.read_text()
+    assert probe.status['steps'] == 13
+    assert probe.status['missed_steps'] == 3  # the three steps nobody answered
+    assert len(probe.states) == 14
     effort = np.array(probe.states[5].effort)
     names = list(probe.states[5].name)
     assert effort[names.index('chain1_azimuth')] == 2.0      # saturated at the limit
@@ -66,10 +93,9 @@ def test_free_running_mode(ros_node, tmp_path):
     with node_process('tau_haptics_ros.ros.tau_sim', '-p', 'mode:=free', '-p',
                       'duration:=0.1', log_path=tmp_path / 'free.log'):
         probe = SimProbe(ros_node)
-        assert probe.spin_until(probe.done, 30.0)
-        probe.spin_until(lambda: False, 0.2)
+        assert probe.spin_until(probe.all_states, 30.0), (len(probe.states), probe.status)
     assert probe.status['steps'] == 100 and probe.status['missed_steps'] == 0
-    assert len(probe.states) >= 90  # at wall-clock rate; a few may be dropped by depth 10
+    assert len(probe.states) == 101   # at wall-clock rate, the first state and one a step
     # no command: gravity pulls the device away from home
     q0, q1 = np.array(probe.states[0].position), np.array(probe.states[-1].position)
     assert np.abs(q1 - q0).max() > 1e-4
@@ -84,24 +110,20 @@ def test_tcp_wrench_moves_the_device_as_offline(tau, ros_node, tmp_path):
                       'command_timeout:=5.0', log_path=tmp_path / 'sim.log'):
         probe = SimProbe(ros_node)
         wrench_pub = ros_node.create_publisher(WrenchStamped, 'tcp_wrench', 10)
+        # both ends of tcp_wrench matched (ours, and the device's by its status), and the
+        # device waiting for the answer to its first state
         assert probe.spin_until(lambda: wrench_pub.get_subscription_count() > 0
-                                and len(probe.states) > 0, 30.0)
+                                and probe.matched('tcp_wrench') > 0
+                                and len(probe.states) > 0, 30.0), probe.status
         msg = WrenchStamped()
         msg.header.frame_id = 'world'
         (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z,
          msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z) = push
         wrench_pub.publish(msg)
-        probe.spin_until(lambda: False, 0.5)
-        answered = 0
-
-        def answer():
-            nonlocal answered
-            if len(probe.states) > answered:
-                answered += 1
-                probe.cmd.publish(Float64MultiArray(data=[0.0] * 6))
-            return probe.done()
-        assert probe.spin_until(answer, 30.0)
-        probe.spin_until(lambda: False, 0.2)
+        # acknowledged: in the device's queue before any answer (the first step has it)
+        assert wrench_pub.wait_for_all_acked(Duration(seconds=10))
+        assert probe.spin_until(probe.answerer([0.0] * 6), 30.0)
+        assert probe.spin_until(probe.all_states, 10.0), (len(probe.states), probe.status)
     assert probe.status['missed_steps'] == 0
     device = VirtualDevice(tau, 1e-3)          # the node's default rate, as shipped
     for _ in range(10):

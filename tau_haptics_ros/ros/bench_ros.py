@@ -29,7 +29,7 @@ from std_msgs.msg import Float64MultiArray, String
 from ..resources import config_path
 from .experiment import ros_environment, stop_nodes
 from .experiment import spin_until as spin
-from .linearizer import LATCHED
+from .qos import LATCHED
 from .runner import make_executor
 
 __all__ = ['run_ros_benchmarks', 'peak_rss_mb']

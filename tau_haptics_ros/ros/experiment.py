@@ -7,7 +7,9 @@ subscriptions, so the bag holds exactly the bytes that went over DDS.
 Sequence: start the linearizer (LQR only) and the wall controller; publish the wall
 set-point (TCP at home) until the controller reports ready on ``wall_controller/status``;
 start tau_sim, which begins once the controller and this recorder subscribe its
-``joint_states``; wait for ``tau_sim/status`` to say done; stop the nodes; write the bag.
+``joint_states``; wait for ``tau_sim/status`` to say done, and for every state and its
+answer to be recorded (a lockstep run loses none: the recorder takes the device's
+transient-local history, see :mod:`.qos`); stop the nodes; write the bag.
 """
 
 import contextlib
@@ -28,19 +30,20 @@ from std_msgs.msg import Float64MultiArray, String
 from ..bag import write_bag
 from ..resources import config_path
 from .conversions import array_to_pose_msg
-from .linearizer import LATCHED
+from .qos import LATCHED, RECORD_LATCHED, RECORD_VOLATILE
 
-__all__ = ['TOPICS', 'ros_environment', 'run_ros_experiment', 'Recorder', 'start_node',
-           'stop_nodes', 'spin_until', 'graph_node']
+__all__ = ['TOPICS', 'PER_STATE', 'ros_environment', 'run_ros_experiment', 'Recorder',
+           'start_node', 'stop_nodes', 'spin_until', 'graph_node']
 
-#: Every topic of the experiment: (message class, rosbag2 type name, latched).
+#: Every topic of the experiment: (message class, rosbag2 type name, transient local: the
+#: publisher keeps a history that a late subscriber asks for, see :mod:`.qos`).
 TOPICS = {
-    '/joint_states': (JointState, 'sensor_msgs/msg/JointState', False),
+    '/joint_states': (JointState, 'sensor_msgs/msg/JointState', True),
     '/effort_controller/commands': (Float64MultiArray, 'std_msgs/msg/Float64MultiArray', False),
     '/joint_commands': (JointState, 'sensor_msgs/msg/JointState', False),
-    '/tcp_pose': (PoseStamped, 'geometry_msgs/msg/PoseStamped', False),
+    '/tcp_pose': (PoseStamped, 'geometry_msgs/msg/PoseStamped', True),
     '/tcp_wrench': (WrenchStamped, 'geometry_msgs/msg/WrenchStamped', False),
-    '/clock': (Clock, 'rosgraph_msgs/msg/Clock', False),
+    '/clock': (Clock, 'rosgraph_msgs/msg/Clock', True),
     '/wall_setpoint': (PoseStamped, 'geometry_msgs/msg/PoseStamped', False),
     '/linear_model/A': (Float64MultiArray, 'std_msgs/msg/Float64MultiArray', True),
     '/linear_model/B': (Float64MultiArray, 'std_msgs/msg/Float64MultiArray', True),
@@ -52,6 +55,10 @@ TOPICS = {
     '/tau_sim/status': (String, 'std_msgs/msg/String', True),
 }
 
+
+#: The topics with one message per state of a lockstep run (the device's, and the answers).
+PER_STATE = ('/joint_states', '/tcp_pose', '/clock', '/effort_controller/commands',
+             '/joint_commands')
 
 LOCKSTEP_STATE_TIMEOUT = 5.0  # s: wall_controller's state_timeout in lockstep runs
 
@@ -66,14 +73,19 @@ def ros_environment():
 
 
 class Recorder:
-    """Raw subscriptions to every topic; messages kept as (topic, type, t_ns, bytes)."""
+    """Raw subscriptions to every topic; messages kept as (topic, type, t_ns, bytes).
+
+    Each subscription asks for its publisher's durability (the history of a transient-local
+    one, so that nothing is lost to discovery) with a deep queue (:mod:`.qos`).
+    """
 
     def __init__(self, node):
         self.node = node
         self.messages = []
         self.latest = {}
-        for topic, (cls, type_name, latched) in TOPICS.items():
-            qos = LATCHED if latched else 1000
+        self.counts = dict.fromkeys(TOPICS, 0)
+        for topic, (cls, type_name, transient) in TOPICS.items():
+            qos = RECORD_LATCHED if transient else RECORD_VOLATILE
             node.create_subscription(
                 cls, topic, lambda data, t=topic, n=type_name: self._store(t, n, data), qos,
                 raw=True)
@@ -81,6 +93,20 @@ class Recorder:
     def _store(self, topic, type_name, data):
         self.messages.append((topic, type_name, time.time_ns(), bytes(data)))
         self.latest[topic] = data
+        self.counts[topic] += 1
+
+    def has(self, count, topics=PER_STATE):
+        """Tell whether each of ``topics`` has ``count`` messages recorded (no more, no less).
+
+        Raises
+        ------
+        RuntimeError
+            A topic has more than ``count``: a lockstep run answers each state once.
+        """
+        extra = {t: self.counts[t] for t in topics if self.counts[t] > count}
+        if extra:
+            raise RuntimeError(f'recorded more than {count} messages: {extra}')
+        return all(self.counts[t] == count for t in topics)
 
     def status(self, topic):
         from rclpy.serialization import deserialize_message
@@ -227,9 +253,14 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
                         f"({status['steps']} steps, {status['missed_steps']} missed)")
                 return bool(status and status['done'])
             wait_for(sim_done, timeout, 'tau_sim did not finish')
-            # let the answer to the last state and the final statuses arrive
-            spin_until(executor, lambda: False, 0.5)
             status = recorder.status('/tau_sim/status')
+            # every state (steps + the initial one) and its answer, however late the
+            # recorder's share of the CPU brings them in (a lockstep run loses none)
+            states = status['steps'] + 1
+            if not spin_until(executor, lambda: recorder.has(states), 15.0):
+                counts = {t: recorder.counts[t] for t in PER_STATE}
+                raise RuntimeError(f'{kind}: the recording lost messages of the lockstep run: '
+                                   f'{states} states, recorded {counts}; logs in {log_dir}')
         finally:
             stop_nodes(procs)
     write_bag(bag_path, recorder.messages)

@@ -17,12 +17,14 @@ throughout. The scenario then breaks something mid-contact:
     timed out ``STALL_MISSES`` times (commands lost), then it runs again (SIGCONT).
 
 The wall is *held* when every actuated joint is within ``HOLD_TOL`` of the wall set-point
-for ``HOLD_STATES`` states in a row (under the push). Recovery time is measured from the end
-of the fault (the restarted process started, the linearizer started, SIGCONT) to the first
-state of that run (for ``linearizer_late``: of a held run under the push, which starts when
-the controller is ready), in wall time and in the device's simulated time. Every command seen is
-checked against the torque limit. Everything on the graph is recorded to a rosbag2 per
-scenario (``<out>/faults/<scenario>_bag``).
+for ``HOLD_STATES`` states in a row (under the push), each while the controller process
+running then reports itself ready and holding (statuses carry their process id: a
+restarted node's subscribers first hear the latched status of its dead predecessor).
+Recovery time is measured from the end of the fault (the restarted process started, the
+linearizer started, SIGCONT) to the first state of the held run, in wall time and in the
+device's simulated time. Every command seen is checked against the torque limit.
+Everything on the graph is recorded to a rosbag2 per scenario
+(``<out>/faults/<scenario>_bag``).
 """
 
 import json
@@ -45,7 +47,7 @@ from ..resources import config_path, urdf_path
 from .conversions import array_to_pose_msg
 from .experiment import Recorder, graph_node, ros_environment, start_node, stop_nodes
 from .experiment import spin_until as spin
-from .linearizer import LATCHED
+from .qos import LATCHED
 
 __all__ = ['SCENARIOS', 'run_fault', 'run_faults', 'HOLD_TOL', 'HOLD_STATES']
 
@@ -63,7 +65,12 @@ SIM_ARGS = ('duration:=0.0', 'command_timeout:=0.02', 'wait_for_subscribers:=3',
 
 
 class _User:
-    """The test's side of the graph: set-point, push, and what the device and controller do."""
+    """The test's side of the graph: set-point, push, and what the device and controller do.
+
+    Statuses are latched, so a restarted node's subscribers first hear what its dead
+    predecessor said last: each status names its process (``pid``), and only the status of
+    the process running now (``pids``) counts (:meth:`current`).
+    """
 
     def __init__(self, node, mech):
         self.node = node
@@ -71,16 +78,18 @@ class _User:
         q_wall = kinematics.inverse_kinematics(mech, np.zeros(6))
         self.q_wall = q_wall[mech.actuated_idx]
         self.index = None
-        self.states = []          # (wall s, stamp s, max |q - q_wall| rad)
+        # (wall s, stamp s, max |q - q_wall| rad, the running controller's status then)
+        self.states = []
         self.commands = []        # (wall s, torques)
-        self.status = {}
+        self.sim_statuses = []    # (wall s, status) of the running tau_sim
+        self.status = {}          # node name -> its latest status, whichever process sent it
+        self.pids = {}            # node name -> pid of the process running now
         node.create_subscription(JointState, '/joint_states', self._on_state, 1000)
         node.create_subscription(Float64MultiArray, '/effort_controller/commands',
                                  self._on_command, 1000)
         for name in ('wall_controller', 'tau_sim'):
             node.create_subscription(String, f'/{name}/status',
-                                     lambda m, n=name: self.status.__setitem__(
-                                         n, json.loads(m.data)), LATCHED)
+                                     lambda m, n=name: self._on_status(n, m), LATCHED)
         setpoint = PoseStamped(pose=array_to_pose_msg(np.zeros(6)))
         setpoint.header.frame_id = 'world'
         node.create_publisher(PoseStamped, '/wall_setpoint', LATCHED).publish(setpoint)
@@ -91,12 +100,23 @@ class _User:
         f.x, f.y, f.z, m.x, m.y, m.z = PUSH
         self.last_push = 0.0
 
+    def current(self, name):
+        """Return the latest status of the ``name`` process running now ({} if none came yet)."""
+        status = self.status.get(name, {})
+        return status if status.get('pid') == self.pids.get(name) else {}
+
+    def _on_status(self, name, msg):
+        self.status[name] = json.loads(msg.data)
+        if name == 'tau_sim' and self.current(name):
+            self.sim_statuses.append((time.monotonic(), self.status[name]))
+
     def _on_state(self, msg):
         if self.index is None:
             self.index = [list(msg.name).index(n) for n in self.mech.actuated_joints]
         q = np.array([msg.position[i] for i in self.index])
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        self.states.append((time.monotonic(), stamp, float(np.abs(q - self.q_wall).max())))
+        self.states.append((time.monotonic(), stamp, float(np.abs(q - self.q_wall).max()),
+                            self.current('wall_controller')))
 
     def _on_command(self, msg):
         self.commands.append((time.monotonic(), np.array(msg.data)))
@@ -108,15 +128,26 @@ class _User:
             self.last_push = now
 
     def held_since(self, since):
-        """Index of the first state after ``since`` (wall s) that starts a held run, or None."""
+        """Index of the first state after ``since`` (wall s) that starts a held run, or None.
+
+        Held: ``HOLD_STATES`` states in a row within ``HOLD_TOL`` of the wall, each while the
+        running controller said it was ready and holding (not the device holding a dead
+        controller's command, nor the PIDs of an LQR still waiting for its model).
+        """
         run = 0
-        for i, (wall, _, dev) in enumerate(self.states):
+        for i, (wall, _, dev, status) in enumerate(self.states):
             if wall < since:
                 continue
-            run = run + 1 if dev < HOLD_TOL else 0
+            holding = status.get('ready') and status.get('mode') == 'holding'
+            run = run + 1 if dev < HOLD_TOL and holding else 0
             if run >= HOLD_STATES:
                 return i - HOLD_STATES + 1
         return None
+
+    def sim_status_before(self, wall):
+        """Return the running tau_sim's last status that arrived before ``wall`` (s), or {}."""
+        before = [status for w, status in self.sim_statuses if w < wall]
+        return before[-1] if before else {}
 
 
 def run_fault(scenario, out_dir, progress=None, timeout=90.0):
@@ -130,7 +161,11 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
         fault to the first command after it), ``max_deviation_rad`` (largest joint
         distance from the wall set-point in the whole run), ``max_abs_torque`` (N m, over
         every command seen),
-        ``torque_limit``, the final controller and device statuses, and the bag path.
+        ``torque_limit``, ``controller_status`` (the controller's status at the end of
+        the held run), ``final_controller_status`` and ``sim_status`` (the last ones
+        heard), ``held_steps`` and ``held_until_s`` (see
+        :func:`_held_alone`; the two controller faults only), ``pids`` (node name -> the
+        pids of its processes in start order) and the bag path.
     """
     if scenario not in SCENARIOS:
         raise ValueError(f'scenario {scenario!r}, expected one of {SCENARIOS}')
@@ -152,12 +187,14 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
         recorder = Recorder(node)
         user = _User(node, mech)
         procs = {}
-        starts = {}
+        pids = {}         # node name -> the pids of its processes, in start order
 
         def start(name, module, args):
-            starts[name] = starts.get(name, 0) + 1
+            pids.setdefault(name, [])
             procs[name] = start_node(f'tau_haptics_ros.ros.{module}', args, log_dir,
-                                     f'{name}_{starts[name]}', env)
+                                     f'{name}_{len(pids[name]) + 1}', env)
+            pids[name].append(procs[name][0].pid)
+            user.pids[name] = pids[name][-1]
 
         def spin_until(predicate, limit, what):
             # the user keeps pushing while the graph is served
@@ -177,32 +214,31 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
             if scenario == 'linearizer_late':
                 spin_until(lambda: user.states and time.monotonic() - user.states[0][0] > 2.0,
                            timeout, 'tau_sim did not run')
-                waiting = dict(user.status.get('wall_controller', {}))
+                waiting = dict(user.current('wall_controller'))
                 before = max(s[2] for s in user.states)     # held by the PIDs, under the push
                 say(f'{scenario}: no linearizer for 2 s ({len(user.states)} states): controller '
                     f'mode {waiting.get("mode")}, largest deviation {before:.2e} rad')
                 fault_end = time.monotonic()
                 start('linearizer', 'linearizer', [])
-                spin_until(lambda: user.status.get('wall_controller', {}).get('ready'), timeout,
+                spin_until(lambda: user.current('wall_controller').get('ready'), timeout,
                            'the LQR was not designed after the linearizer started')
                 ready_after = time.monotonic() - fault_end
-                hold_from = time.monotonic()
+                hold_from = fault_end
             else:
                 spin_until(lambda: len(user.states) > 300, timeout, 'tau_sim did not run')
                 held = held_after(user.states[-1][0], 'the wall was not held before the fault')
                 say(f'{scenario}: holding the wall under the push at {user.states[held][1]:.3f} s')
-                fault_end = _break(scenario, procs, start, controller_args, sim_args, spin_until,
-                                   user)
+                fault_start, fault_end = _break(scenario, procs, start, controller_args,
+                                                sim_args, spin_until, user)
                 waiting = None
-                # held by the controller, not by the device holding a dead controller's
-                # command, nor by the PIDs of an LQR still waiting for its model
                 spin_until(lambda: user.commands and user.commands[-1][0] >= fault_end, timeout,
                            'no command after the fault')
-                spin_until(lambda: user.status.get('wall_controller', {}).get('ready'), timeout,
-                           'the controller was not ready after the fault')
-                hold_from = max(next(w for w, _ in user.commands if w >= fault_end),
-                                time.monotonic())
+                hold_from = fault_end
             held = held_after(hold_from, 'the wall was not held again after the fault')
+            status_held = user.states[held + HOLD_STATES - 1][3]
+            gap = {}
+            if scenario in ('controller_restart', 'controller_stall'):
+                gap = _held_alone(user, fault_start, fault_end)
             first = next(i for i, s in enumerate(user.states) if s[0] >= fault_end)
             answered = next((w for w, _ in user.commands if w >= user.states[first][0]), None)
             wall_recovery = user.states[held][0] - fault_end
@@ -223,8 +259,10 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
         'torque_limit': float(load_params(controller_args[0])['torque_limit']),
         'first_answer_s': None if answered is None else answered - user.states[first][0],
         'commands': len(torques), 'states': len(user.states),
-        'controller_status': user.status.get('wall_controller'),
-        'sim_status': user.status.get('tau_sim'), 'bag': str(bag_path)}
+        'controller_status': status_held,
+        'final_controller_status': user.current('wall_controller'),
+        'sim_status': user.current('tau_sim'), 'pids': pids, 'bag': str(bag_path)}
+    result.update(gap)
     if waiting is not None:
         result['waiting_status'] = waiting
         result['deviation_while_waiting_rad'] = before
@@ -233,30 +271,56 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
 
 
 def _break(scenario, procs, start, controller_args, sim_args, spin_until, user):
-    """Do the scenario's damage; return the wall time at which the fault ended."""
+    """Do the scenario's damage; return the wall times (s) at which the fault began and ended."""
     if scenario in ('sim_restart', 'controller_restart'):
         name = 'tau_sim' if scenario == 'sim_restart' else 'wall_controller'
         proc, _ = procs[name]
+        began = time.monotonic()
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         # take in what the dead process sent, so that it is not counted after the fault
         drained = time.monotonic()
         spin_until(lambda: time.monotonic() - drained > 0.3, 5.0, '')
         start(name, name, sim_args if name == 'tau_sim' else controller_args)
-        return time.monotonic()
+        return began, time.monotonic()
     proc, _ = procs['wall_controller']            # controller_stall
 
     def missed():
-        return user.status.get('tau_sim', {}).get('missed_steps', 0)
+        return user.current('tau_sim').get('missed_steps', 0)
     before = missed()
-    os.kill(proc.pid, signal.SIGSTOP)
     frozen = time.monotonic()
+    os.kill(proc.pid, signal.SIGSTOP)
     # frozen for 0.5 s, and until the device has lost STALL_MISSES commands (on a loaded
     # machine tau_sim may run less often than its time-out)
     spin_until(lambda: time.monotonic() - frozen > 0.5 and missed() >= before + STALL_MISSES,
                30.0, f'tau_sim did not miss {STALL_MISSES} steps while the controller was frozen')
     os.kill(proc.pid, signal.SIGCONT)
-    return time.monotonic()
+    return frozen, time.monotonic()
+
+
+def _held_alone(user, began, ended):
+    """Count the device's lockstep time-outs in a row that began with the fault (its statuses).
+
+    While no controller answers, the device times out on every state and says so at once
+    (a status per miss), so the steps it took with an answer (steps - missed) stand still;
+    the run ends where they move on again. Everything here is the device's own account:
+    what this process hears of the controllers depends on its own end of discovery.
+
+    Returns ``held_steps`` (time-outs in the run) and ``held_until_s`` (wall s from the end
+    of the fault, e.g. the restarted process started, to the status of the run's last
+    time-out).
+    """
+    before = user.sim_status_before(began).get('missed_steps', 0)
+    after = [(w, st) for w, st in user.sim_statuses if w >= began]
+    start = next(i for i, (_, st) in enumerate(after) if st['missed_steps'] > before)
+    first = after[start][1]
+    answered = first['steps'] - first['missed_steps']
+    last_wall, last = after[start]
+    for wall, status in after[start:]:
+        if status['steps'] - status['missed_steps'] != answered:
+            break
+        last_wall, last = wall, status
+    return {'held_steps': last['missed_steps'] - before, 'held_until_s': last_wall - ended}
 
 
 def run_faults(out_dir, scenarios=SCENARIOS, progress=None):

@@ -20,7 +20,6 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -29,13 +28,10 @@ from ..linear import LinearizationError, linearize
 from ..mechanism import Mechanism
 from ..resources import urdf_path
 from .conversions import array_to_pose_msg, matrix_to_msg, pose_msg_to_array
+from .qos import LATCHED
 from .runner import run_node
 
-__all__ = ['LinearizerNode', 'main', 'LATCHED']
-
-#: QoS of the served model: reliable, transient local (latched), last value only.
-LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                     reliability=ReliabilityPolicy.RELIABLE)
+__all__ = ['LinearizerNode', 'main']
 
 POSE_LIMIT = 0.2  # m: |position| accepted for the operating point parameter
 
@@ -76,6 +72,7 @@ class LinearizerNode(Node):
         self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, 10)
         self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, LATCHED)
         self.model = None
+        self.served = None      # the pose the served model was asked for
         self.serve(np.array(self.get_parameter('operating_point').value, dtype=float))
 
     def _validate(self, params):
@@ -103,6 +100,7 @@ class LinearizerNode(Node):
                                       f'{self._pose_text()} stays: {err}')
             return False
         self.model = model
+        self.served = np.array(pose, dtype=float)
         stamp = self.get_clock().now().to_msg()
         for name, matrix in zip('ABCD', (model.A, model.B, model.sys.C, model.sys.D)):
             self.pubs[name].publish(matrix_to_msg(np.asarray(matrix)))
@@ -138,6 +136,8 @@ class LinearizerNode(Node):
             # pose it does not hold
             self.get_logger().warning(f'wall_setpoint ignored: {err}')
             return
+        if self.served is not None and np.array_equal(pose, self.served):
+            return      # served already (heard twice: both set-point subscriptions match)
         self.serve(pose)
 
 

@@ -7,7 +7,9 @@ joint name, stamped with the state they answer) and ``tcp_wrench``
 Publishes ``joint_states`` (sensor_msgs/JointState, every joint; effort = applied torque),
 ``tcp_pose``
 (geometry_msgs/PoseStamped), ``/clock`` (rosgraph_msgs/Clock, simulated time) every control
-period, and a latched ``tau_sim/status`` (std_msgs/String, JSON: steps, missed_steps, done).
+period, and a latched ``tau_sim/status`` (std_msgs/String, JSON: steps, missed_steps, done,
+``matched``: the subscribers and publishers this node's side of discovery has matched on
+each topic, republished when they change, and the process id ``pid``).
 
 Modes: ``lockstep`` advances one control period per command received, so closed-loop results
 do not depend on the machine's load; a command missing for ``command_timeout`` s is counted
@@ -30,6 +32,7 @@ Parameters: ``urdf``, ``period`` (s), ``substeps``, ``mode``, ``command_timeout`
 """
 
 import json
+import os
 import sys
 import time
 
@@ -45,12 +48,13 @@ from ..mechanism import Mechanism
 from ..resources import urdf_path
 from ..sim.device import SUBSTEPS, VirtualDevice, WrenchProfile
 from .conversions import JointStateReader, array_to_pose_msg
-from .linearizer import LATCHED
+from .qos import LATCHED, STATE
 from .runner import run_node
 
 __all__ = ['TauSimNode', 'main']
 
 START_SETTLE = 0.5  # s between seeing the subscribers and publishing the first state
+MATCH_CHECK = 0.02  # s between looks at this node's side of discovery (status on a change)
 
 
 def _stamp(msg, t):
@@ -115,20 +119,27 @@ class TauSimNode(Node):
         self.started = False
         self.done = False
         self.created = time.monotonic()
+        self.pid = os.getpid()        # which process a status comes from
         self.matched_at = None
 
-        self.js_pub = self.create_publisher(JointState, 'joint_states', 10)
-        self.pose_pub = self.create_publisher(PoseStamped, 'tcp_pose', 10)
-        self.clock_pub = self.create_publisher(Clock, '/clock', 10)
+        # transient local, 1 s of history: a recorder whose side of discovery completes
+        # late still gets every state (see ros.qos)
+        self.js_pub = self.create_publisher(JointState, 'joint_states', STATE)
+        self.pose_pub = self.create_publisher(PoseStamped, 'tcp_pose', STATE)
+        self.clock_pub = self.create_publisher(Clock, '/clock', STATE)
         self.status_pub = self.create_publisher(String, 'tau_sim/status', LATCHED)
         self.cmd_sub = self.create_subscription(Float64MultiArray, 'effort_controller/commands',
                                                 self._on_command, 10)
-        self.create_subscription(JointState, 'joint_commands', self._on_stamped_command, 10)
+        self.stamped_sub = self.create_subscription(JointState, 'joint_commands',
+                                                    self._on_stamped_command, 10)
         self.command_reader = JointStateReader(mech.actuated_joints)
         self.stamped = False          # a controller answers on joint_commands, by stamp
         self.awaited_stamp = None
-        self.create_subscription(WrenchStamped, 'tcp_wrench', self._on_wrench, 10)
+        self.wrench_sub = self.create_subscription(WrenchStamped, 'tcp_wrench', self._on_wrench,
+                                                   10)
+        self._matched_seen = None
         self._publish_status()
+        self.create_timer(MATCH_CHECK, self._watch_matching)
         if p['mode'] == 'lockstep':
             self.timer = self.create_timer(min(0.01, p['command_timeout'] / 5), self._watch)
         else:
@@ -138,10 +149,8 @@ class TauSimNode(Node):
     def _on_command(self, msg, info=None):
         data = np.asarray(msg.data, dtype=float)
         if data.shape != (self.n_act,) or not np.all(np.isfinite(data)):
-            self.bad_commands += 1
-            self.get_logger().warning(
-                f'command ignored: expected {self.n_act} finite torques (N m), got '
-                f'{data.tolist()}; holding the last command', throttle_duration_sec=1.0)
+            self._bad_command(f'command ignored: expected {self.n_act} finite torques (N m), '
+                              f'got {data.tolist()}; holding the last command')
             return
         if self.stamped and self.p['mode'] == 'lockstep':
             # the stamped joint_commands pair commands with states; this one is only held
@@ -162,11 +171,9 @@ class TauSimNode(Node):
         except ValueError:
             data = None
         if data is None or not np.all(np.isfinite(data)):
-            self.bad_commands += 1
-            self.get_logger().warning(
-                f'joint_commands ignored: expected finite efforts (N m) for {names}, got '
-                f'names {list(msg.name)} and efforts {list(msg.effort)}',
-                throttle_duration_sec=1.0)
+            self._bad_command(f'joint_commands ignored: expected finite efforts (N m) for '
+                              f'{names}, got names {list(msg.name)} and efforts '
+                              f'{list(msg.effort)}')
             return
         self.stamped = True
         stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
@@ -177,6 +184,12 @@ class TauSimNode(Node):
             self.command = data
             return
         self._take(data)
+
+    def _bad_command(self, reason):
+        # counted and reported at once (a bad command is news), the warning throttled
+        self.bad_commands += 1
+        self.get_logger().warning(reason, throttle_duration_sec=1.0)
+        self._publish_status()
 
     def _take(self, data):
         # the command to hold from now on; in lockstep, the answer that advances the device
@@ -277,11 +290,25 @@ class TauSimNode(Node):
         if dev.steps % 100 == 0:
             self._publish_status()
 
+    def _matched(self):
+        # this node's side of discovery: the subscribers of its states, the publishers of
+        # the commands and wrenches it takes
+        return {'joint_states': self.js_pub.get_subscription_count(),
+                'effort_controller/commands': self.cmd_sub.get_publisher_count(),
+                'joint_commands': self.stamped_sub.get_publisher_count(),
+                'tcp_wrench': self.wrench_sub.get_publisher_count()}
+
+    def _watch_matching(self):
+        if self._matched() != self._matched_seen:
+            self._publish_status()
+
     def _publish_status(self):
+        self._matched_seen = self._matched()
         self.status_pub.publish(String(data=json.dumps({
             'steps': self.device.steps, 'sim_time_s': self.device.t, 'missed_steps': self.missed,
             'bad_commands': self.bad_commands, 'stale_commands': self.stale_commands,
-            'started': self.started, 'done': self.done})))
+            'started': self.started, 'done': self.done, 'matched': self._matched_seen,
+            'pid': self.pid})))
 
 
 def main(args=None):

@@ -21,8 +21,10 @@ workspace, unreachable, non-finite or with a non-unit quaternion is refused and 
 one kept; a reachable one is approached at ``setpoint_speed``. A model of the wrong size,
 non-finite or uncontrollable is refused and the previous gains kept. The latched
 ``wall_controller/status`` (std_msgs/String, JSON) gives the mode (waiting_for_state,
-waiting_for_model, approaching, holding, safe), readiness, the fault, the last rejection and
-counters.
+waiting_for_model, approaching, holding, safe), readiness, the fault, the last rejection,
+counters, ``matched`` (the joint_states publishers and commands subscribers this node has
+matched: its own side of discovery) and the node's process id (``pid``: a restarted
+controller's status is told from the latched one its predecessor left).
 
 Parameters (see config/lqr.yaml, config/pid.yaml): ``controller`` ('lqr' | 'pid'), ``urdf``
 (read-only), ``joint_names`` (must be the URDF's actuated joints), ``period`` (s),
@@ -34,6 +36,7 @@ valid change re-designs the controller, which takes over bumplessly.
 """
 
 import json
+import os
 import sys
 import time
 
@@ -53,7 +56,7 @@ from ..linear import LinearModel
 from ..mechanism import Mechanism
 from ..resources import urdf_path
 from .conversions import JointStateReader, msg_to_matrix, pose_msg_to_array
-from .linearizer import LATCHED
+from .qos import LATCHED
 from .runner import run_node
 
 __all__ = ['WallControllerNode', 'main']
@@ -93,7 +96,8 @@ class WallControllerNode(Node):
         self._command = Float64MultiArray()    # reused: publish() serialises at once
         self.stamped_pub = self.create_publisher(JointState, 'joint_commands', 10)
         self._stamped = JointState(name=list(self.loop.controller.joint_names))
-        self.create_subscription(JointState, 'joint_states', self._on_joint_state, 10)
+        self.state_sub = self.create_subscription(JointState, 'joint_states',
+                                                  self._on_joint_state, 10)
         self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, 10)
         self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, LATCHED)
         self._model_parts = {}
@@ -102,6 +106,7 @@ class WallControllerNode(Node):
             self.create_subscription(kind, f'linear_model/{part}',
                                      lambda msg, p=part: self._on_model_part(p, msg), LATCHED)
         self.status_pub = self.create_publisher(String, 'wall_controller/status', LATCHED)
+        self._pid = os.getpid()    # which process a status comes from (a restart is another)
         self._status = None
         self._last_fault = None
         self._warned = {}
@@ -197,6 +202,8 @@ class WallControllerNode(Node):
         if tau is not None:
             self._publish(tau, self.get_clock().now().to_msg())
         self._report_fault()
+        if self._matched() != self._matched_seen:
+            self._publish_status()
 
     def _publish(self, tau, stamp):
         values = tau.tolist()
@@ -228,14 +235,23 @@ class WallControllerNode(Node):
         if self._status_key() != self._status:
             self._publish_status()
 
+    def _matched(self):
+        # this node's side of discovery on its two per-period topics: the device publishers
+        # its joint_states subscription has matched, the subscribers of its commands
+        return {'joint_states': self.state_sub.get_publisher_count(),
+                'effort_controller/commands': self.pub.get_subscription_count()}
+
     def _status_key(self):
-        # what a status change is: mode, readiness, fault or a counter
+        # what a status change is: mode, readiness, fault or a counter (per message), or a
+        # match (looked at by the watchdog's timer only, every few ms)
         loop = self.loop
         return loop.mode, loop.ready, loop.fault, tuple(loop.counts.values())
 
     def _publish_status(self):
         self._status = self._status_key()
-        self.status_pub.publish(String(data=json.dumps(self.loop.status())))
+        self._matched_seen = self._matched()
+        status = {**self.loop.status(), 'matched': self._matched_seen, 'pid': self._pid}
+        self.status_pub.publish(String(data=json.dumps(status)))
 
 
 def main(args=None):
