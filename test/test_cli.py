@@ -67,11 +67,16 @@ def test_experiment_json_offline(tmp_path):
     assert (tmp_path / 'figure3.png').stat().st_size > 10_000
 
 
+@pytest.mark.ros
 def test_bench_json_reports_every_figure():
-    """``bench --quick --json`` runs (nodes included) and reports every figure with a sane type.
+    """``bench --quick --json`` runs (nodes included) and its figures hang together.
 
-    The values are not asserted beyond being positive and finite: timings are noisy. The
-    missed steps are a count, so that one is a non-negative integer.
+    Timings are noisy, so no time is asserted; what is asserted holds in any one run: the
+    derived figures are what they are derived from (ratios, times in bare dynamics calls),
+    and the physics of the parts (a bare call is cheaper than the period that makes four of
+    them, finite differences cost more than the analytic derivatives, four RK4 steps a
+    period more than one and to the same trajectory, the controller's round trip and memory
+    more than the bare echo node's).
     """
     data = json.loads(_run('bench', '--quick', '--json').stdout)
     for key in ('sim_rtf', 'sim_floor_rtf', 'sim_floor_over_rtf', 'linearize_analytic_ms',
@@ -80,16 +85,45 @@ def test_bench_json_reports_every_figure():
                 'ros_rtt_p99_us', 'echo_rtt_p50_us', 'echo_rtt_p99_us', 'rtt_ratio_p50',
                 'rtt_ratio_p99', 'linearize_analytic_in_calls',
                 'lqr_step_in_calls', 'pid_step_in_calls', 'constraint_dynamics_us',
-                'sim_rtf_reference'):
+                'sim_rtf_reference', 'sim_period_us'):
         assert isinstance(data[key], float) and np.isfinite(data[key]) and data[key] > 0, key
-    assert isinstance(data['lockstep_missed_steps'], int) and data['lockstep_missed_steps'] >= 0
-    # None when discovery hid every status but the last (a loaded machine)
-    assert data['lockstep_rtf'] is None or data['lockstep_rtf'] > 0
-    assert data['lockstep_steps'] == 1000
-    assert set(data['peak_rss_mb']) == {'bench', 'wall_controller', 'echo', 'tau_sim'}
-    assert all(mb > 0 for mb in data['peak_rss_mb'].values())
+    approx = pytest.approx
+    call_us, period_us = data['constraint_dynamics_us'], 1e3       # 1 kHz control
+    # derived figures are what they say
+    assert data['sim_floor_over_rtf'] == approx(data['sim_floor_rtf'] / data['sim_rtf'])
+    assert data['sim_floor_rtf'] == approx(period_us / (4 * data['sim_substeps'] * call_us))
+    assert data['sim_period_us'] == approx(period_us / data['sim_rtf'])
+    assert data['fd_over_analytic'] == approx(data['linearize_fd_ms']
+                                              / data['linearize_analytic_ms'])
+    assert data['linearize_analytic_in_calls'] == approx(1e3 * data['linearize_analytic_ms']
+                                                         / call_us)
+    for kind in ('lqr', 'pid'):
+        assert data[f'{kind}_step_over_period'] == approx(data[f'{kind}_step_us'] / period_us)
+        assert data[f'{kind}_step_in_calls'] == approx(data[f'{kind}_step_us'] / call_us)
+    for q in ('p50', 'p99'):
+        assert data[f'rtt_ratio_{q}'] == approx(data[f'ros_rtt_{q}_us']
+                                                / data[f'echo_rtt_{q}_us'])
     parts = data['sim_breakdown_us']
     assert {'read_state', 'controller', 'record', 'device_step', 'dynamics_calls',
             'integrator_rest'} <= set(parts)
     assert all(parts[k] > 0 for k in ('read_state', 'controller', 'record', 'device_step'))
+    assert parts['dynamics_calls'] == approx(4 * data['sim_substeps'] * call_us)
+    assert parts['integrator_rest'] == approx(parts['device_step'] - parts['dynamics_calls'])
+    # the physics of the parts
+    assert data['sim_floor_rtf'] > data['sim_rtf']           # the calls are part of a period
+    assert parts['device_step'] > parts['dynamics_calls']    # ... and of the device's step
+    assert data['linearize_fd_ms'] > data['linearize_analytic_ms']
+    assert data['sim_rtf_reference'] < data['sim_rtf']       # 4 RK4 steps a period, not 1 ...
+    assert data['reference_max_dq_rad'] < 1e-9 < data['max_deviation_rad']   # ... same path
+    assert data['ros_rtt_p99_us'] >= data['ros_rtt_p50_us']
+    assert data['echo_rtt_p99_us'] >= data['echo_rtt_p50_us']
+    assert isinstance(data['lockstep_missed_steps'], int) and data['lockstep_missed_steps'] >= 0
+    # None when discovery hid every status but the last (a loaded machine)
+    assert data['lockstep_rtf'] is None or data['lockstep_rtf'] > 0
+    assert data['lockstep_steps'] == 1000
+    rss = data['peak_rss_mb']
+    assert set(rss) == {'bench', 'wall_controller', 'echo', 'tau_sim'}
+    assert all(mb > 0 for mb in rss.values())
+    # the controller and the device load Pinocchio and the model; the echo node does not
+    assert min(rss['wall_controller'], rss['tau_sim']) > rss['echo']
     assert data['machine']['nproc'] >= 1 and data['machine']['python']

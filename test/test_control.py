@@ -111,15 +111,52 @@ def test_anti_windup_avoids_the_naive_overshoot(tau, model, kind):
     assert naive_final > 1e-2
 
 
-def test_step_metrics_of_a_known_response():
+@pytest.mark.parametrize('y0, y1', [(0.0, 1.0), (0.5, 0.6), (0.3, -0.2)])
+def test_step_metrics_of_a_known_second_order_response(y0, y1):
+    """Overshoot is relative to the step's size, from wherever the step starts."""
     t = np.linspace(0, 1, 10001)
     wn, z = 50.0, 0.5
     wd = wn * np.sqrt(1 - z * z)
-    y = 1 - np.exp(-z * wn * t) * (np.cos(wd * t) + z / np.sqrt(1 - z * z) * np.sin(wd * t))
-    m = step_metrics(t, y, 0.0, 1.0)
+    unit = 1 - np.exp(-z * wn * t) * (np.cos(wd * t) + z / np.sqrt(1 - z * z) * np.sin(wd * t))
+    m = step_metrics(t, y0 + (y1 - y0) * unit, y0, y1)
     assert m['overshoot_pct'] == pytest.approx(100 * np.exp(-np.pi * z / np.sqrt(1 - z * z)),
                                                rel=1e-3)
     assert m['settling_s'] == pytest.approx(0.16, abs=0.02)  # ~ 4 / (z wn)
+
+
+@pytest.mark.parametrize('y0, y1', [(0.0, 1.0), (0.3, -0.2)])
+def test_step_metrics_of_a_first_order_response(y0, y1):
+    """y0 + (y1 - y0)(1 - exp(-t / T)): rise 10-90 % in T ln 9, inside 2 % after T ln 50."""
+    time_constant = 0.02
+    t = np.linspace(0, 1, 100001)                           # 10 us samples
+    y = y0 + (y1 - y0) * (1 - np.exp(-t / time_constant))
+    m = step_metrics(t, y, y0, y1)
+    assert m['overshoot_pct'] == 0.0
+    assert m['rise_s'] == pytest.approx(time_constant * np.log(9), abs=2e-5)
+    assert m['settling_s'] == pytest.approx(time_constant * np.log(50), abs=2e-5)
+    # never reaching 90 %, or still outside the band at the end: no rise, no settling
+    short = t < 0.04                                        # two time constants
+    m = step_metrics(t[short], y[short], y0, y1)
+    assert m['rise_s'] == float('inf') and m['settling_s'] == float('inf')
+
+
+def test_derivative_filter_of_a_measured_ramp(model):
+    """The D term of a ramp: D_k = -Kd s (1 - a^k), a = Td / (Td + N T), not -Kd s at once.
+
+    The filtered derivative (Astrom & Wittenmark 8.3) of a measurement moving at s rad/s
+    from the set-point reaches the ideal -Kd s geometrically; without the filter it would
+    jump there on the first period.
+    """
+    pid = _controller('pid', model)
+    q0, period = model.q0, pid.period
+    pid.reset(q0, q=q0)
+    slope = np.linspace(0.01, 0.06, 6)                      # rad/s, one per joint
+    td = pid.kd / pid.kp
+    a = td / (td + pid.nf * period)
+    assert np.all((a > 0.05) & (a < 0.95))                  # a real filter at this N and T
+    for k in range(1, 30):
+        pid.step(q0 + slope * k * period, slope, k * period)
+        assert np.allclose(pid.deriv, -pid.kd * slope * (1 - a ** k), rtol=1e-9, atol=0)
 
 
 @pytest.mark.parametrize('kind', ['lqr', 'pid'])

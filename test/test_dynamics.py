@@ -35,6 +35,35 @@ def test_equilibrium_torque_is_virtual_work(tau):
     assert np.abs(acc).max() < 1e-7
 
 
+def _tcp_placement(mech, q):
+    pin.forwardKinematics(mech.model, mech.data, q)
+    return pin.updateFramePlacement(mech.model, mech.data, mech.tcp_frame).copy()
+
+
+@pytest.mark.parametrize('axis', range(6))
+def test_a_push_moves_the_tcp_the_way_it_pushes(tau, axis):
+    """Held against gravity and pushed from rest, the handle moves along the push.
+
+    For a short time the displacement is C w t^2 / 2 with C = J M_r^-1 J^T positive
+    definite (the operational-space compliance): the push does positive work and the pushed
+    coordinate grows; and since |C_ij| <= sqrt(C_ii C_jj), no coordinate of the same kind
+    moves more than sqrt(C_jj / C_ii) times as much (about 2 here: TAU's inertia at the TCP
+    spans 3.1-12.2 kg), so the pushed one is at least a fifth of the largest. The motion is
+    read from the TCP's placement (forward kinematics), the push enters through the TCP
+    Jacobian: a Jacobian with a wrong sign or a swapped row shows here.
+    """
+    hold = D.equilibrium_torque(tau, tau.q_home)
+    wrench = np.zeros(6)
+    wrench[axis] = 5.0 if axis < 3 else 0.25            # N, or N m
+    sim = D.Simulator(tau, dt=1e-3)
+    sim.advance(hold, wrench, steps=20)                 # 20 ms
+    start, end = _tcp_placement(tau, tau.q_home), _tcp_placement(tau, sim.q)
+    dx = np.concatenate([end.translation - start.translation,
+                         pin.log3(end.rotation @ start.rotation.T)])
+    assert wrench @ dx > 0 and dx[axis] > 0, dx
+    assert abs(dx[axis]) > 0.2 * np.abs(dx[(axis // 3) * 3:(axis // 3) * 3 + 3]).max()
+
+
 def _energy_run(mech, q0, v0, duration=0.5, dt=2.5e-4):
     sim = D.Simulator(mech, dt=dt, q0=q0, v0=v0, torque_limits=False)
     e0 = D.kinetic_energy(mech, q0, v0)

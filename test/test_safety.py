@@ -114,6 +114,42 @@ def test_watchdog_safe_state_then_bumpless_recovery(tau, model, kind):
     assert back < 1e-4 < drift, (back, drift)
 
 
+def test_watchdog_fires_after_state_timeout_not_at_it(tau, model):
+    """``state_timeout`` s of silence are still trusted; a moment more is not."""
+    loop = _loop(tau, model, 'pid', state_timeout=0.25)
+    q0 = tau.q_home[tau.actuated_idx]
+    loop.command(q0, np.zeros(6), 0.0, now=0.5)
+    assert loop.watchdog(0.75) is None and loop.mode == 'holding'       # exactly 0.25 s
+    assert loop.counts['timeouts'] == 0
+    safe = loop.watchdog(np.nextafter(0.75, 1.0))                      # 0.25 s and an ulp
+    assert safe is not None and loop.mode == 'safe' and loop.counts['timeouts'] == 1
+
+
+#: rad, the actuated joints: a configuration inside the URDF's limits (assembled from home)
+#: where holding against gravity needs 4.3 N m on chain2_azimuth and 3.3 on chain1_azimuth,
+#: more than the motors' 2
+HIGH_GRAVITY = np.array([-0.13, -0.16, -0.07, -0.02, -0.28, -0.01])
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_safe_torque_saturates_where_gravity_needs_more_than_the_motors(tau, model, kind):
+    """The safe state holds what it can: the gravity torque, clipped at the motors' limit."""
+    q_full = kinematics.solve_closure(tau, HIGH_GRAVITY, tau.q_home)
+    hold = dynamics.equilibrium_torque(tau, q_full)
+    assert np.abs(hold).max() > 2 * LIMIT                  # asks more than the motors give
+    expected = np.clip(hold, -LIMIT, LIMIT)
+    loop = _loop(tau, model, kind, state_timeout=0.01)
+    assert loop.safe_torque is None                        # nothing measured, nothing to hold
+    out = loop.command(HIGH_GRAVITY, np.zeros(6), 0.0, now=0.0)     # taking over there
+    assert np.abs(out).max() <= LIMIT
+    assert np.allclose(loop.safe_torque, expected, rtol=0, atol=1e-9)
+    safe = loop.watchdog(0.5)
+    assert loop.mode == 'safe' and np.allclose(safe, expected, rtol=0, atol=1e-9)
+    # the joints within the limit get their gravity torque exactly
+    within = np.abs(hold) < LIMIT
+    assert within.sum() >= 3 and np.allclose(safe[within], hold[within], rtol=0, atol=1e-9)
+
+
 def test_restarted_device_with_a_new_clock_is_taken_after_the_timeout(tau, model):
     loop = _loop(tau, model, 'lqr', state_timeout=0.05)
     q0 = tau.q_home[tau.actuated_idx]
@@ -309,6 +345,11 @@ def test_property_malformed_joint_states_never_reach_the_law(tau, model, names, 
         assert str(err)                     # a reason, and nothing commanded
         return
     assert np.all(np.isfinite(q)) and np.all(np.isfinite(qd))
+    # each value is the one the message gives for the joint of that name
+    for i, joint in enumerate(loop.controller.joint_names):
+        j = names.index(joint)
+        assert q[i] == position[j]
+        assert qd[i] == (velocity[j] if velocity else 0.0)
     tau_out = loop.command(q, qd, float(sec), now=float(sec))
     assert tau_out is None or (np.all(np.isfinite(tau_out))
                                and np.abs(tau_out).max() <= LIMIT)

@@ -115,6 +115,16 @@ class WallLoop:
         return self.mode in ('waiting_for_state', 'safe')
 
     @property
+    def safe_torque(self):
+        """Return the torque (N m) the safe state would command now, or None before any state.
+
+        Gravity holding of the position measured at the last start (the first trusted
+        state, or the end of a safe state) or at the last time-out, saturated at the torque
+        limits; what the loop answers when it cannot trust its own law.
+        """
+        return self._safe_tau
+
+    @property
     def period(self):
         """Return the control period, in s."""
         return self.controller.period
@@ -329,25 +339,28 @@ class WallLoop:
                   for n, v, m in zip(names, qd, self._vmax) if abs(v) > m]
         return 'outside the joint limits: ' + ', '.join(parts)
 
-    def _gravity_torque(self, q):
+    def _limited(self, tau):
+        """Return ``tau`` (N m) clipped at the controller's torque limits."""
         limits = self.controller.torque_limits
+        return np.clip(tau, -limits, limits)
+
+    def _gravity_torque(self, q):
         try:
             q_full = kinematics.solve_closure(self.mech, q, self.q_measured)
             tau = dynamics.equilibrium_torque(self.mech, q_full)
         except (kinematics.KinematicsError, ValueError):
             tau = self.controller.feedforward
-        return np.clip(tau, -limits, limits)
+        return self._limited(tau)
 
     def _start(self, q, qd, effort=None):
         """Take responsibility at the measured state (first one, or after the safe state)."""
         hold = dynamics.equilibrium_torque(self.mech, self.q_measured)
-        limits = self.controller.torque_limits
-        self._safe_tau = np.clip(hold, -limits, limits)
+        self._safe_tau = self._limited(hold)
         was_safe = self.mode == 'safe'
         # a running device (it applies torques; a restarted controller): continue them, so
         # as not to let go of a push
         running = effort is not None and not was_safe and bool(np.any(effort != 0.0))
-        continued = np.clip(effort, -limits, limits) if running else None
+        continued = self._limited(effort) if running else None
         self.mode = 'holding'
         self.fault = None
         if self.setpoint is None:
