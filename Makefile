@@ -9,6 +9,8 @@
 #   make demo          the model summary, then the paper's experiment over ROS 2 for both
 #                      controllers (bags and Figure 3 in out/)
 #   make test          pytest over test/, with DDS confined to this machine and this run
+#   make mutants       mutation testing of the core modules with the offline tests (mutmut,
+#                      outside CI; an hour or more on 2 cores), then the kill rate
 #   make clean         remove .venv and every build product
 #
 # Variables: PYTHON (interpreter for the venv; default python3.11, else python3),
@@ -20,6 +22,8 @@ SHELL := /bin/bash
 VENV := .venv
 VENV_PY := $(VENV)/bin/python
 STAMP := $(VENV)/.tau_haptics_ros-installed
+MUTANTS_STAMP := $(VENV)/.tau_haptics_ros-mutmut
+MUTANTS_JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 PYTHON ?= $(shell command -v python3.11 2>/dev/null || command -v python3 2>/dev/null)
 PIP_VERSION := 26.3
 PYTEST_ARGS ?=
@@ -29,7 +33,7 @@ PYTEST_ARGS ?=
 TEST_ENV = ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_STATIC_PEERS= \
            ROS_DOMAIN_ID=$$(( $$$$ % 100 + 100 ))
 
-.PHONY: venv test demo clean
+.PHONY: venv test demo mutants clean
 
 venv: $(STAMP)
 
@@ -65,6 +69,19 @@ demo: $(STAMP)
 	  echo "==> python -m tau_haptics_ros experiment --ros (ROS_DOMAIN_ID=$$ROS_DOMAIN_ID)"; \
 	  $(VENV_PY) -m tau_haptics_ros experiment --ros --out out
 
+$(MUTANTS_STAMP): requirements-mutants.txt | $(STAMP)
+	$(VENV_PY) -m pip install --progress-bar off -r requirements-mutants.txt
+	@touch $(MUTANTS_STAMP)
+
+# A fresh run each time (mutants/ is rebuilt): mutmut's cache would keep the verdicts of
+# mutants whose tests changed since. The report lists every survivor by module.
+mutants: $(STAMP) $(MUTANTS_STAMP)
+	rm -rf mutants
+	@export $(TEST_ENV); $(VENV)/bin/mutmut run --max-children $(MUTANTS_JOBS) \
+	  > mutants.log 2>&1 || { tail -n 40 mutants.log; exit 1; }
+	@$(VENV)/bin/mutmut export-cicd-stats > /dev/null
+	@$(VENV_PY) test/mutants_report.py
+
 clean:
-	rm -rf $(VENV) build install log out .pytest_cache *.egg-info
+	rm -rf $(VENV) build install log out .pytest_cache *.egg-info mutants mutants.log
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

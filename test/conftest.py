@@ -1,4 +1,17 @@
-"""Shared fixtures: the TAU mechanism and the test mechanisms, loaded once per session."""
+"""Shared fixtures (TAU and the test mechanisms, loaded once per session) and test marks.
+
+Marks, set here so that no test file has to remember them:
+
+``ros``
+    the test runs ROS 2 nodes or talks over DDS (every ``test_ros_*.py``, and the tests
+    marked in place). Each such test fails with a traceback after ``ROS_TEST_TIMEOUT`` s
+    (pytest-timeout) instead of hanging CI; ``-m "not ros"`` runs the offline suite (what
+    ``make mutants`` runs).
+``subprocess``
+    the test runs the package's command line or a build in other processes (slower, and
+    invisible to in-process tools such as mutation testing); deselected with the above by
+    ``-m "not ros and not subprocess"``.
+"""
 
 import gc
 import os
@@ -17,6 +30,28 @@ for _name in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID'):
     os.environ[_name] = _dds[_name]
 
 TEST_DIR = pathlib.Path(__file__).resolve().parent
+
+#: s: a ROS test still running after this is stuck (the slowest takes some 20 s alone)
+ROS_TEST_TIMEOUT = 240
+#: test files whose tests run other processes (CLI, colcon builds, linters, installs)
+SUBPROCESS_FILES = ('test_build.py', 'test_cli.py', 'test_lint.py', 'test_resources.py')
+
+
+def pytest_configure(config):
+    config.addinivalue_line('markers', 'ros: runs ROS 2 nodes or talks over DDS (time-limited)')
+    config.addinivalue_line('markers', 'subprocess: runs the command line or a build in other '
+                                       'processes')
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        name = item.path.name
+        if name.startswith('test_ros_') or item.get_closest_marker('ros'):
+            item.add_marker(pytest.mark.ros)
+            if not item.get_closest_marker('timeout'):
+                item.add_marker(pytest.mark.timeout(ROS_TEST_TIMEOUT))
+        if name in SUBPROCESS_FILES:
+            item.add_marker(pytest.mark.subprocess)
 
 
 @pytest.fixture(scope='session')

@@ -64,6 +64,7 @@ def ros_runs(tmp_path_factory):
     return {kind: run_ros_experiment(kind, out) for kind in ('lqr', 'pid')}
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize('kind', ['lqr', 'pid'])
 def test_ros_experiment_from_the_bag(tau, offline, ros_runs, kind):
     run = ros_runs[kind]
@@ -80,6 +81,7 @@ def test_ros_experiment_from_the_bag(tau, offline, ros_runs, kind):
     assert np.allclose(record['t'], offline[kind]['t'], atol=1e-9)
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize('kind', ['lqr', 'pid'])
 def test_bags_open_with_a_standard_reader(ros_runs, kind):
     path = pathlib.Path(ros_runs[kind]['bag'])
@@ -109,6 +111,7 @@ def test_bags_open_with_a_standard_reader(ros_runs, kind):
     assert [effort for _, effort in stamped] == plain
 
 
+@pytest.mark.ros
 def test_golden_bag_replayed_into_wall_controller(tau, ros_node, tmp_path):
     """The recorded PID answers must come back: tolerance 1e-9 N m per joint.
 
