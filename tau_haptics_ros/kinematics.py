@@ -15,7 +15,7 @@
 import numpy as np
 import pinocchio as pin
 
-from .mechanism import MechanismError
+from .errors import KinematicsError
 
 __all__ = [
     'KinematicsError', 'closure_residual', 'closure_jacobian', 'solve_closure',
@@ -23,10 +23,6 @@ __all__ = [
     'tangent_basis', 'tcp_jacobian_full', 'tcp_jacobian', 'condition_number',
     'workspace_grid',
 ]
-
-
-class KinematicsError(MechanismError):
-    """A kinematic problem that has no solution (unreachable pose, no convergence)."""
 
 
 def _skew(v):

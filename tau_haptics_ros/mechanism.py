@@ -42,14 +42,13 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pinocchio as pin
 
+from . import kinematics
+from .errors import MechanismError
+
 __all__ = ['MechanismError', 'ClosureSpec', 'Mechanism']
 
 #: Baumgarte stabilisation of the closures used in simulation (1/s^2 and 1/s).
 DEFAULT_BAUMGARTE = (400.0, 40.0)
-
-
-class MechanismError(ValueError):
-    """A mechanism description that cannot be used, with the reason."""
 
 
 @dataclass(frozen=True)
@@ -254,7 +253,6 @@ class Mechanism:
         pin.initConstraintDynamics(model, self.data, self.constraint_models,
                                    self.constraint_datas)
 
-        from . import kinematics  # local import: kinematics builds on this module
         guess = np.zeros(self.nv) if q_guess is None else np.asarray(q_guess, float)
         self.q_home = kinematics.solve_closure(self, guess[self.actuated_idx], guess)
         self.mobility = self.nv - self.constraint_rank(self.q_home)
@@ -352,7 +350,6 @@ class Mechanism:
 
     def constraint_rank(self, q, tol=1e-9):
         """Rank of the closure Jacobian at configuration ``q``."""
-        from . import kinematics
         jc = kinematics.closure_jacobian(self, q)
         if jc.size == 0:
             return 0
