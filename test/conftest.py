@@ -66,6 +66,12 @@ def fourbar_path():
     return TEST_DIR / 'urdf' / 'fourbar.urdf'
 
 
+@pytest.fixture(scope='session')
+def fourbar6d_path():
+    """Path of the same four-bar closed by a 6-D (weld) closure instead of a point closure."""
+    return TEST_DIR / 'urdf' / 'fourbar6d.urdf'
+
+
 @pytest.fixture
 def ros_node():
     """Create an rclpy context and a test node for one test, and shut both down after it."""

@@ -115,6 +115,158 @@ def test_fourbar_kinematics(fourbar_path):
     assert q_ik[fb.actuated_idx][0] == pytest.approx(1.3, abs=1e-9)
 
 
+def _fd_closure_jacobian(mech, q, h=1e-7):
+    cols = []
+    for i in range(mech.nv):
+        dq = h * np.eye(mech.nv)[i]
+        cols.append((K.closure_residual(mech, q + dq)
+                     - K.closure_residual(mech, q - dq)) / (2 * h))
+    return np.array(cols).T
+
+
+def test_a_weld_closure_moves_the_four_bar_as_a_point_closure(fourbar_path, fourbar6d_path):
+    """One four-bar, closed two ways: a 3-D point closure, or a joint plus a 6-D weld.
+
+    The common joints, the TCP and the crank-to-rocker velocity ratio must agree; the weld's
+    residual has orientation rows (rad) that vanish too, and its Jacobian is the derivative
+    of its residual.
+    """
+    point, weld = Mechanism.from_urdf(fourbar_path), Mechanism.from_urdf(fourbar6d_path)
+    assert weld.closures[0].kind == '6d' and weld.nc == 6 and weld.mobility == 1
+    common = [weld.joint_index(n) for n in point.joint_names]
+    for crank in (0.6, 1.2, 2.0):
+        q_point = K.solve_closure(point, [crank])
+        q_weld = K.solve_closure(weld, [crank])
+        assert np.abs(q_weld[common] - q_point).max() < 1e-10
+        # the weld turns the tip joint by what the point closure leaves to the pivot
+        tip = q_weld[weld.joint_index('tip_joint')]
+        assert tip == pytest.approx(q_point[2] - q_point[0] - q_point[1], abs=1e-10)
+        residual = K.closure_residual(weld, q_weld)
+        assert residual.shape == (6,) and np.abs(residual).max() < 1e-12
+        assert np.abs(K.tcp_pose(weld, q_weld) - K.tcp_pose(point, q_point)).max() < 1e-12
+        s_point, s_weld = K.tangent_basis(point, q_point), K.tangent_basis(weld, q_weld)
+        assert np.abs(s_weld[common] - s_point).max() < 1e-9
+        for mech, q in ((point, q_point), (weld, q_weld)):
+            jac = K.closure_jacobian(mech, q)
+            assert np.abs(jac - _fd_closure_jacobian(mech, q)).max() < 1e-6
+    # off the manifold the weld's orientation rows measure the twist (rad) about z
+    q = K.solve_closure(weld, [1.2])
+    q[weld.joint_index('tip_joint')] += 0.01
+    residual = K.closure_residual(weld, q)
+    assert residual[5] == pytest.approx(0.01, abs=1e-12)
+    assert np.abs(residual[3:5]).max() < 1e-15
+
+
+def test_condition_number_of_known_matrices():
+    """cond = largest over smallest singular value, angular rows scaled by the length."""
+    jac = np.diag([1.0, 2.0, 4.0, 0.5, 1.0, 2.0])          # [v; w]
+    assert K.condition_number(jac, 1.0) == pytest.approx(8.0)
+    # angular rows x 2 m: singular values 1, 2, 4 and 1, 2, 4
+    assert K.condition_number(jac, 2.0) == pytest.approx(4.0)
+    assert K.condition_number(np.diag([1.0, 0.0]), 1.0) == float('inf')
+
+
+def test_workspace_grid_spans_the_box_around_its_centre():
+    centre = np.array([0.01, -0.02, 0.0, 0.0, 0.05, 0.0])
+    grid = K.workspace_grid(0.025, np.deg2rad(10.0), levels=3, centre=centre)
+    assert grid.shape == (729, 6) and len(np.unique(grid, axis=0)) == 729
+    rel = grid - centre
+    assert np.allclose(rel.min(axis=0), [-0.025] * 3 + [-np.deg2rad(10)] * 3)
+    assert np.allclose(rel.max(axis=0), [0.025] * 3 + [np.deg2rad(10)] * 3)
+    assert np.allclose(rel.mean(axis=0), 0.0, atol=1e-15)
+
+
+@pytest.mark.parametrize('pose, message', [
+    ([0.03, 0.0, 0.0, 0.0, 0.0, 0.0], 'px = 0.03 m (limit +-0.025)'),
+    ([0.0, -0.04, 0.0, 0.0, 0.0, 0.2], 'py = -0.04 m (limit +-0.025), gamma = 0.2 rad (limit '
+                                       '+-0.174533)'),
+    ([0.0, 0.0, 0.03, 0.2, -0.2, 0.0], 'pz = 0.03 m (limit +-0.025), alpha = 0.2 rad (limit '
+                                       '+-0.174533), beta = -0.2 rad (limit +-0.174533)'),
+])
+def test_check_workspace_names_each_coordinate_outside(pose, message):
+    with pytest.raises(ValueError) as err:
+        K.check_workspace(pose)
+    assert str(err.value) == 'TCP pose outside the workspace: ' + message
+
+
+def test_check_workspace_box_is_around_its_centre_and_closed():
+    centre = [0.02, 0.0, 0.0, 0.0, 0.0, 0.1]
+    inside = [0.04, 0.0, -0.025, 0.0, 0.0, 0.2]             # 0.02 m and 0.1 rad off centre
+    assert np.array_equal(K.check_workspace(inside, centre=centre), inside)
+    with pytest.raises(ValueError, match='px = 0.04 m'):
+        K.check_workspace(inside)                           # around the origin: outside
+    with pytest.raises(ValueError, match=r'px = -0.01 m \(limit \+-0.025\)'):
+        K.check_workspace([-0.01, 0.0, 0.0, 0.0, 0.0, 0.1], centre=centre)
+    # the box is closed: its faces are inside
+    face = [0.025, -0.025, 0.025, 0.5, -0.5, 0.5]
+    assert np.array_equal(K.check_workspace(face, half_angle=0.5), face)
+    with pytest.raises(ValueError, match=r'TCP pose: expected 6 finite numbers \[px, py, pz, '
+                                         r'alpha, beta, gamma\] \(m, rad\), got \[0.0, nan'):
+        K.check_workspace([0.0, np.nan, 0.0, 0.0, 0.0, 0.0])
+
+
+def test_ik_takes_an_se3_and_stays_on_the_guess_branch(fourbar_path):
+    """The four-bar assembles two ways for one crank angle; IK stays on the guess's way."""
+    fb = Mechanism.from_urdf(fourbar_path)
+    pose, q_up = K.forward_kinematics(fb, [1.2])
+    q = K.inverse_kinematics(fb, K.pose_to_se3(pose))             # an SE3 target
+    assert np.abs(q - q_up).max() < 1e-9
+    # the other assembly: the coupler-rocker pin mirrored about the line from the crank's
+    # pin to the rocker's pivot (coupler -2.4686 rad, rocker -2.2548 rad, computed by hand
+    # as the other intersection of the two circles). From a guess near it, the closure
+    # solve and IK keep to it
+    q_down = K.solve_closure(fb, [1.2], q_guess=[1.2, -2.4, -2.2])
+    assert np.abs(q_down - [1.2, -2.4685743, -2.2547807]).max() < 1e-6
+    assert np.abs(K.closure_residual(fb, q_down)).max() < 1e-12
+    assert abs(q_down[2] - q_up[2]) > 0.5                        # really the other branch
+    pose_down = K.tcp_pose(fb, q_down)
+    q_ik = K.inverse_kinematics(fb, pose_down, q_guess=q_down + 0.01)
+    assert np.abs(q_ik - q_down).max() < 1e-9
+
+
+def test_kinematic_failures_say_what_and_where(tau):
+    q0 = tau.q_home[tau.actuated_idx]
+    with pytest.raises(ValueError, match=r'^q_act: expected shape \(6,\), got \(5,\)$'):
+        K.solve_closure(tau, q0[:5])
+    far = q0 + np.array([1.5, 0.0, 0.0, 0.0, 0.0, 0.0])
+    with pytest.raises(K.KinematicsError) as err:
+        K.solve_closure(tau, far)
+    assert str(err.value).startswith("closure solve did not converge for actuated joints "
+                                     "{'chain1_azimuth': 1.5")
+    assert '> 1e-12 after 50 iterations' in str(err.value)
+    with pytest.raises(K.KinematicsError) as err:
+        K.inverse_kinematics(tau, [0.0, 0.0, 0.3123456789, 0.0, 0.0, 0.0])
+    assert str(err.value).startswith('inverse kinematics: TCP pose [0.0, 0.0, 0.312346, ')
+    assert '(m, rad) not reached (error ' in str(err.value)
+    assert str(err.value).endswith('> 1e-10 after 60 iterations); outside the workspace or at '
+                                   'a singularity')
+    with pytest.raises(ValueError, match=r'^pose: expected 6 finite numbers \[px, py, pz, '
+                                         r'alpha, beta, gamma\] \(m, rad\), got array'):
+        K.pose_to_se3([0.0, 0.0, np.inf, 0.0, 0.0, 0.0])
+
+
+def test_kinematics_take_plain_integer_lists(tau, fourbar_path):
+    """array_like means it: integer lists work as their float values (no dtype surprise)."""
+    fb = Mechanism.from_urdf(fourbar_path)
+    q = K.solve_closure(fb, [1])                                  # crank at 1 rad
+    assert np.array_equal(q, K.solve_closure(fb, [1.0]))
+    assert np.array_equal(K.tcp_pose(tau, [0] * tau.nv), K.tcp_pose(tau, np.zeros(tau.nv)))
+    assert np.array_equal(K.closure_residual(fb, [1, 0, 1]),
+                          K.closure_residual(fb, [1.0, 0.0, 1.0]))
+    assert np.array_equal(K.closure_jacobian(fb, [1, 0, 1]),
+                          K.closure_jacobian(fb, [1.0, 0.0, 1.0]))
+    assert np.array_equal(K.tcp_jacobian_full(tau, [0] * tau.nv),
+                          K.tcp_jacobian_full(tau, np.zeros(tau.nv)))
+    assert np.array_equal(K.tangent_basis(fb, [1, 0, 1]), K.tangent_basis(fb, [1.0, 0.0, 1.0]))
+    assert np.array_equal(K.check_workspace([0, 0, 0, 0, 0, 0]), np.zeros(6))
+    assert K.check_workspace([0, 0, 0, 0, 0, 0]).dtype == float
+    grid = K.workspace_grid(1, 1, levels=2, centre=[0, 0, 0, 0, 0, 1])
+    assert grid.dtype == float and grid[:, 5].max() == 2.0
+    assert K.condition_number([[1, 0], [0, 2]], 1) == 2.0
+    ik = K.inverse_kinematics(fb, K.tcp_pose(fb, fb.q_home), q_guess=[1, -1, 1])
+    assert np.abs(ik - fb.q_home).max() < 1e-9
+
+
 def test_reconstructed_geometry_clearances():
     """At home the link tubes clear each other and the column (the search's constraints)."""
     geo = tau_design.TAU_GEOMETRY
