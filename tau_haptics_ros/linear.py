@@ -269,6 +269,7 @@ def finite_difference_ab(mech, q, tau0, step=1e-6):
 
 def relative_difference(x, y):
     """Largest entry-wise difference of two matrices relative to the larger's largest entry."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     return float(np.abs(x - y).max() / max(np.abs(x).max(), np.abs(y).max(), 1e-300))
 
 
@@ -310,9 +311,10 @@ def linearize(mech, operating_point=None, method='analytic', check=False):
             results[name] = finite_difference_ab(mech, q, tau0)
         info[f'seconds_{name}'] = time.perf_counter() - start
     if check:
-        info['fd_vs_analytic_rel_err'] = max(
+        # np.max, not max(): a NaN in either must show, not lose the comparison
+        info['fd_vs_analytic_rel_err'] = float(np.max([
             relative_difference(results['analytic'][0], results['fd'][0]),
-            relative_difference(results['analytic'][1], results['fd'][1]))
+            relative_difference(results['analytic'][1], results['fd'][1])]))
     a, b = results[method]
     n2 = a.shape[0]
     sys = control.ss(a, b, np.eye(n2), np.zeros((n2, b.shape[1])))

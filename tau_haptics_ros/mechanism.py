@@ -153,11 +153,21 @@ def parse_transmissions(root):
     return actuated
 
 
+def _check_one_dof(model, source):
+    """Refuse a tree with a joint of more than one coordinate (naming it)."""
+    for joint in model.joints[1:]:
+        if joint.nq != 1 or joint.nv != 1:
+            raise MechanismError(
+                f'{source}: joint {model.names[joint.id]!r} has nq={joint.nq}, '
+                f'nv={joint.nv}; only 1-DOF joints are supported')
+
+
 class Mechanism:
     """A closed-loop mechanism: Pinocchio tree model, closure constraints, actuated joints.
 
-    Build it with :meth:`from_urdf`. Every joint of the tree must be a 1-DOF joint (revolute,
-    continuous or prismatic), so configuration and velocity vectors both have ``nv`` entries,
+    Build it with :meth:`from_urdf`. Every joint of the tree must be a revolute or prismatic
+    joint (one coordinate; Pinocchio gives a continuous joint two, cos and sin, so it is
+    refused), so configuration and velocity vectors both have ``nv`` entries,
     ordered as Pinocchio's joints; use :attr:`joint_names` and :meth:`joint_index` to address
     them by name.
 
@@ -186,11 +196,7 @@ class Mechanism:
         self.length_scale = 1.0
         self.model = model
         self.closures = list(closures)
-        for joint in model.joints[1:]:
-            if joint.nq != 1 or joint.nv != 1:
-                raise MechanismError(
-                    f'{source}: joint {model.names[joint.id]!r} has nq={joint.nq}, '
-                    f'nv={joint.nv}; only 1-DOF joints are supported')
+        _check_one_dof(model, source)
         self.joint_names = list(model.names[1:])
         self.nv = model.nv
         if not model.existFrame(tcp_link):
@@ -314,6 +320,7 @@ class Mechanism:
             model = pin.buildModelFromUrdf(path)
         except (RuntimeError, ValueError) as err:
             raise MechanismError(f'{path}: Pinocchio could not load the URDF ({err})') from err
+        _check_one_dof(model, path)      # before <home> is read into q by joint
         if not gravity:
             model.gravity.linear[:] = 0.0
         transmissions = parse_transmissions(root)

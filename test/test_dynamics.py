@@ -126,3 +126,63 @@ def test_shipped_integration_rate_matches_the_finer_one(tau, kind):
     assert np.abs(shipped['q'] - finer['q']).max() < 1e-12   # ... the same way
     assert np.abs(shipped['tau'] - finer['tau']).max() < 1e-9
     assert shipped['closure_residual'] < 1e-9
+
+
+def test_reduced_mass_matrix_is_the_kinetic_energy(tau):
+    """0.5 qd_a^T (S^T M S) qd_a is the kinetic energy of the motion qd = S qd_a."""
+    rng = np.random.default_rng(7)
+    q = K.inverse_kinematics(tau, [0.01, 0.0, -0.01, 0.05, 0.0, -0.05])
+    s = K.tangent_basis(tau, q)
+    m_r = D.reduced_mass_matrix(tau, q)
+    assert np.array_equal(m_r, D.reduced_mass_matrix(tau, q, basis=s))
+    for _ in range(3):
+        qd_a = rng.normal(size=6)
+        energy = D.kinetic_energy(tau, q, s @ qd_a)
+        assert 0.5 * qd_a @ m_r @ qd_a == pytest.approx(energy, rel=1e-12)
+
+
+def test_simulator_clock_steps_and_inputs(tau):
+    """t counts the steps; step, advance and run apply the same inputs the same way."""
+    hold = D.equilibrium_torque(tau, tau.q_home)
+    push = [0, 0, 5, 0, 0, 0]                               # integers, as a user writes them
+    one, many, timed = (D.Simulator(tau, dt=1e-3) for _ in range(3))
+    for _ in range(4):
+        one.step(hold, push)
+    many.advance(hold, push, steps=4)
+    assert timed.run(0.004, hold, push) == 4
+    for sim in (one, many, timed):
+        assert sim.t == pytest.approx(0.004, abs=1e-15)
+    assert np.array_equal(one.q, many.q) and np.array_equal(many.q, timed.q)
+    assert np.abs(many.q - tau.q_home).max() > 1e-6        # the push moved it
+    single = D.Simulator(tau, dt=1e-3)
+    single.advance(hold, push)                              # one step by default
+    assert single.t == pytest.approx(1e-3, abs=1e-15)
+    # a zero wrench is no wrench
+    still, none = D.Simulator(tau, dt=1e-3), D.Simulator(tau, dt=1e-3)
+    still.advance(hold, [0] * 6, steps=3)
+    none.advance(hold, None, steps=3)
+    assert np.array_equal(still.q, none.q) and np.array_equal(still.v, none.v)
+    for dt in (0.0, -1e-3):
+        with pytest.raises(ValueError, match=rf'^dt: expected a positive step in s, got {dt}$'):
+            D.Simulator(tau, dt=dt)
+
+
+def test_dynamics_take_plain_integer_lists(tau, fourbar_path):
+    """array_like inputs as integer lists give what their float values give."""
+    fb = Mechanism.from_urdf(fourbar_path)
+    q = K.solve_closure(fb, [1])
+    v = np.zeros(fb.nv)
+    assert np.array_equal(D.generalized_forces(fb, q, [0] * 3, [1], [0, 0, 1, 0, 0, 0]),
+                          D.generalized_forces(fb, q, v, [1.0], [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
+    assert np.array_equal(D.forward_dynamics(fb, q, [0, 0, 0], [1]),
+                          D.forward_dynamics(fb, q, v, [1.0]))
+    zero = [0] * tau.nv
+    assert np.array_equal(D.equilibrium_torque(tau, tau.q_home, [0, 0, 5, 0, 0, 0]),
+                          D.equilibrium_torque(tau, tau.q_home, [0.0, 0.0, 5.0, 0, 0, 0]))
+    assert D.kinetic_energy(tau, tau.q_home, zero) == 0.0
+    assert D.potential_energy(tau, [0] * tau.nv) == D.potential_energy(tau, np.zeros(tau.nv))
+    assert np.array_equal(D.reduced_mass_matrix(fb, [1, 0, 1]),
+                          D.reduced_mass_matrix(fb, [1.0, 0.0, 1.0]))
+    sim = D.Simulator(fb, dt=1e-3, q0=[1, 0, 1], v0=[0, 0, 0])
+    assert sim.q.dtype == float and sim.v.dtype == float
+    assert np.array_equal(sim.applied_torque([3]), [1.0])  # the crank's 1 N m limit

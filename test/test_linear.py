@@ -108,3 +108,85 @@ def test_fourbar_analytic_matches_fd(fourbar_path):
     model = L.linearize(fb, fb.q_home, check=True)
     assert model.info['fd_vs_analytic_rel_err'] < 1e-5
     assert abs(model.A[1, 0]) > 1.0
+
+
+def test_poles_are_the_eigenvalues_sorted(home_model):
+    poles = home_model.poles()
+    assert np.allclose(np.sort_complex(poles), np.sort_complex(np.linalg.eigvals(home_model.A)))
+    assert np.all(np.diff(poles.real) >= 0)                 # by real part
+    assert poles.real.max() > 5.0 and poles.real.min() < -5.0   # it falls without control
+
+
+def test_controllable_rank_sees_modes_decades_apart():
+    """Six modes at 1e4..6e4 1/s: A^k B spans 20 decades, each column is scaled by itself."""
+    import control
+    a = np.diag(-1e4 * np.arange(1.0, 7.0))
+    model = L.LinearModel(control.ss(a, np.ones((6, 1)), np.eye(6), np.zeros((6, 1))),
+                          ['j'], np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(6))
+    assert model.controllable_rank() == 6
+    half = L.LinearModel(control.ss(a, np.r_[np.ones(3), np.zeros(3)][:, None], np.eye(6),
+                                    np.zeros((6, 1))), ['j'], np.zeros(1), np.zeros(1),
+                         np.zeros(1), np.zeros(6))
+    assert half.controllable_rank() == 3                     # three modes the input misses
+
+
+def test_change_of_state_refuses_mismatched_shapes(home_model):
+    a, b = home_model.A, home_model.B
+    with pytest.raises(ValueError) as err:
+        L.to_joint_coordinates(a, b, np.eye(11))
+    assert str(err.value) == 'C: expected a square matrix of shape (12, 12), got shape (11, 11)'
+    with pytest.raises(ValueError) as err:
+        L.to_joint_coordinates(a, b[:11], np.eye(12))
+    assert str(err.value) == 'B: expected shape (12, m), got (11, 6)'
+    with pytest.raises(ValueError) as err:
+        L.to_joint_coordinates(a, b[:, 0], np.eye(12))
+    assert str(err.value) == 'B: expected shape (12, m), got (12,)'
+    with pytest.raises(ValueError) as err:
+        L.to_joint_coordinates(b, b, np.eye(12))
+    assert str(err.value) == 'A: expected a square matrix of shape (n, n), got shape (12, 6)'
+    _, _, c = L.to_joint_coordinates(np.eye(3), np.ones((3, 1)), 2 * np.eye(3))
+    assert np.array_equal(c, np.eye(3))
+
+
+def test_linearize_methods_and_what_it_records(tau):
+    """The default computes the analytic model only; fd gives the same; check compares."""
+    plain = L.linearize(tau)
+    assert set(plain.info) == {'seconds_analytic'} and 0 < plain.info['seconds_analytic'] < 60
+    assert np.array_equal(plain.q0, tau.q_home[tau.actuated_idx])
+    assert np.array_equal(plain.q_full, tau.q_home)
+    fd = L.linearize(tau, method='fd')
+    assert set(fd.info) == {'seconds_fd'} and 0 < fd.info['seconds_fd'] < 60
+    assert L.relative_difference(fd.A, plain.A) < 1e-5
+    assert L.relative_difference(fd.B, plain.B) < 1e-5
+    checked = L.linearize(tau, method='fd', check=True)
+    assert set(checked.info) == {'seconds_fd', 'seconds_analytic', 'fd_vs_analytic_rel_err'}
+    assert np.array_equal(checked.A, fd.A)                  # the method asked for is returned
+    with pytest.raises(ValueError) as err:
+        L.linearize(tau, method='magic')
+    assert str(err.value) == "method: expected 'analytic' or 'fd', got 'magic'"
+    # the operating point as every joint's position (off home)
+    q = tau.q_home.copy()
+    q[tau.actuated_idx] += 0.01
+    at_q = L.linearize(tau, q)
+    assert np.allclose(at_q.q0, tau.q_home[tau.actuated_idx] + 0.01, atol=1e-15)
+
+
+def test_relative_difference_of_known_matrices():
+    assert L.relative_difference([[1.0, 2.0]], [[1.0, 4.0]]) == 0.5
+    assert L.relative_difference([[4.0, 2.0]], [[1.0, 2.0]]) == 0.75
+    assert L.relative_difference(np.zeros((2, 2)), np.zeros((2, 2))) == 0.0
+    assert np.isnan(L.relative_difference([[np.nan]], [[1.0]]))
+
+
+def test_a_weld_closure_needs_finite_differences(fourbar_path, fourbar6d_path):
+    """The analytic linearisation handles point closures; a 6-D one is refused, by name."""
+    weld = Mechanism.from_urdf(fourbar6d_path)
+    with pytest.raises(L.LinearizationError) as err:
+        L.linearize(weld)
+    assert str(err.value) == ("analytic linearization supports 3-D (point) closures only; this "
+                              "mechanism has ['coupler_rocker'] as 6-D: use method=\"fd\"")
+    # by finite differences it is the point-closed four-bar's model
+    fd = L.linearize(weld, method='fd')
+    point = L.linearize(Mechanism.from_urdf(fourbar_path))
+    assert L.relative_difference(fd.A, point.A) < 1e-3
+    assert L.relative_difference(fd.B, point.B) < 1e-3

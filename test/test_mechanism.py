@@ -85,3 +85,117 @@ def test_fourbar_loads(fourbar_path):
     assert fb.constraint_rank(fb.q_home) == 2
     assert np.abs(closure_residual(fb, fb.q_home)).max() < 1e-12
     assert fb.length_scale == 0.05
+
+
+def _fourbar_refusal(tmp_path, fourbar_path, old, new, **kwargs):
+    path = _edited(tmp_path, old, new, source=fourbar_path)
+    with pytest.raises(MechanismError) as err:
+        Mechanism.from_urdf(path, **kwargs)
+    return str(err.value), str(path)
+
+
+@pytest.mark.parametrize('old, new, message', [
+    ('<link1 link="coupler" xyz="0.13 0 0"/>', '<link1 link="coupler" xyz="0.13 0"/>',
+     "loop_closure 'coupler_rocker' link1 xyz: expected 3 numbers, got '0.13 0'"),
+    ('<link2 link="rocker" xyz="0.10 0 0"/>', '<link2 link="rocker" xyz="0.10 0 0" rpy="a b c"/>',
+     "loop_closure 'coupler_rocker' link2 rpy: expected 3 numbers, got 'a b c'"),
+    ('<link2 link="rocker" xyz="0.10 0 0"/>', '',
+     'loop_closure \'coupler_rocker\': missing <link2 link="..."/> element'),
+    ('<link1 link="coupler" xyz="0.13 0 0"/>', '<link1 xyz="0.13 0 0"/>',
+     'loop_closure \'coupler_rocker\': missing <link1 link="..."/> element'),
+    ('<loop_closure name="coupler_rocker" type="3d">', '<loop_closure type="2D">',
+     'loop_closure \'closure0\': type \'2d\' is not supported, expected "3d" or "6d"'),
+    ('<joint name="crank_joint"/>', '<joint/>',
+     'transmission \'crank_transmission\': missing <joint name="..."/>'),
+])
+def test_bad_closures_and_transmissions_are_refused_naming_the_element(
+        tmp_path, fourbar_path, old, new, message):
+    assert _fourbar_refusal(tmp_path, fourbar_path, old, new)[0] == message
+
+
+def _cut(text, start, end):
+    i = text.index(start)
+    return text[:i] + text[text.index(end, i) + len(end):]
+
+
+@pytest.mark.parametrize('edit, message', [
+    (lambda t: t.replace('<robot name="fourbar">', '<robot name="fourbar"'),
+     ': not valid XML (not well-formed'),
+    (lambda t: t.replace('<robot name="fourbar">', '<mechanism>').replace('</robot>',
+                                                                          '</mechanism>'),
+     ': root element is <mechanism>, expected <robot>'),
+    (lambda t: t.replace('<parent link="base"/><child link="rocker"/>',
+                         '<parent link="nolink"/><child link="rocker"/>'),
+     ': Pinocchio could not load the URDF ('),
+    (lambda t: t.replace('<joint name="crank_joint" type="revolute">',
+                         '<joint name="crank_joint" type="continuous">'),
+     ": joint 'crank_joint' has nq=2, nv=1; only 1-DOF joints are supported"),
+    (lambda t: t.replace('<joint name="rocker_joint" position="1.40"/>',
+                         '<joint name="rockr_joint" position="1.40"/>'),
+     ": <home> names unknown joint 'rockr_joint'"),
+    (lambda t: _cut(t, '<transmission', '</transmission>'),
+     ': no actuated joints (no <transmission> elements and no explicit list)'),
+    (lambda t: t.replace('<tool_center_point link="coupler_point"',
+                         '<tool_center_point link="coupler_pt"'),
+     ": TCP link 'coupler_pt' is not a link of the URDF"),
+    (lambda t: t.replace('<link1 link="coupler"', '<link1 link="couple"'),
+     ": loop_closure 'coupler_rocker' names link 'couple', which is not in the URDF (links: "
+     "['base', 'coupler', 'coupler_point', 'crank', 'rocker'])"),
+])
+def test_unusable_urdfs_are_refused_naming_the_file_and_the_reason(
+        tmp_path, fourbar_path, edit, message):
+    path = tmp_path / 'edited.urdf'
+    path.write_text(edit(pathlib.Path(fourbar_path).read_text()))
+    with pytest.raises(MechanismError) as err:
+        Mechanism.from_urdf(path)
+    assert str(err.value).startswith(f'{path}{message}'), str(err.value)
+
+
+def test_actuated_joints_are_checked(fourbar_path):
+    with pytest.raises(MechanismError) as err:
+        Mechanism.from_urdf(fourbar_path, actuated=['crank_joint', 'crank_joint'])
+    assert str(err.value) == (f"{fourbar_path}: actuated joints repeat a name: "
+                              f"['crank_joint', 'crank_joint']")
+    # another joint may be actuated: the rocker (effort limit 0 in the URDF: no limit)
+    fb = Mechanism.from_urdf(fourbar_path, actuated=['rocker_joint'])
+    assert fb.actuated_joints == ['rocker_joint'] and fb.torque_limits.tolist() == [np.inf]
+    assert fb.model.armature.tolist() == [0.0, 0.0, 0.0]     # no transmission, no rotor
+    assert Mechanism.from_urdf(fourbar_path).torque_limits.tolist() == [1.0]
+
+
+def test_defaults_of_the_closure_and_tcp_elements(tmp_path, fourbar_path, fourbar6d_path):
+    """Unnamed closures are numbered, the type defaults to 3d and is not case sensitive."""
+    path = _edited(tmp_path, '<loop_closure name="coupler_rocker" type="3d">', '<loop_closure>',
+                   source=fourbar_path)
+    fb = Mechanism.from_urdf(path)
+    assert fb.closures[0].name == 'closure0' and fb.closures[0].kind == '3d'
+    weld = Mechanism.from_urdf(_edited(tmp_path, 'type="6d"', 'type="6D"', name='w.urdf',
+                                       source=fourbar6d_path))
+    assert weld.closures[0].kind == '6d' and weld.nc == 6
+    plain = Mechanism.from_urdf(_edited(tmp_path, ' length_scale="0.05"', '', name='s.urdf',
+                                        source=fourbar_path))
+    assert plain.length_scale == 1.0 and plain.tcp_link == 'coupler_point'
+    assert Mechanism.from_urdf(fourbar_path).tcp_link == 'coupler_point'
+    # a reduction without a rotor inertia reflects nothing; a rotor without a reduction 1:1
+    no_rotor = Mechanism.from_urdf(_edited(
+        tmp_path, '<rotorInertia>1e-6</rotorInertia>', '', name='r.urdf', source=fourbar_path))
+    assert no_rotor.model.armature[0] == 0.0
+    direct = Mechanism.from_urdf(_edited(
+        tmp_path, '<mechanicalReduction>5</mechanicalReduction>', '', name='d.urdf',
+        source=fourbar_path))
+    assert direct.model.armature[0] == pytest.approx(1e-6)
+    assert Mechanism.from_urdf(fourbar_path).model.armature[0] == pytest.approx(25e-6)
+    # rpy of a closure end turns its frame: the weld then holds the tip turned by it
+    turned = Mechanism.from_urdf(_edited(tmp_path, '<link1 link="coupler_tip"/>',
+                                         '<link1 link="coupler_tip" rpy="0 0 0.2"/>',
+                                         name='t.urdf', source=fourbar6d_path))
+    straight = Mechanism.from_urdf(fourbar6d_path)
+    tip = straight.joint_index('tip_joint')
+    assert turned.q_home[tip] == pytest.approx(straight.q_home[tip] - 0.2, abs=1e-9)
+
+
+def test_a_mechanism_built_from_a_model_names_its_source(fourbar_path):
+    import pinocchio as pin
+    model = pin.buildModelFromUrdf(str(fourbar_path))
+    with pytest.raises(MechanismError, match=r"^<model>: TCP link 'nope' is not a link"):
+        Mechanism(model, [], [('crank_joint', 0.0)], 'nope')
