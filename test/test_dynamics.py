@@ -142,7 +142,7 @@ def test_reduced_mass_matrix_is_the_kinetic_energy(tau):
 
 
 def test_simulator_clock_steps_and_inputs(tau):
-    """t counts the steps; step, advance and run apply the same inputs the same way."""
+    """The clock counts the steps; step, advance and run apply the same inputs alike."""
     hold = D.equilibrium_torque(tau, tau.q_home)
     push = [0, 0, 5, 0, 0, 0]                               # integers, as a user writes them
     one, many, timed = (D.Simulator(tau, dt=1e-3) for _ in range(3))

@@ -158,7 +158,7 @@ def test_a_weld_closure_moves_the_four_bar_as_a_point_closure(fourbar_path, four
 
 
 def test_condition_number_of_known_matrices():
-    """cond = largest over smallest singular value, angular rows scaled by the length."""
+    """The condition number: largest over smallest singular value, angular rows scaled."""
     jac = np.diag([1.0, 2.0, 4.0, 0.5, 1.0, 2.0])          # [v; w]
     assert K.condition_number(jac, 1.0) == pytest.approx(8.0)
     # angular rows x 2 m: singular values 1, 2, 4 and 1, 2, 4

@@ -100,7 +100,6 @@ class LqrController(Controller):
         self.gain = None
         self.xi = np.zeros(self.n)
         self._z = np.zeros(3 * self.n)
-        self.model = None
         if model is not None:
             self.design(model)
 
@@ -120,7 +119,6 @@ class LqrController(Controller):
             gain, _, _ = control.lqr(aa, bb, q, r)
         self.gain = np.asarray(gain)
         self._aa, self._bb = aa, bb
-        self.model = model
         self.set_feedforward(model.tau0)
         return self.gain
 

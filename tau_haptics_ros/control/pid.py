@@ -150,7 +150,6 @@ class PidController(Controller):
         self._t_tt = self.period / self.tt
         self._weighted_for = None
         self.set_feedforward(model.tau0)
-        self.model = model
         return self.pids
 
     def closed_loop_poles(self):
@@ -170,7 +169,8 @@ class PidController(Controller):
 
         With ``q``: no derivative kick (the filter starts from the current error). With the
         torque ``tau`` being applied too: bumpless, the integral is set so that the next
-        output continues ``tau``. Otherwise the integral starts at zero.
+        output continues ``tau``. Otherwise the integral starts at zero. ``qd`` is checked
+        like the other inputs but not needed: the filtered derivative starts at zero.
         """
         if self.pids is None:
             raise ControllerError('PID has no gains yet: design(model) first')
@@ -182,6 +182,8 @@ class PidController(Controller):
         if q is None:
             return
         y = self.check('q', q)
+        if qd is not None:
+            self.check('qd', qd)
         self.prev_dy = self.c * self.setpoint - y
         if tau is not None:
             p = self.kp * (self.b * self.setpoint - y)

@@ -1,0 +1,260 @@
+"""The controller objects in detail: checks and their messages, bumpless resets, designs.
+
+What the closed-loop tests (test_control.py) do not pin down: every entry point refuses a
+malformed input naming it; a reset with the torque being applied continues it exactly, off
+the set-point too; the designs follow their parameters (no silent default) and report them;
+the PID's plants are the model's; the parameter files are read and checked as documented.
+"""
+
+import numpy as np
+import pytest
+
+from tau_haptics_ros import dynamics, kinematics
+from tau_haptics_ros.control import ControllerError, LqrController, PidController
+from tau_haptics_ros.control.config import (DEFAULTS, build_controller, load_params,
+                                            lqr_weights, pid_targets, validate_params)
+from tau_haptics_ros.control.lqr import LqrWeights
+from tau_haptics_ros.control.pid import PidTargets, design_gains, siso_plants
+from tau_haptics_ros.linear import linearize
+from tau_haptics_ros.resources import config_path
+
+KINDS = ['lqr', 'pid']
+NAMES = list(DEFAULTS['joint_names'])
+
+
+@pytest.fixture(scope='module')
+def model(tau):
+    return linearize(tau)
+
+
+def _controller(kind, model):
+    return build_controller(load_params(config_path(f'{kind}.yaml')), model)
+
+
+def _shape_message(name):
+    return f'{name}: expected 6 values ({NAMES}), got shape (5,)'
+
+
+@pytest.mark.filterwarnings('ignore:overflow encountered:RuntimeWarning')   # 1e308 * 6
+@pytest.mark.parametrize('kind', KINDS)
+def test_every_entry_point_names_the_bad_input(model, kind):
+    c = _controller(kind, model)
+    q0 = model.q0
+    good = np.zeros(6)
+    calls = {
+        'setpoint': [lambda v: c.reset(v), lambda v: c.track(v)],
+        'q': [lambda v: c.reset(q0, q=v)],
+        'qd': [lambda v: c.reset(q0, q=q0, qd=v, tau=good)],
+        'tau': [lambda v: c.reset(q0, q=q0, qd=good, tau=v)],
+        'feedforward': [lambda v: c.set_feedforward(v)],
+    }
+    for name, entries in calls.items():
+        for call in entries:
+            with pytest.raises(ValueError) as err:
+                call(np.zeros(5))
+            assert str(err.value) == _shape_message(name)
+            bad = np.zeros(6)
+            bad[4] = np.nan
+            with pytest.raises(ValueError) as err:
+                call(bad)
+            assert str(err.value) == f'{name}: non-finite value in {bad.tolist()}'
+            huge = np.full(6, 1e308)
+            with pytest.raises(ValueError) as err:
+                call(huge)
+            assert str(err.value) == (f'{name}: values too large to be joint quantities '
+                                      f'(their sum overflows): {huge.tolist()}')
+    c.reset(q0)
+    for name, args in (('q', (np.zeros(5), good)), ('qd', (q0, np.zeros(5)))):
+        tau = c.step(*args, 0.0)
+        assert c.fault == _shape_message(name)
+        assert np.array_equal(tau, c.safe_torque())
+    fresh = build_controller(load_params(config_path(f'{kind}.yaml')))
+    with pytest.raises(ControllerError) as err:
+        fresh.reset(q0)
+    what = 'LQR has no gain' if kind == 'lqr' else 'PID has no gains'
+    assert str(err.value) == f'{what} yet: design(model) first'
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_a_controller_without_a_setpoint_commands_the_safe_torque(model, kind):
+    c = _controller(kind, model)
+    for call in (lambda: c.step(model.q0, np.zeros(6), 0.0),
+                 lambda: c.law(model.q0, np.zeros(6), 0.0)):
+        c.fault = None
+        assert np.array_equal(call(), c.safe_torque())
+        assert c.fault == 'no set-point: reset(setpoint) first'
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_reset_with_the_applied_torque_continues_it_off_the_setpoint(model, kind):
+    """Bumpless: at a state away from the set-point, moving, the first output is tau."""
+    c = _controller(kind, model)
+    setpoint = model.q0 + np.array([0.002, -0.001, 0.003, 0.0, -0.002, 0.001])
+    q = model.q0 - np.array([0.001, 0.002, -0.001, 0.003, 0.0, -0.002])
+    qd = np.array([0.01, -0.02, 0.0, 0.03, -0.01, 0.02])
+    applied = np.array([0.3, -0.4, 0.5, -0.2, 0.1, 0.6])
+    c.reset(setpoint, q=q, qd=qd, tau=applied)
+    out = c.step(q, qd, 0.0)
+    assert np.abs(out - applied).max() < 1e-9
+    assert not c.saturated.any()
+    # and with q alone, from rest, the first output is finite and within the limits
+    c.reset(setpoint, q=q)
+    out = c.step(q, np.zeros(6), 0.0)
+    assert np.all(np.isfinite(out)) and np.abs(out).max() <= 2.0
+
+
+def test_controller_arguments_are_checked_with_their_defaults(model):
+    with pytest.raises(ControllerError) as err:
+        PidController(NAMES, 0.0, 2.0)
+    assert str(err.value) == 'period: expected a positive control period in s, got 0.0'
+    with pytest.raises(ControllerError) as err:
+        PidController(NAMES, 1e-3, [2.0, 2.0, 0.0, 2.0, 2.0, 2.0])
+    assert str(err.value) == ('torque_limits: expected positive limits in N m, got '
+                              '[2.0, 2.0, 0.0, 2.0, 2.0, 2.0]')
+    small = PidController(NAMES, 1e-3, 0.5)                  # a limit below 1 N m is fine
+    assert small.torque_limits.tolist() == [0.5] * 6 and small.torque_limits.dtype == float
+    pid, lqr = PidController(NAMES, 1e-3, 2), LqrController(NAMES, 1e-3, 2)
+    assert pid.targets == PidTargets() and lqr.weights == LqrWeights()
+    assert pid.anti_windup is True and lqr.anti_windup is True
+    assert pid.setpoint is None and pid.fault is None and lqr.gain is None
+    assert pid.saturated.tolist() == [False] * 6
+    # the safe torque is the feed-forward, clipped on both sides
+    pid.set_feedforward([3.0, -3.0, 1.0, 0.0, -1.0, 2.5])
+    assert pid.safe_torque().tolist() == [2.0, -2.0, 1.0, 0.0, -1.0, 2.0]
+
+
+@pytest.mark.parametrize('make, message', [
+    (lambda: PidTargets(natural_frequency=0.0),
+     'PID target natural_frequency: expected a positive number, got 0.0'),
+    (lambda: PidTargets(damping=float('inf')),
+     'PID target damping: expected a positive number, got inf'),
+    (lambda: PidTargets(b=1.5), 'PID set-point weight b: expected 0..1, got 1.5'),
+    (lambda: PidTargets(c=float('nan')), 'PID set-point weight c: expected 0..1, got nan'),
+    (lambda: LqrWeights(position=-1.0),
+     'LQR weight position: expected a finite number >= 0, got -1.0'),
+    (lambda: LqrWeights(integral=float('inf')),
+     'LQR weight integral: expected a finite number >= 0, got inf'),
+    (lambda: LqrWeights(effort=0.0), 'LQR weight effort: must be > 0, got 0.0'),
+    (lambda: LqrWeights(setpoint_weight=1.5), 'LQR setpoint_weight: expected 0..1, got 1.5'),
+])
+def test_design_targets_and_weights_are_checked(make, message):
+    with pytest.raises(ControllerError) as err:
+        make()
+    assert str(err.value) == message
+
+
+def test_design_targets_and_weights_accept_their_edges():
+    assert PidTargets(b=1.0, c=1.0).b == 1.0 and PidTargets(b=0.0).b == 0.0
+    assert PidTargets(damping=0.5, pole_ratio=0.5, tracking_ratio=0.5).damping == 0.5
+    assert LqrWeights(position=0.0, velocity=0.5, setpoint_weight=1.0).position == 0.0
+    assert LqrWeights(effort=0.5).effort == 0.5
+
+
+def test_pid_gains_of_a_plant_by_hand():
+    """Kp = J w^2 (1 + 2 z a), Ki = J a w^3, Kd = J w (2 z + a) - d, Tt = sqrt(Ti Td)."""
+    targets = PidTargets(natural_frequency=10.0, damping=0.5, pole_ratio=2.0)
+    g = design_gains(targets, 1e-3, 1e-3)
+    assert g.kp == pytest.approx(1e-3 * 100 * 3) and g.ki == pytest.approx(1e-3 * 2 * 1000)
+    assert g.kd == pytest.approx(1e-3 * 10 * 3 - 1e-3)       # 0.029: a small Kd is fine
+    assert g.tt == pytest.approx(np.sqrt((g.kp / g.ki) * (g.kd / g.kp)))
+    assert (g.inertia, g.damping, g.b, g.c) == (1e-3, 1e-3, 0.5, 0.0)   # b, c: defaults
+    # the damping that w needs exactly: Kd = 0 is refused
+    with pytest.raises(ControllerError) as err:
+        design_gains(targets, 1e-3, 1e-3 * 10 * 3)
+    assert str(err.value) == ('PID: the plant damping 0.03 N m s/rad exceeds what w = 10 '
+                              'rad/s needs (Kd = 0 <= 0)')
+
+
+def test_pid_plants_are_the_models_inertia_and_damping(tau, model):
+    """The SISO plant of each joint: the diagonals of S^T M S and S^T D S at the point."""
+    inertia, damping = siso_plants(model)
+    s = kinematics.tangent_basis(tau, tau.q_home)
+    m_r = dynamics.reduced_mass_matrix(tau, tau.q_home)
+    d_r = s.T @ np.diag(tau.model.damping) @ s
+    assert np.allclose(inertia, np.diag(m_r), rtol=1e-9)
+    assert np.allclose(damping, np.diag(d_r), rtol=1e-6) and np.all(damping > 0)
+
+
+def test_gains_report_the_design(model):
+    lqr, pid = _controller('lqr', model), _controller('pid', model)
+    g = lqr.gains()
+    assert g['weights'] == {'position': 1e8, 'velocity': 1e4, 'integral': 1e12, 'effort': 1.0,
+                            'setpoint_weight': 0.0, 'discrete': True}
+    assert np.array_equal(np.hstack([g['K_position'], g['K_velocity'], g['K_integral']]),
+                          lqr.gain) and np.array_equal(g['K'], lqr.gain)
+    g = pid.gains()
+    assert g['targets'] == {'natural_frequency': 100.0, 'damping': 0.78, 'pole_ratio': 1.1,
+                            'b': 0.0, 'c': 0.0, 'filter_n': 20.0, 'tracking_ratio': 1.0}
+    assert list(g['joints']) == NAMES
+    inertia, damping = siso_plants(model)
+    for i, name in enumerate(NAMES):
+        joint = g['joints'][name]
+        assert joint['inertia'] == inertia[i] and joint['damping'] == damping[i]
+        assert joint['kp'] == pid.kp[i] and joint['kd'] == pid.kd[i]
+
+
+def test_lqr_closed_loop_poles_are_in_1_per_s(model):
+    """The discrete design's poles, mapped to continuous time: tens to thousands of 1/s."""
+    poles = _controller('lqr', model).closed_loop_poles()
+    assert np.all(np.isfinite(poles)) and poles.real.max() < -10
+    assert -2e4 < poles.real.min() < -300
+    assert np.all(np.diff(poles.real) >= 0)
+
+
+def test_parameters_reach_the_designs():
+    """Every lqr.* and pid.* parameter reaches the weights and targets (no silent default)."""
+    params = {**DEFAULTS, 'lqr.position_weight': 2.0, 'lqr.velocity_weight': 3.0,
+              'lqr.integral_weight': 4.0, 'lqr.effort_weight': 5.0,
+              'lqr.setpoint_weight': 0.5, 'lqr.discrete': False,
+              'pid.natural_frequency': 50.0, 'pid.damping': 0.9, 'pid.pole_ratio': 2.0,
+              'pid.setpoint_weight_b': 0.25, 'pid.setpoint_weight_c': 0.75,
+              'pid.derivative_filter_n': 8.0, 'pid.tracking_ratio': 3.0}
+    assert lqr_weights(params) == LqrWeights(2.0, 3.0, 4.0, 5.0, 0.5, False)
+    assert pid_targets(params) == PidTargets(50.0, 0.9, 2.0, 0.25, 0.75, 8.0, 3.0)
+    c = build_controller({**params, 'period': 2e-3, 'torque_limit': 1.5, 'controller': 'pid'})
+    assert c.period == 2e-3 and c.torque_limits.tolist() == [1.5] * 6 and c.kind == 'pid'
+    assert build_controller(params, anti_windup=False).anti_windup is False
+
+
+@pytest.mark.parametrize('change, message', [
+    ({'bogus': 1}, f"unknown parameters ['bogus']; known: {sorted(DEFAULTS)}"),
+    ({'joint_names': 'chain1_azimuth'},
+     "joint_names: 'chain1_azimuth', expected a list of distinct joint names"),
+    ({'joint_names': ['a', 'a']}, "joint_names: ['a', 'a'], expected a list of distinct joint "
+                                  "names"),
+    ({'joint_names': ['a', '']}, "joint_names: ['a', ''], expected a list of distinct joint "
+                                 "names"),
+    ({'joint_names': []}, 'joint_names: [], expected a list of distinct joint names'),
+    ({'joint_names': ['a', 3]}, "joint_names: ['a', 3], expected a list of distinct joint "
+                                "names"),
+    ({'period': 'fast'}, "period: 'fast' is not a number, expected 0.0001..0.1 s"),
+    ({'pid.damping': True}, 'pid.damping: True is not a number, expected 0.1..2'),
+    ({'torque_limit': 60.0}, 'torque_limit: 60.0 is outside the accepted range 0.001..50 N m'),
+    ({'pid.pole_ratio': 20.0}, 'pid.pole_ratio: 20.0 is outside the accepted range 0.1..10'),
+    ({'state_timeout': float('nan')},
+     'state_timeout: nan is outside the accepted range 0.001..10 s'),
+])
+def test_parameter_checks_name_the_parameter_value_and_range(change, message):
+    with pytest.raises(ControllerError) as err:
+        validate_params({**DEFAULTS, **change})
+    assert str(err.value) == message
+
+
+def test_parameter_files_are_read_as_ros_reads_them(tmp_path):
+    path = tmp_path / 'p.yaml'
+    # a leading slash on the node name, numbers PyYAML leaves as strings
+    path.write_text('/wall_controller:\n  ros__parameters:\n    controller: pid\n'
+                    '    lqr:\n      position_weight: 2.0e8\n    world_frame: base\n')
+    params = load_params(path)
+    assert params['controller'] == 'pid' and params['lqr.position_weight'] == 2e8
+    assert params['world_frame'] == 'base' and params['period'] == DEFAULTS['period']
+    path.write_text('linearizer:\n  ros__parameters:\n    method: fd\n')
+    with pytest.raises(ControllerError) as err:
+        load_params(path)
+    assert str(err.value) == f'{path}: no "wall_controller: ros__parameters:" block'
+    path.write_text('wall_controller:\n  parameters: {}\n')
+    with pytest.raises(ControllerError) as err:
+        load_params(path)
+    assert str(err.value) == f'{path}: no "wall_controller: ros__parameters:" block'
+    path.write_text('wall_controller:\n  ros__parameters:\n    world_frame: 1.0e3\n')
+    assert load_params(path)['world_frame'] == '1.0e3'      # a string parameter stays one
