@@ -18,7 +18,7 @@ from tau_haptics_ros.sim.closed_loop import run_closed_loop
 from tau_haptics_ros.sim.device import WrenchProfile
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture
 def model(tau):
     return linearize(tau)
 

@@ -22,7 +22,7 @@ KINDS = ['lqr', 'pid']
 NAMES = list(DEFAULTS['joint_names'])
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture
 def model(tau):
     return linearize(tau)
 
@@ -258,3 +258,108 @@ def test_parameter_files_are_read_as_ros_reads_them(tmp_path):
     assert str(err.value) == f'{path}: no "wall_controller: ros__parameters:" block'
     path.write_text('wall_controller:\n  ros__parameters:\n    world_frame: 1.0e3\n')
     assert load_params(path)['world_frame'] == '1.0e3'      # a string parameter stays one
+
+
+def _ss_model(a, b):
+    """Return a LinearModel of given (A, B), one joint per input (named j0, j1, ...)."""
+    import control
+    from tau_haptics_ros.linear import LinearModel
+    a, b = np.atleast_2d(np.asarray(a, float)), np.atleast_2d(np.asarray(b, float))
+    n = b.shape[1]
+    return LinearModel(control.ss(a, b, np.eye(len(a)), np.zeros((len(a), n))),
+                       [f'j{i}' for i in range(n)], np.zeros(n), np.zeros(n), np.zeros(n),
+                       np.zeros(6))
+
+
+def _pbh(model):
+    """Run the controllability check of a one-joint controller; return its refusal or None."""
+    c = PidController(model.joint_names, 1e-3, 1.0)
+    try:
+        c.check_model(model)
+    except ControllerError as err:
+        return str(err)
+    return None
+
+
+def test_controllability_is_judged_at_each_mode_relative_to_the_model():
+    """PBH: rank [A - lam I, B] at each eigenvalue, relative to the model's scale.
+
+    The singular values are compared with 1e-9 x the model's largest entry (at least 1).
+    """
+    def double_integrator(beta, scale_a=1.0):
+        return _ss_model([[0.0, scale_a], [0.0, 0.0]], [[0.0], [beta]])
+    assert _pbh(double_integrator(1.5e-9)) is None          # just above 1e-9: controllable
+    assert 'not controllable' in _pbh(double_integrator(0.5e-9))
+    # relative to the model's largest entry, A's or B's
+    assert 'not controllable' in _pbh(double_integrator(1e-4, scale_a=1e6))
+    big_b = _ss_model([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1e6]])
+    big_b.sys.A[0, 1] = 1e-4                                 # the position barely moves
+    assert 'not controllable' in _pbh(big_b)
+    # a mode no input moves, away from zero: found at its own eigenvalue (-3), not at 3
+    two = _ss_model([[-3.0, 0.0], [0.0, -1.0]], [[0.0], [1.0]])
+    assert _pbh(two) == ('linear model: (A, B) is not controllable (the mode at eigenvalue '
+                         '-3 1/s cannot be moved by the torques)')
+
+
+def test_model_checks_name_what_is_wrong(model):
+    c = _controller('pid', model)
+    bad_a = _ss_model(model.A[:10, :10], model.B[:10])
+    bad_a.joint_names[:] = NAMES
+    from tau_haptics_ros.linear import LinearModel
+    only_a = LinearModel(model.sys, NAMES, model.q0, model.tau0, None, None)
+    only_a.sys = type(model.sys)(model.A[:10, :10], np.zeros((10, 6)), np.eye(10),
+                                 np.zeros((10, 6)))
+    with pytest.raises(ControllerError) as err:
+        c.check_model(only_a)
+    assert str(err.value) == ('linear model: expected A 12x12 and B 12x6 for 6 joints, got A '
+                              '(10, 10) and B (10, 6)')
+    nan = LinearModel(model.sys, NAMES, model.q0, model.tau0, None, None)
+    a = model.A.copy()
+    a[2, 3] = np.inf
+    nan.sys = type(model.sys)(a, model.B, np.eye(12), np.zeros((12, 6)))
+    with pytest.raises(ControllerError) as err:
+        c.check_model(nan)
+    assert str(err.value) == 'linear model: A or B has non-finite entries'
+
+
+def test_checks_return_floats_and_limits_are_floats():
+    c = PidController(NAMES, 1e-3, 2)                         # an integer limit
+    assert c.torque_limits.dtype == float and c.saturated.dtype == bool
+    checked = c.check('q', [0, 1, 2, 3, 4, 5])
+    assert checked.dtype == float and checked.tolist() == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+
+
+def test_lqr_setpoint_weight_splits_a_step_between_gain_and_integrator(tau):
+    """With b = 0.5 a reset off the set-point, or a set-point moved, acts by b K_q only."""
+    params = {**load_params(config_path('lqr.yaml')), 'lqr.setpoint_weight': 0.5}
+    c = build_controller(params, linearize(tau))
+    kq = np.split(c.gain, 3, axis=1)[0]
+    r = np.zeros(6)
+    e = np.array([1e-4, -2e-4, 0.0, 3e-4, 0.0, -1e-4])
+    c.reset(r, q=r + e)                                       # from rest, off by e
+    out = c.step(r + e, np.zeros(6), 0.0)
+    assert np.allclose(out, c.feedforward - 0.5 * kq @ e, rtol=0, atol=1e-9)
+    # two twins in one state; one has its set-point moved by delta: its next output differs
+    # by b K_q delta, the rest of the step (1 - b) K_q delta having gone into its integrator
+    twins = [build_controller(params, linearize(tau)) for _ in range(2)]
+    for twin in twins:
+        twin.reset(r, q=r + e)
+        twin.step(r + e, np.zeros(6), 0.0)
+    delta = np.array([0.0, 1e-4, 0.0, 0.0, -1e-4, 0.0])
+    twins[1].track(r + delta)
+    kept, moved = (twin.step(r + e, np.zeros(6), 0.001) for twin in twins)
+    assert np.allclose(moved - kept, 0.5 * kq @ delta, rtol=0, atol=1e-9)
+    # track before any reset just sets the set-point; a reset without qd takes it as zero
+    fresh = build_controller(params, linearize(tau))
+    fresh.track(r + delta)
+    assert np.array_equal(fresh.setpoint, r + delta)
+    fresh.reset(r, q=r + e, tau=np.full(6, 0.1))
+    assert np.allclose(fresh.step(r + e, np.zeros(6), 0.0), 0.1, atol=1e-9)
+
+
+def test_lqr_closed_loop_has_oscillating_modes(model):
+    """Some closed-loop poles are complex pairs (up to 50 rad/s): kept complex, in 1/s."""
+    poles = _controller('lqr', model).closed_loop_poles()
+    assert np.abs(poles.imag).max() > 10
+    assert np.allclose(np.sort_complex(poles[poles.imag > 1e-9].conj()),
+                       np.sort_complex(poles[poles.imag < -1e-9]))

@@ -55,6 +55,15 @@ def test_virtual_device_defaults_start_and_both_wrenches(tau):
         summed.advance(hold)
     assert np.array_equal(both.q, summed.q)
     assert np.abs(both.q - tau.q_home).max() > 1e-7
+    # an extra wrench alone, before a profile starts or with none
+    late = VirtualDevice(tau, profile=WrenchProfile.step(3.0, 1.0, 2.0))
+    bare = VirtualDevice(tau)
+    extra_only = VirtualDevice(tau, profile=WrenchProfile([0.0], [0, 0, 2.0, 0, 0, 0.1]))
+    for _ in range(5):
+        late.advance(hold, [0, 0, 2.0, 0, 0, 0.1])
+        bare.advance(hold, [0, 0, 2.0, 0, 0, 0.1])
+        extra_only.advance(hold)
+    assert np.array_equal(late.q, extra_only.q) and np.array_equal(bare.q, extra_only.q)
     # a closed loop starts from the configuration it is given
     from tau_haptics_ros.control.config import build_controller, load_params
     from tau_haptics_ros.linear import linearize

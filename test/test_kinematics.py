@@ -285,3 +285,27 @@ def test_search_cost_of_the_shipped_geometry(tau):
     found = tau_design.search(samples=2, refine=1, max_evals=3, elbows=(1, 1, -1),
                               report=lambda entry: None)
     assert len(found) == 1 and np.isfinite(found[0]['cost_full'])
+
+
+def test_closure_terms_off_the_manifold_and_without_closures(fourbar6d_path):
+    """The weld's Jacobian is the residual's derivative off the manifold too.
+
+    And an open chain (the pendulum) has empty closure terms.
+    """
+    import pathlib
+    weld = Mechanism.from_urdf(fourbar6d_path)
+    q = K.solve_closure(weld, [1.2])
+    q[weld.joint_index('tip_joint')] += 0.05                 # twisted: rel is not I
+    q[weld.joint_index('rocker_joint')] -= 0.02
+    assert np.abs(K.closure_jacobian(weld, q) - _fd_closure_jacobian(weld, q)).max() < 1e-6
+    pendulum = Mechanism.from_urdf(pathlib.Path(__file__).parent / 'urdf' / 'pendulum.urdf')
+    assert K.closure_residual(pendulum, [0.3]).shape == (0,)
+    assert K.closure_jacobian(pendulum, [0.3]).shape == (0, 1)
+    assert K.tangent_basis(pendulum, [0.3]).tolist() == [[1.0]]
+
+
+def test_forward_kinematics_keeps_the_guess_branch(fourbar_path):
+    fb = Mechanism.from_urdf(fourbar_path)
+    _, q_home_branch = K.forward_kinematics(fb, [1.2])
+    _, q_other = K.forward_kinematics(fb, [1.2], q_guess=[1.2, -2.4, -2.2])
+    assert abs(q_other[2] - q_home_branch[2]) > 0.5

@@ -7,13 +7,14 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from tau_haptics_ros import kinematics as K
 from tau_haptics_ros import linear as L
 from tau_haptics_ros.mechanism import Mechanism
 
 OFF_HOME = [0.02, -0.015, 0.01, 0.1, -0.08, 0.05]
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture
 def home_model(tau):
     return L.linearize(tau, check=True)
 
@@ -190,3 +191,35 @@ def test_a_weld_closure_needs_finite_differences(fourbar_path, fourbar6d_path):
     point = L.linearize(Mechanism.from_urdf(fourbar_path))
     assert L.relative_difference(fd.A, point.A) < 1e-3
     assert L.relative_difference(fd.B, point.B) < 1e-3
+
+
+def test_responses_report_time_and_velocity_off_home(tau):
+    """Linear and nonlinear responses at an operating point off home, velocities too."""
+    model = L.linearize(tau, OFF_HOME)
+    x0 = np.zeros(12)
+    x0[:6] = 1e-4 * np.array([1, -1, 1, 1, -1, 1])
+    x0[6:] = 2e-3 * np.array([1, 1, -1, 0, 1, -1])          # moving at the start
+    u = np.zeros(6)
+    t_lin, xl = L.simulate_linear(model, x0, u, 0.02, 2e-3)
+    t_non, xn = L.simulate_nonlinear(tau, model, x0, u, 0.02, 2e-3)
+    assert np.allclose(t_lin, np.arange(11) * 2e-3) and np.allclose(t_non, t_lin)
+    assert np.array_equal(xn[0], x0) and np.array_equal(xl[0], x0)
+    amp = np.abs(xl).max(axis=0)
+    assert np.all(np.abs(xl - xn).max(axis=0)[:6] < 0.01 * amp[:6].max())
+    assert np.all(np.abs(xl - xn).max(axis=0)[6:] < 0.01 * amp[6:].max())
+    # beyond the motors' limit: the model check does not saturate (it checks the model)
+    big = np.array([2.5, 0.0, 0.0, 0.0, 0.0, 0.0])
+    _, xl = L.simulate_linear(model, np.zeros(12), big, 0.005, 1e-3)
+    _, xn = L.simulate_nonlinear(tau, model, np.zeros(12), big, 0.005, 1e-3)
+    assert np.abs(xl[:, :6] - xn[:, :6]).max() < 0.01 * np.abs(xl[:, :6]).max()
+
+
+def test_analytic_ab_computes_its_own_basis(tau, home_model):
+    a, b = L.analytic_ab(tau, tau.q_home, home_model.tau0)
+    assert np.array_equal(a, home_model.A) and np.array_equal(b, home_model.B)
+    assert np.abs(home_model.pose - K.tcp_pose(tau, tau.q_home)).max() == 0.0
+
+
+def test_relative_difference_of_small_matrices():
+    """Relative to the larger entry, however small (no floor at 1)."""
+    assert L.relative_difference([[1e-3]], [[2e-3]]) == 0.5

@@ -20,7 +20,7 @@ OFF_HOME = np.array([0.01, -0.005, 0.008, 0.03, 0.0, -0.02])    # m, rad: a set-
 OTHER = np.array([-0.004, 0.006, -0.01, 0.0, 0.04, 0.02])
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture
 def model(tau):
     return linearize(tau)
 
@@ -207,3 +207,190 @@ def test_reported_efforts_are_used_only_when_they_can_be(tau, model):
         else:
             fresh = _loop(tau, model, 'pid')
             assert np.array_equal(out, fresh.command(q0, np.zeros(6), 0.0)), effort
+
+
+def _pid_at(tau, q_full, **overrides):
+    """Return the PIDs (config/pid.yaml) designed on the model at ``q_full``."""
+    from tau_haptics_ros.control.config import build_controller
+    params = {**load_params(config_path('pid.yaml')), **overrides}
+    return build_controller(params, linearize(tau, q_full))
+
+
+def test_pids_are_designed_where_they_hold(tau, model):
+    """At the set-point off home (or where the device was found), not at home.
+
+    The PID loop, after a set-point and after a parameter change; the LQR's stand-in PIDs
+    while it waits for its model, after a set-point or at the take-over.
+    """
+    q_a, full_a = _at(tau, OFF_HOME)
+    home = _pid_at(tau, tau.q_home)
+    there = _pid_at(tau, full_a)
+    assert np.abs(there.kp - home.kp).max() > 1e-6 * np.abs(home.kp).max()   # it matters
+
+    def same(a, b):
+        return np.allclose(a.kp, b.kp, rtol=1e-9, atol=0)
+    loop = _loop(tau, model, 'pid')
+    loop.command(q_a, np.zeros(6), 0.0)                     # found off home: held there
+    assert same(loop.controller, there)
+    loop = _loop(tau, model, 'pid')
+    loop.set_target_pose(OFF_HOME)
+    assert same(loop.controller, there)
+    loop.command(tau.q_home[tau.actuated_idx], np.zeros(6), 0.0)
+    assert loop.update_params({'pid.natural_frequency': 80.0}) is True
+    assert same(loop.controller, _pid_at(tau, full_a, **{'pid.natural_frequency': 80.0}))
+    waiting = WallLoop(tau, load_params(config_path('lqr.yaml')))   # no model
+    waiting.command(tau.q_home[tau.actuated_idx], np.zeros(6), 0.0)  # PIDs hold at home ...
+    assert waiting.fallback and same(waiting.controller, home)
+    waiting.set_target_pose(OFF_HOME)                               # ... then off home
+    assert same(waiting.controller, there)
+    waiting = WallLoop(tau, load_params(config_path('lqr.yaml')))
+    waiting.set_target_pose(OFF_HOME)                               # set, then found there
+    waiting.command(q_a, np.zeros(6), 0.0)
+    assert waiting.fallback and same(waiting.controller, there)
+    waiting = WallLoop(tau, load_params(config_path('lqr.yaml')))
+    waiting.command(q_a, np.zeros(6), 0.0)
+    assert waiting.fallback and same(waiting.controller, there)
+    switched = _loop(tau, model, 'pid')
+    switched.set_target_pose(OFF_HOME)
+    switched.command(q_a, np.zeros(6), 0.0)
+    switched.update_params({'controller': 'lqr'})            # no model yet: PIDs hold
+    assert switched.fallback and same(switched.controller, there)
+
+
+def test_parameter_changes_report_what_they_did(tau, model):
+    lqr = _loop(tau, model, 'lqr')
+    lqr.command(tau.q_home[tau.actuated_idx], np.zeros(6), 0.0)
+    assert lqr.update_params({'lqr.position_weight': 2e8}) is True
+    assert lqr.ready and not lqr.fallback and lqr.designed and lqr.kind == 'lqr'
+    fresh = WallLoop(tau, load_params(config_path('pid.yaml')))     # nothing measured yet
+    assert fresh.update_params({'pid.natural_frequency': 80.0}) is True
+    assert not fresh.designed and not fresh.ready                    # nothing to design on
+    assert fresh.command(tau.q_home[tau.actuated_idx], np.zeros(6), 0.0) is not None
+    assert fresh.designed and fresh.ready
+
+
+def test_a_setpoint_step_through_zero_is_approached(tau, model):
+    """From a set-point to its mirror across home: the joints move twice the offset."""
+    small = np.array([0.0005, 0.0, 0.0005, 0.0, 0.0, 0.0])
+    loop = _loop(tau, model, 'pid')
+    q_a, _ = _at(tau, small)
+    loop.set_target_pose(small)
+    loop.command(q_a, np.zeros(6), 0.0)
+    assert loop.set_target_pose(-small)
+    assert np.abs(loop.setpoint + q_a).max() < loop._max_step()     # mirrored joints
+    loop.command(q_a, np.zeros(6), 0.001)
+    assert loop.mode == 'approaching'                               # not a step
+
+
+def test_workspace_parameters_bound_the_setpoints(tau, model):
+    loop = _loop(tau, model, 'pid',
+                 **{'workspace.half_angle': 0.05, 'workspace.half_side': 0.005})
+    with pytest.raises(ValueError, match=r'alpha = 0.08 rad \(limit \+-0.05\)'):
+        loop.set_target_pose([0.0, 0.0, 0.0, 0.08, 0.0, 0.0])
+    with pytest.raises(ValueError, match=r'px = 0.008 m \(limit \+-0.005\)'):
+        loop.set_target_pose([0.008, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert loop.set_target_pose([0.004, 0.0, 0.0, 0.04, 0.0, 0.0])
+
+
+def test_a_restarted_controller_continues_a_moving_device(tau, model):
+    """Bumpless with the device moving: the first torque is the reported one, for both."""
+    q0 = tau.q_home[tau.actuated_idx]
+    qd = np.array([0.02, -0.01, 0.03, 0.0, -0.02, 0.01])
+    applied = np.array([0.3, -0.2, 0.1, 0.05, -0.1, 0.2])
+    for kind in ('lqr', 'pid'):
+        loop = _loop(tau, model, kind)
+        loop.set_target_pose(np.zeros(6))
+        assert np.allclose(loop.command(q0, qd, 0.0, effort=applied), applied, atol=1e-9)
+    # and a set-point change while moving continues the torque being applied: beside a twin
+    # that keeps its set-point, the same states get the same torques but for one period's
+    # share of the feed-forward's blend (a reset that forgot the velocity: 1.4 N m off)
+    changed, kept = _loop(tau, model, 'lqr'), _loop(tau, model, 'lqr')
+    for k in range(5):
+        state = (q0 + 1e-6 * k, 0.1 * qd, k * 1e-3)
+        assert np.array_equal(changed.command(*state), kept.command(*state))
+    changed.set_target_pose([0.0, 0.0, -0.005, 0.0, 0.0, 0.0])
+    state = (q0 + 5e-6, 0.1 * qd, 5e-3)
+    assert np.abs(changed.command(*state) - kept.command(*state)).max() < 0.01
+
+
+def test_what_the_loop_says_when_it_refuses_and_recovers(tau, model):
+    loop = WallLoop(tau, load_params(config_path('lqr.yaml')))      # no model
+    q0 = tau.q_home[tau.actuated_idx]
+    assert loop.watchdog(10.0) is None                             # nothing measured yet
+    loop.command(q0, np.zeros(6), 0.0)
+    assert loop.fault == ('waiting for a linear model (linear_model/*) to design the LQR; PIDs '
+                          'hold the set-point meanwhile')
+    assert loop.command(q0, np.zeros(5), 0.001) is None
+    assert loop.rejected == (f"joint state rejected: qd: expected 6 values "
+                             f"({tau.actuated_joints}), got shape (5,)")
+    assert loop.command(q0, np.zeros(6), 0.002) is not None and loop.rejected is None
+
+
+def test_joint_limit_messages_list_only_the_joints_beyond(tau, model):
+    loop = _loop(tau, model, 'pid')
+    q0 = tau.q_home[tau.actuated_idx]
+    lower = tau.model.lowerPositionLimit[tau.actuated_idx]
+    upper = tau.model.upperPositionLimit[tau.actuated_idx]
+    vmax = tau.model.velocityLimit[tau.actuated_idx]
+    q = q0.copy()
+    q[0], q[1], q[2] = lower[0], upper[1], lower[2] - 0.1       # two at the limits, one beyond
+    qd = np.zeros(6)
+    qd[3], qd[4] = vmax[3], -vmax[4] - 1.0                      # one at the limit, one beyond
+    assert loop.command(q, qd, 0.0) is None
+    assert loop.rejected == ('joint state rejected: outside the joint limits: chain2_azimuth at '
+                             '-3.2 rad (URDF limits -3.1..3.1), chain3_azimuth at -21 rad/s '
+                             '(URDF limit 20)')
+
+
+def test_velocity_limits_of_zero_mean_none(tmp_path, fourbar_path):
+    """A URDF velocity limit of 0 means no limit; any other limit is one (0.5 rad/s too)."""
+    import pathlib
+    from tau_haptics_ros.mechanism import Mechanism
+    text = pathlib.Path(fourbar_path).read_text()
+    params = {**load_params(config_path('pid.yaml')), 'joint_names': ['crank_joint'],
+              'torque_limit': 1.0}
+    for limit, accepted, refused in (('0', 1000.0, None), ('0.5', 0.4, 0.6)):
+        path = tmp_path / f'v{limit}.urdf'
+        path.write_text(text.replace('effort="1.0" velocity="50"',
+                                     f'effort="1.0" velocity="{limit}"', 1))
+        fb = Mechanism.from_urdf(path)
+        loop = WallLoop(fb, params)
+        crank = fb.q_home[fb.actuated_idx]
+        assert loop.command(crank, [accepted], 0.0) is not None, limit
+        if refused is not None:
+            assert loop.command(crank, [refused], 0.001) is None
+            assert 'crank_joint at 0.6 rad/s (URDF limit 0.5)' in loop.rejected
+
+
+def test_the_safe_state_holds_what_it_can_when_the_position_does_not_assemble(tau, model):
+    """A trusted state off the closures: at the time-out, the feed-forward holds.
+
+    A sensor glitch the loop cannot see: the gravity torque cannot be computed there.
+    """
+    loop = _loop(tau, model, 'pid', state_timeout=0.01)
+    q0 = tau.q_home[tau.actuated_idx]
+    loop.command(q0, np.zeros(6), 0.0, now=0.0)
+    far = q0 + np.array([1.5, 0.0, 0.0, 0.0, 0.0, 0.0])           # inside the URDF limits
+    assert loop.command(far, np.zeros(6), 0.001, now=0.001) is not None
+    safe = loop.watchdog(1.0)
+    assert np.array_equal(safe, np.clip(loop.controller.feedforward, -2.0, 2.0))
+
+
+def test_a_law_that_fails_brings_the_safe_state(tau, model):
+    """Defences the checks make unreachable, forced: no design, non-finite torques."""
+    loop = _loop(tau, model, 'pid', state_timeout=0.05)
+    q0 = tau.q_home[tau.actuated_idx]
+    loop.command(q0, np.zeros(6), 0.0, now=0.0)
+    safe = loop.safe_torque.copy()
+    law = loop.controller.law
+    loop.controller.law = lambda q, qd, t: np.full(6, np.inf)
+    out = loop.command(q0, np.zeros(6), 0.001, now=0.001)
+    assert np.array_equal(out, safe) and loop.mode == 'safe'
+    assert loop.fault == f'the control law gave non-finite torques {[np.inf] * 6}'
+    assert np.array_equal(loop.watchdog(0.002), safe)           # re-sent while safe
+    loop.controller.law = law
+    assert np.all(np.isfinite(loop.command(q0, np.zeros(6), 0.003, now=0.003)))
+    assert loop.mode == 'holding'
+    loop.designed = False
+    assert np.array_equal(loop.command(q0, np.zeros(6), 0.004), loop.safe_torque)
+    assert loop.fault == 'no controller designed'

@@ -199,3 +199,85 @@ def test_a_mechanism_built_from_a_model_names_its_source(fourbar_path):
     model = pin.buildModelFromUrdf(str(fourbar_path))
     with pytest.raises(MechanismError, match=r"^<model>: TCP link 'nope' is not a link"):
         Mechanism(model, [], [('crank_joint', 0.0)], 'nope')
+
+
+def test_a_mechanism_built_from_a_model_has_the_defaults(fourbar_path):
+    import pinocchio as pin
+    model = pin.buildModelFromUrdf(str(fourbar_path))
+    from tau_haptics_ros.mechanism import parse_closures
+    import xml.etree.ElementTree as ET
+    closures = parse_closures(ET.parse(str(fourbar_path)).getroot())
+    fb = Mechanism(model, closures, [('crank_joint', 0.0)], 'coupler_point',
+                   q_guess=[1.2, -0.79, 1.4])
+    assert fb.length_scale == 1.0 and fb.source == '<model>'
+    continuous = pin.Model()
+    continuous.addJoint(0, pin.JointModelRUBZ(), pin.SE3.Identity(), 'spin')
+    with pytest.raises(MechanismError, match=r"^<model>: joint 'spin' has nq=2, nv=1"):
+        Mechanism(continuous, [], [('spin', 0.0)], 'universe')
+
+
+def test_home_follows_the_urdf_home_branch(fourbar_path):
+    """<home> picks the assembly: the four-bar's listed one, not the mirror."""
+    fb = Mechanism.from_urdf(fourbar_path)
+    assert np.abs(fb.q_home - [1.2, -0.7894246, 1.3967819]).max() < 1e-6
+
+
+def test_a_weld_keeps_the_tip_turning_with_the_loop(fourbar_path, fourbar6d_path):
+    """The 6-D closure constrains orientation in the dynamics too: qdd_tip follows."""
+    from tau_haptics_ros import dynamics, kinematics
+    weld = Mechanism.from_urdf(fourbar6d_path)
+    q = kinematics.solve_closure(weld, [1.0])
+    v = kinematics.tangent_basis(weld, q) @ [2.0]
+    qdd = dynamics.forward_dynamics(weld, q, v, [0.01])
+    crank, coupler, tip, rocker = (weld.joint_index(n) for n in (
+        'crank_joint', 'coupler_joint', 'tip_joint', 'rocker_joint'))
+    assert qdd[tip] == pytest.approx(qdd[rocker] - qdd[crank] - qdd[coupler], rel=1e-6)
+
+
+def test_full_rank_closures_get_one_exact_solve_redundant_ones_iterations(tau, fourbar_path):
+    """Closures of full rank get one exact KKT solve; redundant ones, proximal iterations.
+
+    TAU's closures have full rank (no regularisation); the planar four-bar's 3-D closure has
+    a row that is always zero.
+    """
+    exact, proximal = tau.proximal_settings, Mechanism.from_urdf(fourbar_path).proximal_settings
+    assert (exact.absolute_accuracy, exact.relative_accuracy, exact.mu, exact.max_iter) == (
+        1e-12, 1e-12, 0.0, 1)
+    assert (proximal.absolute_accuracy, proximal.relative_accuracy, proximal.mu,
+            proximal.max_iter) == (1e-12, 1e-12, 1e-6, 50)
+
+
+def test_messages_of_mobility_and_singular_homes(tmp_path, fourbar_path):
+    with pytest.raises(MechanismError) as err:
+        Mechanism.from_urdf(urdf_path(), actuated=TAU_JOINTS[:5])
+    assert str(err.value) == (f'{urdf_path()}: mobility is 6 (nv=12 joints minus constraint '
+                              f'rank 6) but 5 joints are actuated ({TAU_JOINTS[:5]}); the '
+                              f'actuated joints must number exactly the mobility')
+    # the rocker driven at its extreme (crank and coupler in line): the passive joints are
+    # not determined there
+    # (crank 0.5513 rad: the 0.18 m crank-and-coupler, the 0.12 m ground and the 0.10 m
+    # rocker as a triangle, by the law of cosines)
+    home = ''.join(f'<joint name="{n}" position="{v!r}"/>' for n, v in (
+        ('crank_joint', 0.551285598432531), ('coupler_joint', 0.0),
+        ('rocker_joint', 1.2309594173407747)))
+    text = pathlib.Path(fourbar_path).read_text()
+    start, end = text.index('<home>') + len('<home>'), text.index('</home>')
+    path = tmp_path / 'extreme.urdf'
+    path.write_text(text[:start] + home + text[end:])
+    with pytest.raises(MechanismError) as err:
+        Mechanism.from_urdf(path, actuated=['rocker_joint'])
+    assert str(err.value) == (f"{path}: the actuated joints ['rocker_joint'] do not determine "
+                              f"the passive joints at home (passive constraint Jacobian rank 1 "
+                              f"< 2)")
+
+
+def test_explicit_actuated_joints_keep_their_rotors_and_the_tcp_defaults(
+        tmp_path, fourbar_path):
+    fb = Mechanism.from_urdf(fourbar_path, actuated=['crank_joint'])
+    assert fb.model.armature[0] == pytest.approx(25e-6)      # 1e-6 x 5^2 from <transmission>
+    for old, new in (('<tool_center_point link="coupler_point" length_scale="0.05"/>', ''),
+                     ('<tool_center_point link="coupler_point"', '<tool_center_point')):
+        path = _edited(tmp_path, old, new, source=fourbar_path)
+        with pytest.raises(MechanismError) as err:
+            Mechanism.from_urdf(path)
+        assert str(err.value) == f"{path}: TCP link 'tcp' is not a link of the URDF"

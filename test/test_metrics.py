@@ -45,10 +45,12 @@ def _record():
     q = np.tile(setpoint, (4, 1))
     q[1, 0] += 2e-4                                         # joint 1: 2e-4 rad, up
     q[2, 5] -= 5e-4                                         # joint 6: 5e-4 rad, down
-    tcp = np.tile([0.01, -0.02, 0.005, 0.1, 0.0, 0.0], (4, 1))
+    tcp = np.tile([0.01, 0.0, 0.005, 0.1, 0.0, 0.0], (4, 1))
+    tcp[1, 0] += 3e-5                                       # 0.03 mm along x, then back
     tcp[2, 2] -= 4e-4                                       # 0.4 mm along z
     tcp[3, 0] += 1e-4                                       # 0.1 mm along x
-    tcp[1, 3] += 2e-4                                       # 2e-4 rad about x
+    tcp[1, 3] += 2e-4                                       # 2e-4 rad about x, then 5e-4
+    tcp[3, 3] += 5e-4
     tau = np.zeros((4, 6))
     tau[1, 2], tau[3, 4] = -0.7, 1.2
     return {'q': q, 'setpoint': setpoint, 'tcp': tcp, 'tau': tau}
@@ -59,7 +61,7 @@ def test_disturbance_metrics_of_a_record_known_by_hand():
     assert m['max_dev_rad'] == pytest.approx([2e-4, 0, 0, 0, 0, 5e-4], abs=1e-15)
     assert m['max_torque_nm'] == [0.0, 0.0, 0.7, 0.0, 1.2, 0.0]
     assert m['tcp_max_dev_mm'] == pytest.approx([0.1, 0.0, 0.4], abs=1e-12)
-    assert m['tcp_max_rot_rad'] == pytest.approx([2e-4, 0.0, 0.0], abs=1e-12)
+    assert m['tcp_max_rot_rad'] == pytest.approx([5e-4, 0.0, 0.0], abs=1e-12)
     assert m['stiffness_n_per_mm'] == pytest.approx(5.0 / 0.4)
     assert m['samples'] == 4
     assert m['disturbance_checks'] == {'joint_deviation': True, 'tcp_position': True,
@@ -73,17 +75,13 @@ def test_disturbance_metrics_of_a_record_known_by_hand():
 def test_table_ii_limits_are_strict():
     """Exactly at a limit fails: Table II asks for less than it."""
     record = _record()
-    at = dict(record)
-    at['q'] = record['q'].copy()
-    at['q'][3, 1] = record['setpoint'][1] + TABLE_II['joint_deviation_rad']
-    at['tau'] = record['tau'].copy()
+    at = {key: value.copy() for key, value in record.items()}
+    at['q'][3, 3] = TABLE_II['joint_deviation_rad']           # set-point 0: exactly 1e-3
     at['tau'][0, 0] = 2.0
-    at['tcp'] = record['tcp'].copy()
-    at['tcp'][3, 1] = record['tcp'][0, 1] + TABLE_II['tcp_position_m']
-    at['tcp'][2, 4] = record['tcp'][0, 4] + TABLE_II['tcp_orientation_rad']
+    at['tcp'][3, 1] = TABLE_II['tcp_position_m']              # from 0: exactly 1 mm
     checks = disturbance_metrics(at)['disturbance_checks']
-    assert checks['joint_deviation'] is False and checks['torque_limit'] is False
-    assert checks['tcp_position'] is False
+    assert checks == {'joint_deviation': False, 'tcp_position': False,
+                      'tcp_orientation': True, 'torque_limit': False}
     steps = [{'overshoot_pct': 1.0, 'rise_s': 0.01, 'settling_s': 0.02}] * 5
     assert step_checks(steps) == {'overshoot': True, 'rise': True, 'settling': True}
     for key, name in (('overshoot_pct', 'overshoot'), ('rise_s', 'rise'),
@@ -91,6 +89,49 @@ def test_table_ii_limits_are_strict():
         edge = steps + [{**steps[0], key: TABLE_II[key]}]
         assert step_checks(edge) == {'overshoot': True, 'rise': True, 'settling': True,
                                      name: False}
+    # the default torque limit is the motors' 2 N m
+    over = {key: value.copy() for key, value in record.items()}
+    over['tau'][2, 1] = 2.5
+    assert scenario.record_metrics(over)['disturbance_checks']['torque_limit'] is False
+
+
+def test_step_tests_step_up_each_joint_and_honour_their_arguments(tau):
+    """A +0.01 rad step of joint 1, replayed by hand, gives step_tests' first metrics."""
+    from tau_haptics_ros.control.config import build_controller, load_params
+    from tau_haptics_ros.control.requirements import disturbance_test, evaluate
+    from tau_haptics_ros.linear import linearize
+    from tau_haptics_ros.resources import config_path
+    from tau_haptics_ros.sim.closed_loop import run_closed_loop
+    from tau_haptics_ros import dynamics, kinematics
+
+    def pid(**overrides):
+        params = {**load_params(config_path('pid.yaml')), **overrides}
+        return build_controller(params, linearize(tau))
+    q0 = tau.q_home[tau.actuated_idx]
+    steps = step_tests(tau, pid(), duration=0.1)
+    by_hand = pid()
+    target = q0 + 0.01 * np.eye(6)[0]
+    by_hand.set_feedforward(dynamics.equilibrium_torque(
+        tau, kinematics.solve_closure(tau, target, tau.q_home)))
+    by_hand.reset(target, q=q0)
+    run = run_closed_loop(tau, by_hand, 0.1)
+    assert steps[0]['overshoot_pct'] == step_metrics(run['t'], run['q'][:, 0], q0[0],
+                                                     target[0])['overshoot_pct']
+    # substeps reach the simulation: four RK4 steps a period are not one (to 1e-15)
+    fine, coarse = (disturbance_test(tau, pid(), end=0.06, substeps=s)[0]['q'] for s in (4, 1))
+    assert not np.array_equal(fine, coarse) and np.abs(fine - coarse).max() < 1e-12
+    # the push is the one asked for, judged against the controller's own torque limit
+    run, m = disturbance_test(tau, pid(torque_limit=0.3), force=3.0, start=0.01, stop=0.03,
+                              end=0.05, axis=1)
+    assert run['wrench'][20].tolist() == [0.0, 3.0, 0.0, 0.0, 0.0, 0.0]
+    assert run['wrench'][5].tolist() == [0.0] * 6 and run['wrench'][40].tolist() == [0.0] * 6
+    assert m['stiffness_n_per_mm'] == pytest.approx(3.0 / m['tcp_max_dev_mm'][1])
+    assert max(m['max_torque_nm']) == 0.3                     # saturated at that limit ...
+    assert m['disturbance_checks']['torque_limit'] is False  # ... so not within it
+    result = evaluate(tau, pid())
+    assert set(result) == {'step', 'disturbance', 'checks', 'meets_table_ii'}
+    assert set(result['checks']) == {'overshoot', 'rise', 'settling', 'joint_deviation',
+                                     'tcp_position', 'tcp_orientation', 'torque_limit'}
 
 
 def test_step_tests_report_each_joint(tau):

@@ -26,7 +26,7 @@ KINDS = ['lqr', 'pid']
 LIMIT = 2.0  # N m, config/*.yaml
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture
 def model(tau):
     """Linear model at home."""
     return linearize(tau)
