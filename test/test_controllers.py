@@ -363,3 +363,21 @@ def test_lqr_closed_loop_has_oscillating_modes(model):
     assert np.abs(poles.imag).max() > 10
     assert np.allclose(np.sort_complex(poles[poles.imag > 1e-9].conj()),
                        np.sort_complex(poles[poles.imag < -1e-9]))
+
+
+def test_model_checks_count_inputs_and_scale_small_models(model):
+    """Five inputs for six joints are refused by shape; small models judged against 1e-9.
+
+    A model of entries all below 1 is judged against the floor, 1e-9, not against its own
+    largest entry.
+    """
+    import control
+    from tau_haptics_ros.linear import LinearModel
+    five = LinearModel(control.ss(model.A, model.B[:, :5], np.eye(12), np.zeros((12, 5))),
+                       NAMES, model.q0, model.tau0, None, None)
+    with pytest.raises(ControllerError) as err:
+        _controller('pid', model).check_model(five)
+    assert str(err.value) == ('linear model: expected A 12x12 and B 12x6 for 6 joints, got A '
+                              '(12, 12) and B (12, 5)')
+    small = _ss_model([[0.0, 0.5], [0.0, 0.0]], [[0.0], [7e-10]])
+    assert 'not controllable' in _pbh(small)                 # 7e-10 <= 1e-9 x 1

@@ -15,7 +15,8 @@ def test_run_device_checks_the_closure_every_tenth_period_and_the_last(tau):
     from tau_haptics_ros.sim.closed_loop import RESIDUAL_EVERY, run_device
     from tau_haptics_ros.sim.device import VirtualDevice, WrenchProfile
     hold = dynamics.equilibrium_torque(tau, tau.q_home)
-    push = WrenchProfile.step(20.0, 0.0, 1.0)                # moves, so the residual changes
+    # 20 N for 20 ms: the residual grows while pushed, peaks and shrinks (at period 19)
+    push = WrenchProfile.step(20.0, 0.0, 0.02)
 
     def command(q, qd, t):
         return hold
@@ -28,10 +29,11 @@ def test_run_device_checks_the_closure_every_tenth_period_and_the_last(tau):
         residuals.append(float(np.abs(kinematics.closure_residual(tau, replay.q)).max()))
     sampled = [residuals[k] for k in range(steps) if k % RESIDUAL_EVERY == 0 or k == steps - 1]
     assert record['closure_residual'] == max(sampled)
-    assert max(residuals) > 0
+    assert max(residuals) > max(sampled) > residuals[-1] > 0      # the sampling shows
     for key in ('q', 'qd', 'tau', 'tcp', 'wrench', 't'):
         assert len(record[key]) == steps + 1, key
-    assert np.array_equal(record['wrench'], np.tile([0, 0, 20.0, 0, 0, 0], (steps + 1, 1)))
+    assert np.array_equal(record['wrench'][:20], np.tile([0, 0, 20.0, 0, 0, 0], (20, 1)))
+    assert not record['wrench'][20:].any()
     assert np.allclose(record['t'], np.arange(steps + 1) * 1e-3, rtol=0, atol=1e-15)
 
 

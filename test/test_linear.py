@@ -223,3 +223,12 @@ def test_analytic_ab_computes_its_own_basis(tau, home_model):
 def test_relative_difference_of_small_matrices():
     """Relative to the larger entry, however small (no floor at 1)."""
     assert L.relative_difference([[1e-3]], [[2e-3]]) == 0.5
+
+
+def test_controllable_rank_scales_tiny_columns_up():
+    """B of 1e-20: every column, small or huge, is scaled to unit norm before the rank."""
+    import control
+    a = np.diag(-1e4 * np.arange(1.0, 7.0))
+    model = L.LinearModel(control.ss(a, 1e-20 * np.ones((6, 1)), np.eye(6), np.zeros((6, 1))),
+                          ['j'], np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(6))
+    assert model.controllable_rank() == 6

@@ -394,3 +394,33 @@ def test_a_law_that_fails_brings_the_safe_state(tau, model):
     loop.designed = False
     assert np.array_equal(loop.command(q0, np.zeros(6), 0.004), loop.safe_torque)
     assert loop.fault == 'no controller designed'
+
+
+def test_taking_over_a_moving_device_without_a_setpoint_continues_it(tau, model):
+    """No set-point yet (none latched), the device moving and pushed: its torque goes on."""
+    q0 = tau.q_home[tau.actuated_idx]
+    qd = np.array([0.02, -0.01, 0.03, 0.0, -0.02, 0.01])
+    applied = np.array([0.3, -0.2, 0.1, 0.05, -0.1, 0.2])
+    for kind in ('lqr', 'pid'):
+        loop = _loop(tau, model, kind)
+        assert np.allclose(loop.command(q0, qd, 0.0, effort=applied), applied, atol=1e-9)
+
+
+def test_the_lqr_takes_over_a_device_at_rest_near_the_setpoint_without_a_kick(tau, model):
+    """Within one period's step of the set-point, the first torque is the feed-forward.
+
+    The reference snaps to the set-point and the integrator takes the small error.
+    """
+    loop = _loop(tau, model, 'lqr')
+    loop.set_target_pose(np.zeros(6))
+    q = tau.q_home[tau.actuated_idx] + np.array([1e-4, -1e-4, 5e-5, 0.0, 1e-4, -5e-5])
+    out = loop.command(q, np.zeros(6), 0.0)
+    assert np.array_equal(loop.reference, loop.setpoint)
+    assert np.allclose(out, loop.controller.feedforward, rtol=0, atol=1e-9)
+
+
+def test_a_pid_parameter_change_keeps_the_pids_ready(tau, model):
+    loop = _loop(tau, model, 'pid')
+    loop.command(tau.q_home[tau.actuated_idx], np.zeros(6), 0.0)
+    assert loop.update_params({'pid.natural_frequency': 80.0})
+    assert loop.ready and not loop.fallback and loop.kind == 'pid'

@@ -281,3 +281,14 @@ def test_explicit_actuated_joints_keep_their_rotors_and_the_tcp_defaults(
         with pytest.raises(MechanismError) as err:
             Mechanism.from_urdf(path)
         assert str(err.value) == f"{path}: TCP link 'tcp' is not a link of the URDF"
+
+
+def test_joints_by_name_and_values_by_joint(tau):
+    with pytest.raises(KeyError) as err:
+        tau.joint_index('chain9_azimuth')
+    assert err.value.args[0] == f"unknown joint 'chain9_azimuth'; joints are {tau.joint_names}"
+    full = tau.full_from_actuated([1, 2, 3, 4, 5, 6])
+    assert full.dtype == float and full[tau.actuated_idx].tolist() == [1, 2, 3, 4, 5, 6]
+    assert full[tau.passive_idx].tolist() == [0.0] * 6
+    assert tau.full_from_actuated(np.zeros(6), fill=np.nan)[tau.passive_idx].tolist() != \
+        [0.0] * 6

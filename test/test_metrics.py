@@ -93,6 +93,8 @@ def test_table_ii_limits_are_strict():
     over = {key: value.copy() for key, value in record.items()}
     over['tau'][2, 1] = 2.5
     assert scenario.record_metrics(over)['disturbance_checks']['torque_limit'] is False
+    assert scenario.record_metrics(record, torque_limit=1.0)['disturbance_checks'][
+        'torque_limit'] is False                             # 1.2 N m in it
 
 
 def test_step_tests_step_up_each_joint_and_honour_their_arguments(tau):

@@ -53,8 +53,8 @@ def paper_setup(mech, kind, params=None, model=None, push=None, substeps=SUBSTEP
     if kind == 'lqr':
         loop.set_model(linearize(mech) if model is None else model)
     loop.set_target_pose(HOME_POSE)
-    p = PUSH if push is None else push
-    return loop, VirtualDevice(mech, loop.controller.period, substeps, profile=paper_profile(p))
+    return loop, VirtualDevice(mech, loop.controller.period, substeps,
+                               profile=paper_profile(push))
 
 
 def run_experiment(mech, kind, params=None, model=None, push=None, substeps=SUBSTEPS):
