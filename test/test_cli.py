@@ -73,10 +73,10 @@ def test_bench_json_reports_every_figure():
 
     Timings are noisy, so no time is asserted; what is asserted holds in any one run: the
     derived figures are what they are derived from (ratios, times in bare dynamics calls),
-    and the physics of the parts (a bare call is cheaper than the period that makes four of
-    them, finite differences cost more than the analytic derivatives, four RK4 steps a
-    period more than one and to the same trajectory, the controller's round trip and memory
-    more than the bare echo node's).
+    and the physics of the parts, where it leaves a wide margin (a bare call is cheaper than
+    the period that makes four of them, finite differences cost more than the analytic
+    derivatives, four RK4 steps a period more than one and to the same trajectory, the
+    controller's memory more than the bare echo node's).
     """
     data = json.loads(_run('bench', '--quick', '--json').stdout)
     for key in ('sim_rtf', 'sim_floor_rtf', 'sim_floor_over_rtf', 'linearize_analytic_ms',
@@ -109,9 +109,10 @@ def test_bench_json_reports_every_figure():
     assert all(parts[k] > 0 for k in ('read_state', 'controller', 'record', 'device_step'))
     assert parts['dynamics_calls'] == approx(4 * data['sim_substeps'] * call_us)
     assert parts['integrator_rest'] == approx(parts['device_step'] - parts['dynamics_calls'])
-    # the physics of the parts
+    # the physics of the parts: only relations with a margin of 3 x or more between two
+    # figures timed apart (a 2-core machine under load moves one timing by 1.5 x: the
+    # device's step against its bare dynamics calls, 1.4-1.7 x apart, once came out 0.95 x)
     assert data['sim_floor_rtf'] > data['sim_rtf']           # the calls are part of a period
-    assert parts['device_step'] > parts['dynamics_calls']    # ... and of the device's step
     assert data['linearize_fd_ms'] > data['linearize_analytic_ms']
     assert data['sim_rtf_reference'] < data['sim_rtf']       # 4 RK4 steps a period, not 1 ...
     assert data['reference_max_dq_rad'] < 1e-9 < data['max_deviation_rad']   # ... same path
