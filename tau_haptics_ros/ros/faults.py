@@ -212,8 +212,12 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
             start('wall_controller', 'wall_controller', controller_args)
             start('tau_sim', 'tau_sim', sim_args)
             if scenario == 'linearizer_late':
-                spin_until(lambda: user.states and time.monotonic() - user.states[0][0] > 2.0,
-                           timeout, 'tau_sim did not run')
+                # 2 s of states, and the status of the controller running them: discovery
+                # matches each topic on its own, so the latched status can come later than
+                # 2 s of states on a loaded machine (seen once in 20 runs)
+                spin_until(lambda: (user.states and time.monotonic() - user.states[0][0] > 2.0
+                                    and user.current('wall_controller')),
+                           timeout, 'tau_sim did not run, or the controller reported no status')
                 waiting = dict(user.current('wall_controller'))
                 before = max(s[2] for s in user.states)     # held by the PIDs, under the push
                 say(f'{scenario}: no linearizer for 2 s ({len(user.states)} states): controller '
