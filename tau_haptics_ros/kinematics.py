@@ -7,6 +7,8 @@
 #   TCP Jacobian       : twist [v; w] (world axes, at the TCP) = J_tcp(q) S qdot_a
 #   inverse kinematics : given the TCP pose X, solve [c(q); e_p; e_R] = 0 for every joint,
 #                        e_p = p_tcp - p_d,  e_R = log3(R_tcp R_d^T)
+#   assembly branch    : per closure group g, sign det(dc_g/dq_p,g) (projected on home's
+#                        singular bases when the block is not square)
 #
 # The pose X = [px, py, pz, alpha, beta, gamma] (m, rad) uses roll-pitch-yaw angles about the
 # world x, y, z axes: R = Rz(gamma) Ry(beta) Rx(alpha).
@@ -21,7 +23,7 @@ __all__ = [
     'KinematicsError', 'closure_residual', 'closure_jacobian', 'solve_closure',
     'tcp_pose', 'pose_to_se3', 'se3_to_pose', 'forward_kinematics', 'inverse_kinematics',
     'tangent_basis', 'tcp_jacobian_full', 'tcp_jacobian', 'condition_number',
-    'workspace_grid',
+    'workspace_grid', 'assembly_branch',
 ]
 
 
@@ -298,3 +300,97 @@ def check_workspace(pose, half_side=0.025, half_angle=np.deg2rad(10.0), centre=N
                  f'(limit +-{limits[i]:.6g})' for i in outside]
         raise ValueError('TCP pose outside the workspace: ' + ', '.join(parts))
     return pose
+
+
+def _branch_groups(mech):
+    # Closure groups, built once per mechanism: closures linked by a passive joint that moves
+    # one end of each (structurally: the joint supports exactly one of the two ends). Per
+    # group: its rows of c, its passive columns, and for a non-square block the bases
+    # (U0, V0) of its singular value decomposition at home.
+    groups = getattr(mech, '_branch_groups', None)
+    if groups is not None:
+        return groups
+    passive = {int(j): col for col, j in enumerate(mech.passive_idx)}
+    rows, cols, start = [], [], 0
+    for spec, ends in zip(mech.closures, mech._closure_frames):
+        support = [set(mech.model.supports[j]) for j, _ in ends]
+        moving = support[0] ^ support[1]
+        cols.append({passive[mech.model.joints[j].idx_v] for j in moving
+                     if j > 0 and mech.model.joints[j].idx_v in passive})
+        rows.append(list(range(start, start + spec.size)))
+        start += spec.size
+    parent = list(range(len(rows)))
+
+    def root(i):
+        while parent[i] != i:
+            i = parent[i]
+        return i
+    for a in range(len(rows)):
+        for b in range(a):
+            if cols[a] & cols[b]:
+                parent[root(a)] = root(b)
+    members = {}
+    for k in range(len(rows)):
+        members.setdefault(root(k), []).append(k)
+    home = None
+    groups = []
+    for ks in members.values():
+        g_rows = np.array(sorted(r for k in ks for r in rows[k]), dtype=int)
+        g_cols = np.array(sorted(set().union(*(cols[k] for k in ks))), dtype=int)
+        bases = None
+        if g_rows.size != g_cols.size:
+            if home is None:
+                home = closure_jacobian(mech, mech.q_home)[:, mech.passive_idx]
+            u, _, vt = np.linalg.svd(home[np.ix_(g_rows, g_cols)], full_matrices=False)
+            bases = (u.T.copy(), vt.T.copy())
+        groups.append((g_rows, g_cols, bases))
+    mech._branch_groups = groups
+    return groups
+
+
+def assembly_branch(mech, q):
+    """Signature of the assembly branch of configuration ``q``: one sign per closure group.
+
+    Parameters
+    ----------
+    mech : Mechanism
+    q : array_like
+        Every joint's position (rad, m), closures (nearly) satisfied.
+
+    Returns
+    -------
+    numpy.ndarray of int
+        Per closure group (closures linked through passive joints; TAU has one), the sign
+        (+1 or -1; 0 exactly at a singularity, or for a non-finite ``q``) of
+        ``det(dc_g/dq_p)``, the block of the
+        closure Jacobian of the group's closures with respect to the passive joints that move
+        them. A non-square block (redundant closure rows, e.g. a 3-D closure of a planar
+        loop) is first projected on the singular bases (U0, V0) of the same block at home:
+        ``sign det(U0^T J V0)``, +1 at home.
+
+    Notes
+    -----
+    Why the sign: by the implicit function theorem the passive joints are a smooth function
+    of the actuated ones, q_p = phi(q_a), wherever ``dc/dq_p`` is invertible. The several
+    solutions of ``c(q_a, q_p) = 0`` for the same motor angles (the assembly modes) are
+    separated by configurations where this determinant vanishes (direct-kinematic, or
+    type-2, singularities): a continuous motion that leaves its branch crosses
+    ``det = 0`` and, generically, changes its sign. So a change of signature proves a change
+    of branch; an equal signature does not prove the same branch (two modes can share a
+    sign, and a cuspidal mechanism can change mode without a singularity), and a crossing
+    there and back between two checks is not seen. Cost: one closure Jacobian and one small
+    determinant per group (of the order of one Gauss-Newton iteration of the closure solve).
+    """
+    q = np.asarray(q, float)
+    if mech.nc == 0 or len(mech.passive_idx) == 0:
+        return np.zeros(0, dtype=int)
+    groups = _branch_groups(mech)
+    jp = _closure_terms(mech, q, True)[1][:, mech.passive_idx]
+    out = np.zeros(len(groups), dtype=int)
+    for i, (rows, cols, bases) in enumerate(groups):
+        block = jp[np.ix_(rows, cols)]
+        if bases is not None:
+            block = bases[0] @ block @ bases[1]
+        det = np.linalg.det(block) if block.size and np.all(np.isfinite(block)) else 0.0
+        out[i] = int(np.sign(det))
+    return out

@@ -28,7 +28,9 @@ Actuated joints are the joints named by ``<transmission>`` elements, in file ord
 explicit list is given. A transmission's ``<actuator>`` may hold ``<mechanicalReduction>`` and
 ``<rotorInertia>`` (kg m^2, at the motor); the reflected inertia ``rotorInertia *
 mechanicalReduction**2`` is added to the joint as Pinocchio armature. Torque limits (N m) are
-the joints' URDF ``<limit effort=...>``; damping (N m s/rad) their ``<dynamics damping=...>``.
+the joints' URDF ``<limit effort=...>``; damping (N m s/rad) their ``<dynamics damping=...>``
+and Coulomb friction (N m) their ``<dynamics friction=...>`` (Pinocchio's parser fills
+``model.damping`` and ``model.friction``; the simulator uses the friction only when asked).
 An optional ``<tool_center_point link=... length_scale=.../>`` names the TCP link and the length
 (m) that scales angular velocities in the conditioning of the TCP Jacobian (TAU: Rp).
 An optional ``<home>`` element lists ``<joint name=... position=.../>`` (rad) as the initial
@@ -45,7 +47,8 @@ import pinocchio as pin
 from . import kinematics
 from .errors import MechanismError
 
-__all__ = ['MechanismError', 'ClosureSpec', 'Mechanism']
+__all__ = ['MechanismError', 'ClosureSpec', 'Mechanism', 'parse_closures',
+           'parse_transmissions', 'parse_reductions']
 
 #: Baumgarte stabilisation of the closures used in simulation (1/s^2 and 1/s).
 DEFAULT_BAUMGARTE = (400.0, 40.0)
@@ -153,6 +156,39 @@ def parse_transmissions(root):
     return actuated
 
 
+def parse_reductions(root):
+    """Read each transmission's ``<mechanicalReduction>`` (motor turns per joint turn).
+
+    Returns
+    -------
+    dict of str to float
+        Joint name to reduction, 1.0 where the transmission gives none.
+
+    Raises
+    ------
+    MechanismError
+        A reduction that is not a positive finite number (the message names the joint).
+    """
+    reductions = {}
+    for trans in root.findall('transmission'):
+        joint = trans.find('joint')
+        name = joint.get('name') if joint is not None else None
+        actuator = trans.find('actuator')
+        text = actuator.findtext('mechanicalReduction') if actuator is not None else None
+        if text is None:
+            reductions[name] = 1.0
+            continue
+        try:
+            value = float(text)
+        except ValueError:
+            value = float('nan')
+        if not (np.isfinite(value) and value > 0):
+            raise MechanismError(f'transmission of joint {name!r}: mechanicalReduction '
+                                 f'{text.strip()!r}, expected a positive number')
+        reductions[name] = value
+    return reductions
+
+
 def _check_one_dof(model, source):
     """Refuse a tree with a joint of more than one coordinate (naming it)."""
     for joint in model.joints[1:]:
@@ -185,13 +221,21 @@ class Mechanism:
         Indices of actuated / passive joints in q and v.
     torque_limits : numpy.ndarray
         Torque limit per actuated joint (N m); ``inf`` where the URDF gives none.
+    reductions : numpy.ndarray
+        Transmission reduction per actuated joint (motor turns per joint turn; 1.0 where the
+        URDF gives no ``<mechanicalReduction>``): an encoder on the motor resolves
+        ``2 pi / (counts_per_rev * reduction)`` rad at the joint.
+    friction : numpy.ndarray
+        Coulomb friction level per actuated joint (N m), the URDF's
+        ``<dynamics friction=...>`` (``model.friction`` holds every joint's).
     tcp_frame : int
         Pinocchio frame id of the tool centre point.
     q_home : numpy.ndarray
         Home configuration (rad), closures solved.
     """
 
-    def __init__(self, model, closures, actuated, tcp_link, source='<model>', q_guess=None):
+    def __init__(self, model, closures, actuated, tcp_link, source='<model>', q_guess=None,
+                 reductions=None):
         self.source = source
         self.length_scale = 1.0
         self.model = model
@@ -245,6 +289,9 @@ class Mechanism:
         self.torque_limits = np.array(
             [model.effortLimit[i] if model.effortLimit[i] > 0 else np.inf
              for i in self.actuated_idx])
+        reductions = {} if reductions is None else dict(reductions)
+        self.reductions = np.array([float(reductions.get(n, 1.0)) for n in names])
+        self.friction = np.array(model.friction, dtype=float)[self.actuated_idx]
 
         self.data = model.createData()
         # Pinocchio's own std::vector containers, not Python lists: a list is converted (its
@@ -345,7 +392,7 @@ class Mechanism:
         if tcp is not None and tcp.get('length_scale') is not None:
             length_scale = float(tcp.get('length_scale'))
         mech = cls(model, parse_closures(root), transmissions, tcp_link, source=path,
-                   q_guess=q_guess)
+                   q_guess=q_guess, reductions=parse_reductions(root))
         mech.length_scale = length_scale
         return mech
 

@@ -194,6 +194,7 @@ ROTOR_INERTIA = 1.42e-5           # kg m^2 at the motor (a 40 mm DC motor)
 REDUCTION = 80.0                  # gear reduction, motor to joint
 ACTUATED_DAMPING = 2.0e-3         # N m s / rad (motor + bearing viscous friction)
 PASSIVE_DAMPING = 1.0e-4          # N m s / rad
+MOTOR_FRICTION = 0.05             # N m Coulomb at the joint (realistic device preset only)
 TORQUE_LIMIT = 2.0                # N m at the joint (paper, Section V)
 
 
@@ -218,12 +219,13 @@ def _link_inertial(length):
 def _joint(name, parent, child, xyz, rpy, axis, actuated):
     effort = TORQUE_LIMIT if actuated else 0.0
     damping = ACTUATED_DAMPING if actuated else PASSIVE_DAMPING
+    friction = MOTOR_FRICTION if actuated else 0.0
     return (f'  <joint name="{name}" type="revolute">\n'
             f'    <parent link="{parent}"/>\n    <child link="{child}"/>\n'
             f'    <origin xyz="{_fmt(xyz)}" rpy="{_fmt(rpy)}"/>\n'
             f'    <axis xyz="{_fmt(axis)}"/>\n'
             f'    <limit lower="-3.1" upper="3.1" effort="{effort:g}" velocity="20"/>\n'
-            f'    <dynamics damping="{damping:g}" friction="0"/>\n  </joint>\n')
+            f'    <dynamics damping="{damping:g}" friction="{friction:g}"/>\n  </joint>\n')
 
 
 def _rpy(rotation):

@@ -27,7 +27,7 @@
     <origin xyz="-0.2014 0 0.0915" rpy="0 0 -0.200683622815"/>
     <axis xyz="0 0 1"/>
     <limit lower="-3.1" upper="3.1" effort="2" velocity="20"/>
-    <dynamics damping="0.002" friction="0"/>
+    <dynamics damping="0.002" friction="0.05"/>
   </joint>
   <link name="chain1_link1">
     <visual>
@@ -46,7 +46,7 @@
     <origin xyz="0 0 0" rpy="0 -0.482310365465 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="-3.1" upper="3.1" effort="2" velocity="20"/>
-    <dynamics damping="0.002" friction="0"/>
+    <dynamics damping="0.002" friction="0.05"/>
   </joint>
   <link name="chain1_link2">
     <visual>
@@ -129,7 +129,7 @@
     <origin xyz="-0.2014 0 0" rpy="0 0 0.0887997978533"/>
     <axis xyz="0 0 1"/>
     <limit lower="-3.1" upper="3.1" effort="2" velocity="20"/>
-    <dynamics damping="0.002" friction="0"/>
+    <dynamics damping="0.002" friction="0.05"/>
   </joint>
   <link name="chain2_link1">
     <visual>
@@ -148,7 +148,7 @@
     <origin xyz="0 0 0" rpy="0 -0.767494698593 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="-3.1" upper="3.1" effort="2" velocity="20"/>
-    <dynamics damping="0.002" friction="0"/>
+    <dynamics damping="0.002" friction="0.05"/>
   </joint>
   <link name="chain2_link2">
     <visual>
@@ -182,7 +182,7 @@
     <origin xyz="-0.2014 0 -0.0915" rpy="0 0 -0.0661606881519"/>
     <axis xyz="0 0 1"/>
     <limit lower="-3.1" upper="3.1" effort="2" velocity="20"/>
-    <dynamics damping="0.002" friction="0"/>
+    <dynamics damping="0.002" friction="0.05"/>
   </joint>
   <link name="chain3_link1">
     <visual>
@@ -201,7 +201,7 @@
     <origin xyz="0 0 0" rpy="0 0.173917250587 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="-3.1" upper="3.1" effort="2" velocity="20"/>
-    <dynamics damping="0.002" friction="0"/>
+    <dynamics damping="0.002" friction="0.05"/>
   </joint>
   <link name="chain3_link2">
     <visual>
