@@ -381,3 +381,199 @@ def test_model_checks_count_inputs_and_scale_small_models(model):
                               '(12, 12) and B (12, 5)')
     small = _ss_model([[0.0, 0.5], [0.0, 0.0]], [[0.0], [7e-10]])
     assert 'not controllable' in _pbh(small)                 # 7e-10 <= 1e-9 x 1
+
+
+# -- the sampled-data designs (issue 12): delay, Kalman estimate, realistic parameter files --
+
+#: parameter changes over config/lqr.yaml giving each kind of delay-augmented LQR
+AUGMENTED = {
+    'delay line': {'delay_samples': 1},
+    'kalman': {'lqr.estimator': 'kalman'},
+    'kalman, delay 2, disturbance': {'lqr.estimator': 'kalman', 'delay_samples': 2,
+                                     'lqr.disturbance_noise': 0.015},
+}
+
+
+def _augmented(model, name):
+    return build_controller({**load_params(config_path('lqr.yaml')), **AUGMENTED[name]},
+                            model)
+
+
+@pytest.mark.parametrize('name', list(AUGMENTED))
+def test_augmented_lqr_reset_with_the_applied_torque_continues_it(model, name):
+    c = _augmented(model, name)
+    q = model.q0 + np.array([1e-4, -2e-4, 0.0, 5e-5, 0.0, -1e-4])
+    qd = np.array([0.01, 0.0, -0.02, 0.0, 0.005, 0.0])
+    tau = np.array([0.5, -0.3, 0.2, 0.1, -0.6, 0.4])
+    c.reset(model.q0, q, qd, tau)
+    assert np.array_equal(c.inflight, np.tile(tau, (c.delay_samples, 1)))
+    if c.estimator is not None:
+        assert np.allclose(c.estimator.current[:12], np.concatenate([q - model.q0, qd]),
+                           rtol=0, atol=1e-15)
+        if c.estimator.nw:
+            # the disturbance estimate: the constant torque holding still against tau
+            assert np.allclose(c.estimator.current[12:], c.feedforward - tau)
+    assert np.allclose(c.step(q, qd, 0.0), tau, rtol=0, atol=1e-9)
+    # without the torque: from rest, the torques in flight at the feed-forward
+    c.reset(model.q0)
+    assert np.array_equal(c.inflight, np.tile(c.feedforward, (c.delay_samples, 1)))
+    assert np.allclose(c.step(model.q0, np.zeros(6), 0.0), c.feedforward, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize('make', [
+    lambda model: _augmented(model, 'kalman'),
+    lambda model: _augmented(model, 'kalman, delay 2, disturbance'),
+    lambda model: _controller('pid', model),
+    lambda model: build_controller(load_params(config_path('lqr_realistic.yaml')), model),
+    lambda model: build_controller(load_params(config_path('pid_realistic.yaml')), model),
+])
+def test_position_only_designs_never_read_the_reported_velocity(model, make):
+    """The Kalman LQR and the PIDs: any velocity, the same torques, bit for bit."""
+    twins = [make(model), make(model)]
+    for twin in twins:
+        twin.reset(model.q0, model.q0, np.zeros(6), twin.feedforward)
+    rng = np.random.default_rng(2)
+    for k in range(50):
+        q = model.q0 + rng.normal(0.0, 2e-5, 6)
+        a = twins[0].step(q, np.zeros(6), k * 1e-3)
+        b = twins[1].step(q, rng.normal(0.0, 10.0, 6), k * 1e-3)
+        assert np.array_equal(a, b)
+
+
+def test_augmented_lqr_tracks_a_moving_setpoint_in_its_estimate(model):
+    params = {**load_params(config_path('lqr_realistic.yaml')), 'lqr.setpoint_weight': 1.0}
+    c = build_controller(params, model)
+    c.reset(model.q0, model.q0)
+    c.step(model.q0, np.zeros(6), 0.0)
+    before, xi = c.estimator.prior.copy(), c.xi.copy()
+    delta = np.array([1e-4, 0.0, -1e-4, 0.0, 0.0, 2e-4])
+    c.track(model.q0 + delta)
+    assert np.allclose(c.estimator.prior[:6], before[:6] - delta, rtol=0, atol=1e-18)
+    assert np.array_equal(c.estimator.prior[6:], before[6:])
+    assert np.array_equal(c.xi, xi)                        # b = 1: nothing to the integrator
+
+
+def test_augmented_lqr_keeps_its_saturated_outputs_in_flight(model):
+    c = _augmented(model, 'kalman, delay 2, disturbance')
+    c.reset(model.q0, model.q0)
+    far = model.q0 + 0.05                                   # far enough to saturate
+    out = c.step(far, np.zeros(6), 0.0)
+    assert c.saturated.any() and np.abs(out).max() == 2.0
+    assert np.array_equal(c.inflight[-1], out)              # what was sent, not what was asked
+    assert not c.xi.any()                                   # integrator frozen (anti-windup)
+
+
+def test_augmented_lqr_poles_and_gains_are_reported_and_accepted_by_the_loop(model):
+    from tau_haptics_ros.control.loop import _check_stable
+    c = build_controller(load_params(config_path('lqr_realistic.yaml')), model)
+    poles = c.closed_loop_poles()
+    # regulator (18 + 6 in flight) and estimator (18) poles, the deadbeat ones floored
+    assert len(poles) == 42 and np.all(np.isfinite(poles)) and poles.real.max() < -10
+    assert np.isclose(poles.real.min(), np.log(1e-12) / 1e-3)
+    _check_stable(c)                                        # accepted
+    # the nonzero ones are the sampled loop's own (separation principle)
+    from tau_haptics_ros.control.sampled import closed_loop_matrix
+    z = np.linalg.eigvals(closed_loop_matrix(model, c))
+    zp = np.exp(poles * c.period)
+    assert np.allclose(np.sort_complex(z[np.abs(z) > 1e-3]),
+                       np.sort_complex(zp[np.abs(zp) > 1e-3]), rtol=0, atol=1e-9)
+    g = c.gains()
+    assert g['delay_samples'] == 1 and np.shape(g['K']) == (6, 24)
+    assert np.shape(g['K_inflight']) == (6, 6) and np.shape(g['kalman_gain']) == (18, 6)
+    assert g['estimator'] == {'kind': 'kalman', 'encoder_resolution': 2 * np.pi / (4096 * 80),
+                              'process_noise': 0.26, 'disturbance_noise': 0.015}
+    assert max(g['estimator_poles_abs']) < 1
+    ideal = _controller('lqr', model).gains()
+    assert ideal['delay_samples'] == 0 and ideal['estimator'] is None
+    assert 'K_inflight' not in ideal and 'kalman_gain' not in ideal
+
+
+def test_the_realistic_files_reach_the_designs():
+    from tau_haptics_ros.control.config import kalman_settings
+    from tau_haptics_ros.control.estimator import KalmanSettings
+    lqr = build_controller(load_params(config_path('lqr_realistic.yaml')))
+    assert lqr.delay_samples == 1 and not lqr.ideal
+    assert lqr.estimator_settings == KalmanSettings(2 * np.pi / (4096 * 80), 0.26, 0.015)
+    assert lqr_weights(load_params(config_path('lqr_realistic.yaml'))) == LqrWeights(
+        8e6, 1.2e3, 7.5e10, 1.0, 0.0, True)
+    pid = build_controller(load_params(config_path('pid_realistic.yaml')))
+    assert pid.delay_samples == 1 and pid.targets == PidTargets(110.0, 0.77, 0.7, 0.0, 0.0,
+                                                                32.0, 1.0)
+    # the PIDs that hold before the LQR's first model are the realistic ones too
+    fallback = {**load_params(config_path('lqr_realistic.yaml')), 'controller': 'pid'}
+    assert pid_targets(fallback) == pid.targets
+    assert kalman_settings(DEFAULTS) is None
+    ideal = build_controller(load_params(config_path('lqr.yaml')))
+    assert ideal.ideal and ideal.delay_samples == 0 and ideal.estimator_settings is None
+
+
+@pytest.mark.parametrize('change, message', [
+    ({'delay_samples': 1.5}, 'delay_samples: 1.5 is not a whole number, expected 0..10 '
+                             'control periods'),
+    ({'delay_samples': True}, 'delay_samples: True is not a whole number, expected 0..10 '
+                              'control periods'),
+    ({'delay_samples': 11}, 'delay_samples: 11 is outside the accepted range 0..10 control '
+                            'periods'),
+    ({'delay_samples': -1}, 'delay_samples: -1 is outside the accepted range 0..10 control '
+                            'periods'),
+    ({'lqr.estimator': 'ekf'}, "lqr.estimator: 'ekf', expected one of 'none', 'kalman'"),
+    ({'encoder_resolution': 0.0}, 'encoder_resolution: 0.0 is outside the accepted range '
+                                  '1e-09..0.1 rad'),
+    ({'lqr.process_noise': 0.0}, 'lqr.process_noise: 0.0 is outside the accepted range '
+                                 '1e-09..1000 N m'),
+    ({'lqr.disturbance_noise': -0.5}, 'lqr.disturbance_noise: -0.5 is outside the accepted '
+                                      'range 0..1000 N m'),
+])
+def test_sampled_design_parameters_are_checked(change, message):
+    with pytest.raises(ControllerError) as err:
+        validate_params({**DEFAULTS, **change})
+    assert str(err.value) == message
+
+
+def test_sampled_design_arguments_are_checked():
+    with pytest.raises(ControllerError) as err:
+        LqrController(NAMES, 1e-3, 2.0, delay_samples=-1)
+    assert str(err.value) == ('delay_samples: expected a whole number of control periods >= 0, '
+                              'got -1')
+    with pytest.raises(ControllerError) as err:
+        PidController(NAMES, 1e-3, 2.0, delay_samples=1.0)
+    assert str(err.value) == ('delay_samples: expected a whole number of control periods >= 0, '
+                              'got 1.0')
+    with pytest.raises(ControllerError, match='expected KalmanSettings or None'):
+        LqrController(NAMES, 1e-3, 2.0, estimator='kalman')
+    with pytest.raises(ControllerError) as err:
+        build_controller({**DEFAULTS, 'delay_samples': 1, 'lqr.discrete': False})
+    assert str(err.value) == ('lqr.discrete: the delay-augmented design (delay_samples 1, '
+                              'estimator none) is discrete only, got discrete = False')
+
+
+def test_realistic_lqr_holds_the_wall_on_the_realistic_prototype(tau, model):
+    """The nonlinear prototype under ``realistic`` (force at the TCP): Table II held.
+
+    Counts, the driver's velocity, one period of delay, friction and the torque DAC: the
+    realistic LQR meets Table II with >= 130 N/mm along z; the paper's LQR does not hold
+    (issue 12).
+    """
+    from tau_haptics_ros.control.requirements import disturbance_metrics
+    from tau_haptics_ros.sim.closed_loop import run_closed_loop
+    from tau_haptics_ros.sim.device import WrenchProfile, device_config
+    config = device_config('realistic', hand=None)
+    q0 = tau.q_home[tau.actuated_idx]
+    push = WrenchProfile.step(5.0, 0.3, 0.55)
+    runs = {}
+    for name in ('lqr_realistic.yaml', 'lqr.yaml'):
+        c = build_controller(load_params(config_path(name)), model)
+        c.reset(q0, q=q0)
+        runs[name] = run_closed_loop(tau, c, 0.7, wrench=push, config=config)
+    run = runs['lqr_realistic.yaml']
+    after = run['t'] >= 0.25
+    record = {'q': run['q'][after], 'tau': run['tau'][after], 'tcp': run['tcp'][after],
+              'setpoint': q0}
+    metrics = disturbance_metrics(record, 5.0, 2)
+    assert all(metrics['disturbance_checks'].values()), metrics
+    assert metrics['stiffness_n_per_mm'] >= 130
+    rest = run['tau'][(run['t'] >= 0.1) & (run['t'] < 0.3)]
+    assert np.sqrt(((rest - rest.mean(axis=0)) ** 2).mean(axis=0)).max() <= 0.25
+    paper = runs['lqr.yaml']['tau'][(run['t'] >= 0.1) & (run['t'] < 0.3)]
+    assert (np.abs(paper) >= 2.0 - 1e-9).mean() > 0.05          # chattering at the limits
+    assert np.sqrt(((paper - paper.mean(axis=0)) ** 2).mean(axis=0)).max() > 0.5

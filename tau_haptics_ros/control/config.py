@@ -1,7 +1,27 @@
 """Controller configuration: the ROS parameter files, read the same way offline and in nodes.
 
-The parameter files (config/lqr.yaml, config/pid.yaml) hold one node's ``ros__parameters``;
-nested keys become dotted parameter names (``lqr.position_weight``), as in ROS 2.
+The parameter files (config/lqr.yaml, config/pid.yaml; config/lqr_realistic.yaml and
+config/pid_realistic.yaml for the device with encoder counts and a torque delay) hold one
+node's ``ros__parameters``; nested keys become dotted parameter names
+(``lqr.position_weight``), as in ROS 2.
+
+The parameters of the sampled-data designs (see control/lqr.py, estimator.py, sampled.py):
+
+``delay_samples`` (int, 0..10, default 0)
+    The device's measurement-to-torque delay in control periods that the design accounts
+    for: the LQR takes the torques in flight as states, and every design (LQR, PIDs) is
+    refused if its sampled closed loop is unstable at this delay. 0 with
+    ``lqr.estimator: none`` is the paper's ideal design.
+``encoder_resolution`` (rad at the joint, default 2 pi / (4096 * 80))
+    One encoder count; the Kalman filter's measurement noise variance is its square / 12.
+``lqr.estimator`` ('none' | 'kalman', default 'none')
+    'none' feeds back the measured q and the reported qd; 'kalman' a steady-state Kalman
+    estimate from the positions alone (the reported velocity is never used).
+``lqr.process_noise`` (N m, default 0.1)
+    Kalman: standard deviation of the white input-disturbance torque per period.
+``lqr.disturbance_noise`` (N m, default 0)
+    Kalman: standard deviation of the per-period change of a constant-disturbance torque
+    state, estimated and cancelled; 0 leaves the state out.
 """
 
 import math
@@ -9,11 +29,16 @@ import math
 import yaml
 
 from .base import ControllerError
+from .estimator import KalmanSettings
 from .lqr import LqrController, LqrWeights
 from .pid import PidController, PidTargets
+from .sampled import ENCODER_RESOLUTION
 
-__all__ = ['DEFAULTS', 'RANGES', 'load_params', 'flatten', 'validate_params',
-           'build_controller', 'lqr_weights', 'pid_targets']
+__all__ = ['DEFAULTS', 'RANGES', 'ESTIMATORS', 'load_params', 'flatten', 'validate_params',
+           'build_controller', 'lqr_weights', 'pid_targets', 'kalman_settings']
+
+#: Accepted values of ``lqr.estimator``.
+ESTIMATORS = ('none', 'kalman')
 
 #: Every parameter of the wall controller with its default (SI units).
 DEFAULTS = {
@@ -24,12 +49,17 @@ DEFAULTS = {
     'period': 0.001,
     'torque_limit': 2.0,
     'world_frame': 'world',
+    'delay_samples': 0,
+    'encoder_resolution': ENCODER_RESOLUTION,
     'lqr.position_weight': 1.0e8,
     'lqr.velocity_weight': 1.0e4,
     'lqr.integral_weight': 1.0e12,
     'lqr.effort_weight': 1.0,
     'lqr.setpoint_weight': 0.0,
     'lqr.discrete': True,
+    'lqr.estimator': 'none',
+    'lqr.process_noise': 0.1,
+    'lqr.disturbance_noise': 0.0,
     'pid.natural_frequency': 100.0,
     'pid.damping': 0.78,
     'pid.pole_ratio': 1.1,
@@ -41,6 +71,12 @@ DEFAULTS = {
     'setpoint_speed': 0.2,
     'workspace.half_side': 0.025,
     'workspace.half_angle': 0.17453292519943295,
+    'loss.deviation': 1e-3,
+    'loss.deviation_time': 0.05,
+    'loss.saturation_time': 0.02,
+    'loss.settle_time': 0.1,
+    'fault.hold_time': 1.0,
+    'fault.ramp_time': 1.0,
 }
 
 #: Accepted closed ranges of the numeric parameters (SI units), checked by
@@ -48,11 +84,15 @@ DEFAULTS = {
 RANGES = {
     'period': (1e-4, 0.1),
     'torque_limit': (1e-3, 50.0),
+    'delay_samples': (0, 10),
+    'encoder_resolution': (1e-9, 0.1),
     'lqr.position_weight': (0.0, 1e20),
     'lqr.velocity_weight': (0.0, 1e20),
     'lqr.integral_weight': (0.0, 1e20),
     'lqr.effort_weight': (1e-12, 1e20),
     'lqr.setpoint_weight': (0.0, 1.0),
+    'lqr.process_noise': (1e-9, 1e3),
+    'lqr.disturbance_noise': (0.0, 1e3),
     'pid.natural_frequency': (1.0, 1000.0),
     'pid.damping': (0.1, 2.0),
     'pid.pole_ratio': (0.1, 10.0),
@@ -64,14 +104,25 @@ RANGES = {
     'setpoint_speed': (1e-3, 10.0),
     'workspace.half_side': (1e-4, 0.2),
     'workspace.half_angle': (1e-4, 1.5707963267948966),
+    'loss.deviation': (1e-6, 1.0),
+    'loss.deviation_time': (1e-3, 10.0),
+    'loss.saturation_time': (1e-3, 10.0),
+    'loss.settle_time': (0.0, 10.0),
+    'fault.hold_time': (0.0, 60.0),
+    'fault.ramp_time': (0.0, 60.0),
 }
 
 _UNITS = {
-    'period': 's', 'torque_limit': 'N m', 'lqr.position_weight': '1/rad^2',
+    'period': 's', 'torque_limit': 'N m', 'delay_samples': 'control periods',
+    'encoder_resolution': 'rad', 'lqr.process_noise': 'N m', 'lqr.disturbance_noise': 'N m',
+    'lqr.position_weight': '1/rad^2',
     'lqr.velocity_weight': 's^2/rad^2', 'lqr.integral_weight': '1/(rad s)^2',
     'lqr.effort_weight': '1/(N m)^2 (R = effort_weight I must be positive definite)',
     'pid.natural_frequency': 'rad/s', 'state_timeout': 's', 'setpoint_speed': 'rad/s',
-    'workspace.half_side': 'm', 'workspace.half_angle': 'rad',
+    'workspace.half_side': 'm', 'workspace.half_angle': 'rad', 'loss.deviation': 'rad',
+    'loss.deviation_time': 's', 'loss.saturation_time': 's', 'loss.settle_time': 's',
+    'fault.hold_time': 's',
+    'fault.ramp_time': 's',
 }
 
 
@@ -130,6 +181,14 @@ def validate_params(params):
     out = {**DEFAULTS, **params}
     if out['controller'] not in ('lqr', 'pid'):
         raise ControllerError(f"controller: {out['controller']!r}, expected 'lqr' or 'pid'")
+    if out['lqr.estimator'] not in ESTIMATORS:
+        raise ControllerError(f"lqr.estimator: {out['lqr.estimator']!r}, expected one of "
+                              f"{', '.join(repr(e) for e in ESTIMATORS)}")
+    delay = out['delay_samples']
+    if isinstance(delay, bool) or not isinstance(delay, int):
+        lo, hi = RANGES['delay_samples']
+        raise ControllerError(f'delay_samples: {delay!r} is not a whole number, expected '
+                              f'{lo}..{hi} control periods')
     names = out['joint_names']
     if (isinstance(names, str) or not all(isinstance(n, str) and n for n in names)
             or len(set(names)) != len(names) or not names):
@@ -168,13 +227,32 @@ def pid_targets(params):
                       tracking_ratio=float(params['pid.tracking_ratio']))
 
 
+def kalman_settings(params):
+    """Build the Kalman filter's noise model from flat parameters (None: no estimator)."""
+    if params['lqr.estimator'] == 'none':
+        return None
+    return KalmanSettings(encoder_resolution=float(params['encoder_resolution']),
+                          process_noise=float(params['lqr.process_noise']),
+                          disturbance_noise=float(params['lqr.disturbance_noise']))
+
+
 def build_controller(params, model=None, anti_windup=True):
-    """Make the controller the parameters describe; design it on ``model`` if given."""
+    """Make the controller the parameters describe; design it on ``model`` if given.
+
+    Raises
+    ------
+    ControllerError
+        A parameter is invalid, or (with ``model``) the design fails or is unstable at
+        ``delay_samples`` (see :mod:`tau_haptics_ros.control.sampled`).
+    """
     params = validate_params(params)
     kind = params['controller']
     period = float(params['period'])
     limit = float(params['torque_limit'])
     names = list(params['joint_names'])
+    delay = int(params['delay_samples'])
     if kind == 'lqr':
-        return LqrController(names, period, limit, lqr_weights(params), model, anti_windup)
-    return PidController(names, period, limit, pid_targets(params), model, anti_windup)
+        return LqrController(names, period, limit, lqr_weights(params), model, anti_windup,
+                             delay_samples=delay, estimator=kalman_settings(params))
+    return PidController(names, period, limit, pid_targets(params), model, anti_windup,
+                         delay_samples=delay)

@@ -1,7 +1,9 @@
-# LQR with integral action on the joint-space linear model (the paper's Section IV.C).
+# LQR with integral action on the joint-space linear model (the paper's Section IV.C), and
+# its sampled-data version for a device with a measurement-to-torque delay.
 #
-# Augmented state z = [q - r; qd; xi], xi = integral of (r - q) dt (3n states). Discrete
-# design at the control period T on the zero-order-hold model (Ad, Bd):
+# Ideal design (the paper's, delay_samples = 0 and no estimator): augmented state
+# z = [q - r; qd; xi], xi = integral of (r - q) dt (3n states), discrete design at the
+# control period T on the zero-order-hold model (Ad, Bd):
 #
 #     z_{k+1} = [[Ad, 0], [-T [I 0], I]] z_k + [Bd; 0] u_k,     u = -K z,
 #     tau = tau0 + u   (tau0: the torque holding the set-point against gravity),
@@ -9,6 +11,18 @@
 # K minimising sum z^T Q z + u^T R u with Q = diag(w_q I, w_v I, w_i I), R = w_r I
 # (control.dlqr). The continuous design (control.lqr on the continuous augmented model) is
 # available too. Saturated outputs freeze the integrator (conditional integration).
+#
+# Delay-augmented design (delay_samples = d >= 1 and/or the Kalman estimator): the torques
+# in flight are states, s = [q - r; qd; xi; u_{k-d}; ...; u_{k-1}] (3n + n d),
+#
+#     x_{k+1} = Ad x_k + Bd u_{k-d},   xi_{k+1} = xi_k - T (q_k - r),
+#     [u_{k-d+1}; ...; u_k] = shift of the line, u_k entering last,
+#
+# K = dlqr on it with Q = diag(w_q I, w_v I, w_i I, 0), R = w_r I; the in-flight torques
+# are the controller's own past saturated outputs (minus the current tau0). With the
+# Kalman estimator (estimator.py) [q - r; qd] is replaced by the current estimate x_f from
+# the quantized positions, and a constant-disturbance estimate w_f (if configured) is
+# cancelled: u = -K [x_f; xi; U] - w_f. The integrator integrates the measured q - r.
 """LQR with integral action: design on a LinearModel and the discrete control law."""
 
 from dataclasses import asdict, dataclass
@@ -17,8 +31,16 @@ import control
 import numpy as np
 
 from .base import Controller, ControllerError
+from .estimator import KalmanEstimator, KalmanSettings
+from .sampled import check_sampled_stability, discrete_plant
 
-__all__ = ['LqrWeights', 'LqrController', 'augmented_model']
+__all__ = ['LqrWeights', 'LqrController', 'augmented_model', 'delay_integral_model',
+           'DEADBEAT_FLOOR']
+
+#: Discrete eigenvalues smaller than this in magnitude (the delay line's deadbeat modes,
+#: z = 0 exactly in exact arithmetic) are reported by ``closed_loop_poles`` as if of this
+#: magnitude: ln(1e-12) / T = -27631 1/s at T = 1 ms, finite and stable.
+DEADBEAT_FLOOR = 1e-12
 
 
 @dataclass(frozen=True)
@@ -75,6 +97,36 @@ def augmented_model(a, b, period=None):
     return aa, np.vstack([bd, np.zeros((n, m))])
 
 
+def delay_integral_model(ad, bd, period, delay):
+    """Discrete (A, B) on s = [x; xi; u_{k-d}; ...; u_{k-1}] (see the module header).
+
+    ``ad``, ``bd``: the ZOH plant at ``period`` (s); ``delay``: d >= 0 periods.
+    """
+    ad, bd = np.asarray(ad, float), np.asarray(bd, float)
+    nx, n = bd.shape
+    size = nx + n + n * delay
+    a = np.zeros((size, size))
+    a[:nx, :nx] = ad
+    a[nx:nx + n, :n] = -period * np.eye(n)
+    a[nx:nx + n, nx:nx + n] = np.eye(n)
+    b = np.zeros((size, n))
+    if delay == 0:
+        b[:nx] = bd
+    else:
+        line = nx + n
+        a[:nx, line:line + n] = bd                       # the oldest torque acts now
+        a[line:size - n, line + n:] = np.eye(n * (delay - 1))
+        b[size - n:] = np.eye(n)
+    return a, b
+
+
+def _continuous_equivalent(eig, period):
+    """log(z) / T with |z| floored at :data:`DEADBEAT_FLOOR` (finite for z = 0)."""
+    eig = np.asarray(eig, dtype=complex)
+    mag = np.maximum(np.abs(eig), DEADBEAT_FLOOR)
+    return (np.log(mag) + 1j * np.angle(eig)) / period
+
+
 class LqrController(Controller):
     """Centralised (MIMO) wall controller: LQR state feedback with integral action.
 
@@ -88,55 +140,192 @@ class LqrController(Controller):
     anti_windup : bool
         Freeze the integrator while an output saturates (default). ``False`` gives the naive
         integrator, for comparison.
+    delay_samples : int
+        The device's measurement-to-torque delay (control periods) the design accounts for:
+        the torques in flight become states (default 0: the paper's ideal design).
+    estimator : KalmanSettings, optional
+        Run on a steady-state Kalman estimate of [q - r; qd] from the positions alone (the
+        reported velocity is then never used); ``None`` (default) feeds back the measured
+        q and qd.
     """
 
     kind = 'lqr'
 
     def __init__(self, joint_names, period, torque_limits, weights=None, model=None,
-                 anti_windup=True):
+                 anti_windup=True, delay_samples=0, estimator=None):
         super().__init__(joint_names, period, torque_limits)
         self.weights = LqrWeights() if weights is None else weights
         self.anti_windup = anti_windup
+        if (isinstance(delay_samples, bool) or not isinstance(delay_samples, (int, np.integer))
+                or not 0 <= delay_samples):
+            raise ControllerError(f'delay_samples: expected a whole number of control periods '
+                                  f'>= 0, got {delay_samples!r}')
+        if estimator is not None and not isinstance(estimator, KalmanSettings):
+            raise ControllerError(f'estimator: expected KalmanSettings or None, got '
+                                  f'{estimator!r}')
+        self.delay_samples = int(delay_samples)
+        self.estimator_settings = estimator
+        self.ideal = self.delay_samples == 0 and estimator is None
+        if not (self.ideal or self.weights.discrete):
+            raise ControllerError('lqr.discrete: the delay-augmented design (delay_samples '
+                                  f'{self.delay_samples}, estimator '
+                                  f'{"kalman" if estimator else "none"}) is discrete only, got '
+                                  'discrete = False')
         self.gain = None
+        self.estimator = None
         self.xi = np.zeros(self.n)
-        self._z = np.zeros(3 * self.n)
+        self.inflight = np.zeros((self.delay_samples, self.n))   # absolute torques, oldest first
+        self._z = np.zeros(3 * self.n + self.n * self.delay_samples)
         if model is not None:
             self.design(model)
 
+    # -- design -------------------------------------------------------------------------
     def design(self, model):
-        """Compute the gain K (n x 3n) on a LinearModel; set the feed-forward to its tau0."""
+        """Compute the gain K (n x (3n + n d)) on a LinearModel; feed-forward = its tau0.
+
+        Raises
+        ------
+        ControllerError
+            The model is unusable, the Kalman design fails, or (discrete designs) the
+            sampled closed loop is unstable at ``delay_samples``; the previous gains stay.
+        """
         self.check_model(model)
         w = self.weights
-        n = self.n
-        q = np.diag(np.concatenate([np.full(n, w.position), np.full(n, w.velocity),
-                                    np.full(n, w.integral)]))
+        n, d = self.n, self.delay_samples
+        diag = [np.full(n, w.position), np.full(n, w.velocity), np.full(n, w.integral)]
         r = w.effort * np.eye(n)
-        if w.discrete:
-            aa, bb = augmented_model(model.A, model.B, self.period)
-            gain, _, _ = control.dlqr(aa, bb, q, r)
+        estimator = None
+        if self.ideal:
+            q = np.diag(np.concatenate(diag))
+            if w.discrete:
+                aa, bb = augmented_model(model.A, model.B, self.period)
+                gain, _, _ = control.dlqr(aa, bb, q, r)
+            else:
+                aa, bb = augmented_model(model.A, model.B)
+                gain, _, _ = control.lqr(aa, bb, q, r)
         else:
-            aa, bb = augmented_model(model.A, model.B)
-            gain, _, _ = control.lqr(aa, bb, q, r)
-        self.gain = np.asarray(gain)
+            ad, bd = discrete_plant(model, self.period)
+            aa, bb = delay_integral_model(ad, bd, self.period, d)
+            q = np.diag(np.concatenate(diag + [np.zeros(n * d)]))
+            gain, _, _ = control.dlqr(aa, bb, q, r)
+            if self.estimator_settings is not None:
+                estimator = KalmanEstimator(ad, bd, d, self.estimator_settings, self.period)
+        previous = (self.gain, self.estimator, getattr(self, '_aa', None),
+                    getattr(self, '_bb', None))
+        self.gain, self.estimator = np.asarray(gain), estimator
         self._aa, self._bb = aa, bb
+        if w.discrete:       # (a continuous design has no sampled law to check)
+            try:
+                check_sampled_stability(model, self, 'LQR')
+            except ControllerError:
+                self.gain, self.estimator, self._aa, self._bb = previous
+                raise
         self.set_feedforward(model.tau0)
         return self.gain
 
+    def _blocks(self):
+        """K split as (K_q, K_v, K_i, K_u): positions, velocities, integral, in flight."""
+        n = self.n
+        g = self.gain
+        return g[:, :n], g[:, n:2 * n], g[:, 2 * n:3 * n], g[:, 3 * n:]
+
     def closed_loop_poles(self):
-        """Closed-loop poles: continuous-equivalent (1/s) of the eigenvalues of A - B K."""
+        """Closed-loop poles: continuous-equivalent (1/s) of the discrete eigenvalues.
+
+        Ideal design: the eigenvalues of A - B K (mapped by log(z) / T when discrete).
+        Delay-augmented design: those of the regulator, A - B K on the delay-augmented
+        model, and of the Kalman estimator's error, Phi (I - M C) (separation principle:
+        together, the eigenvalues of the sampled closed loop on the design model), mapped by
+        log(z) / T with |z| floored at :data:`DEADBEAT_FLOOR`: the delay line's modes at
+        z = 0 come out at ln(1e-12) / T (-27631 1/s at 1 ms), finite and stable.
+        """
         eig = np.linalg.eigvals(self._aa - self._bb @ self.gain)
-        if self.weights.discrete:
-            eig = np.log(eig.astype(complex)) / self.period
+        if self.ideal:
+            if self.weights.discrete:
+                eig = np.log(eig.astype(complex)) / self.period
+        else:
+            if self.estimator is not None:
+                est = self.estimator
+                c = np.zeros((self.n, est.ne))
+                c[:, :self.n] = np.eye(self.n)
+                eig = np.concatenate([eig, np.linalg.eigvals(
+                    est.phi @ (np.eye(est.ne) - est.M @ c))])
+            eig = _continuous_equivalent(eig, self.period)
         return eig[np.lexsort((eig.imag, eig.real))]
 
     def gains(self):
         """JSON-ready description of the design: weights and K split by block."""
-        n = self.n
-        return {'weights': asdict(self.weights), 'K': self.gain.tolist(),
-                'K_position': self.gain[:, :n].tolist(),
-                'K_velocity': self.gain[:, n:2 * n].tolist(),
-                'K_integral': self.gain[:, 2 * n:].tolist()}
+        kq, kv, ki, ku = self._blocks()
+        out = {'weights': asdict(self.weights), 'K': self.gain.tolist(),
+               'K_position': kq.tolist(), 'K_velocity': kv.tolist(),
+               'K_integral': ki.tolist(), 'delay_samples': self.delay_samples,
+               'estimator': (None if self.estimator_settings is None
+                             else {'kind': 'kalman', **asdict(self.estimator_settings)})}
+        if not self.ideal:
+            out['K_inflight'] = ku.tolist()
+        if self.estimator is not None:
+            out['kalman_gain'] = self.estimator.M.tolist()
+            out['estimator_poles_abs'] = np.abs(np.linalg.eigvals(
+                self.estimator.phi - self.estimator.phi @ self.estimator.M
+                @ np.eye(self.n, self.estimator.ne))).tolist()
+        return out
 
+    def linear_law(self):
+        """Return the law as a discrete linear system on m = [q - r; qd] (no saturation).
+
+        Returns (Ac, Bc, Cc, Dc): ``c' = Ac c + Bc m``, ``u = Cc c + Dc m``; the controller
+        state c is [xi] (ideal), [xi; U] (delay line U, no estimator) or [s_p; xi; U]
+        (Kalman prior s_p = [x_p; w_p]).
+        """
+        if self.gain is None:
+            raise ControllerError('LQR has no gain yet: design(model) first')
+        if not self.weights.discrete:
+            raise ControllerError('linear_law: the sampled law of a continuous LQR design '
+                                  'is not defined (lqr.discrete = False)')
+        n, d, t = self.n, self.delay_samples, self.period
+        kq, kv, ki, ku = self._blocks()
+        eye = np.eye(n)
+        nu = n * d
+        shift = np.eye(nu, k=n)                      # the line moves up by one slot
+        enter = np.zeros((nu, n))
+        if d:
+            enter[-n:] = eye
+        if self.estimator is None:
+            # c = [xi; U],  u = -Kq e - Kv v - Ki xi - Ku U
+            cc = np.hstack([-ki, -ku])
+            dc = np.hstack([-kq, -kv])
+            ac = np.block([[eye, np.zeros((n, nu))], [-enter @ ki, shift - enter @ ku]])
+            bc = np.block([[-t * eye, np.zeros((n, n))], [enter @ dc]])
+            return ac, bc, cc, dc
+        est = self.estimator
+        ne = est.ne
+        ce = np.zeros((n, ne))
+        ce[:, :n] = eye
+        jf = np.eye(ne) - est.M @ ce                 # s_f = Jf s_p + M e
+        kw = np.zeros((n, ne))
+        kw[:, :2 * n] = np.hstack([kq, kv])
+        if est.nw:
+            kw[:, 2 * n:] = eye                      # cancel the disturbance estimate
+        cc = np.hstack([-kw @ jf, -ki, -ku])
+        dc = np.hstack([-kw @ est.M, np.zeros((n, n))])
+        size = ne + n + nu
+        ac = np.zeros((size, size))
+        bc = np.zeros((size, 2 * n))
+        ac[:ne, :ne] = est.phi @ jf
+        bc[:ne, :n] = est.phi @ est.M
+        if d:
+            ac[:ne, ne + n:ne + n + n] = est.gamma   # the oldest torque acts now
+        else:
+            ac[:ne] += est.gamma @ cc
+            bc[:ne] += est.gamma @ dc
+        ac[ne:ne + n, ne:ne + n] = eye
+        bc[ne:ne + n, :n] = -t * eye
+        ac[ne + n:] = enter @ cc
+        ac[ne + n:, ne + n:] += shift
+        bc[ne + n:] = enter @ dc
+        return ac, bc, cc, dc
+
+    # -- running ------------------------------------------------------------------------
     def reset(self, setpoint, q=None, qd=None, tau=None):
         """Hold ``setpoint`` (rad).
 
@@ -144,11 +333,19 @@ class LqrController(Controller):
         state is set so that the next output continues ``tau``. With ``q`` only: the
         set-point weight b applies, the integral state taking (1 - b) of the proportional
         step. With neither: zero integral state.
+
+        Delay-augmented design: the torques in flight start at ``tau`` (else at the
+        feed-forward), the Kalman estimate at [q - r; qd] (0 velocity without ``qd``, at
+        the set-point without ``q``) and its disturbance estimate at tau0 - tau, the
+        constant torque that holds the device still against ``tau`` (0 without ``tau``).
         """
         if self.gain is None:
             raise ControllerError('LQR has no gain yet: design(model) first')
         self.setpoint = self.check('setpoint', setpoint)
         self.xi = np.zeros(self.n)
+        if not self.ideal:
+            self._reset_augmented(q, qd, tau)
+            return
         if q is None:
             return
         e = self.check('q', q) - self.setpoint
@@ -160,22 +357,50 @@ class LqrController(Controller):
             rhs = -(1.0 - self.weights.setpoint_weight) * (kq @ e)
         self.xi = np.linalg.lstsq(ki, rhs, rcond=None)[0]
 
+    def _reset_augmented(self, q, qd, tau):
+        n = self.n
+        kq, kv, ki, ku = self._blocks()
+        ff = self.feedforward
+        tau = None if tau is None else self.check('tau', tau)
+        self.inflight[:] = ff if tau is None else tau
+        e = np.zeros(n) if q is None else self.check('q', q) - self.setpoint
+        v = np.zeros(n) if qd is None else self.check('qd', qd)
+        w = None
+        if self.estimator is not None:
+            if tau is not None and self.estimator.nw:
+                w = ff - tau
+            self.estimator.reset(np.concatenate([e, v]), w)
+        if q is None:
+            return
+        u_line = (self.inflight - ff).reshape(-1)
+        if tau is not None:
+            rhs = ff - tau - kq @ e - kv @ v - ku @ u_line - (0.0 if w is None else w)
+        else:
+            rhs = -(1.0 - self.weights.setpoint_weight) * (kq @ e)
+        self.xi = np.linalg.lstsq(ki, rhs, rcond=None)[0]
+
     def track(self, setpoint):
         """Move the set-point (rad) a little, through the set-point weight b.
 
         A reference step of d changes the proportional part by only b K_q d; the rest,
         (1 - b) K_q d, is moved into the integral state (as :meth:`reset` does at a
         set-point step), so a reference ramp reaches the joints through the integrator,
-        smoothly, instead of as a kick of K_q d per period.
+        smoothly, instead of as a kick of K_q d per period. The Kalman estimate of q - r
+        moves with the set-point.
         """
         new = self.check('setpoint', setpoint)
         if self.setpoint is not None and self.gain is not None:
-            kq, _, ki = np.split(self.gain, 3, axis=1)
-            shift = (1.0 - self.weights.setpoint_weight) * (kq @ (new - self.setpoint))
+            kq, _, ki, _ = self._blocks()
+            delta = new - self.setpoint
+            shift = (1.0 - self.weights.setpoint_weight) * (kq @ delta)
             self.xi = self.xi + np.linalg.lstsq(ki, shift, rcond=None)[0]
+            if self.estimator is not None:
+                self.estimator.shift(delta)
         self.setpoint = new
 
     def _law(self, q, qd, t):
+        if not self.ideal:
+            return self._law_augmented(q, qd)
         e = q - self.setpoint
         n, z = self.n, self._z
         z[:n], z[n:2 * n], z[2 * n:] = e, qd, self.xi   # z = [q - r; qd; xi], reused
@@ -184,4 +409,36 @@ class LqrController(Controller):
         tau = self.saturate(self.feedforward + u)
         if not (self.anti_windup and self.saturated.any()):
             self.xi = self.xi - self.period * e
+        return tau
+
+    def _law_augmented(self, q, qd):
+        # the module header's delay-augmented law; the in-flight torques are the saturated
+        # outputs already sent, relative to the current feed-forward
+        e = q - self.setpoint
+        n, z, ff = self.n, self._z, self.feedforward
+        est = self.estimator
+        w = None
+        if est is None:
+            z[:n], z[n:2 * n] = e, qd
+        else:
+            s = est.update(e)
+            z[:2 * n] = s[:2 * n]
+            if est.nw:
+                w = s[2 * n:]
+        z[2 * n:3 * n] = self.xi
+        z[3 * n:] = (self.inflight - ff).reshape(-1)
+        u = -(self.gain @ z)
+        if w is not None:
+            u = u - w
+        tau = self.saturate(ff + u)
+        if not (self.anti_windup and self.saturated.any()):
+            self.xi = self.xi - self.period * e
+        if self.delay_samples:
+            applied = self.inflight[0] - ff
+            self.inflight[:-1] = self.inflight[1:]
+            self.inflight[-1] = tau
+        else:
+            applied = tau - ff
+        if est is not None:
+            est.predict(applied)
         return tau

@@ -15,6 +15,11 @@
 #     D_k = Td/(Td + N T) D_{k-1} + Kp Td N/(Td + N T) ((c r - y)_k - (c r - y)_{k-1})
 #     v   = tau0 + P + I + D,   u = sat(v)
 #     I  += Ki T (r - y) + T/Tt (u - v)
+#
+# y is the measured position only: the derivative comes from positions through the filter
+# N, never from the velocity the device reports. The design is checked on the sampled loop
+# (sampled.py) with the device's measurement-to-torque delay of d periods: a design whose
+# spectral radius there is not below 1 is refused.
 """Six 2-DOF PIDs with derivative filter and back-calculation anti-windup."""
 
 from dataclasses import asdict, dataclass
@@ -22,6 +27,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .base import Controller, ControllerError
+from .sampled import check_sampled_stability
 
 __all__ = ['PidTargets', 'PidGains', 'PidController', 'siso_plants']
 
@@ -119,13 +125,21 @@ class PidController(Controller):
         Design immediately on this model's SISO plants (see :meth:`design`).
     anti_windup : bool
         Back-calculation (default); ``False`` gives the naive integrator, for comparison.
+    delay_samples : int
+        The device's measurement-to-torque delay (control periods) the design is checked
+        at (default 0): :meth:`design` refuses gains whose sampled loop is unstable there.
     """
 
     kind = 'pid'
 
     def __init__(self, joint_names, period, torque_limits, targets=None, model=None,
-                 anti_windup=True):
+                 anti_windup=True, delay_samples=0):
         super().__init__(joint_names, period, torque_limits)
+        if (isinstance(delay_samples, bool) or not isinstance(delay_samples, (int, np.integer))
+                or not 0 <= delay_samples):
+            raise ControllerError(f'delay_samples: expected a whole number of control periods '
+                                  f'>= 0, got {delay_samples!r}')
+        self.delay_samples = int(delay_samples)
         self.targets = PidTargets() if targets is None else targets
         self.anti_windup = anti_windup
         self.pids = None
@@ -137,10 +151,29 @@ class PidController(Controller):
             self.design(model)
 
     def design(self, model):
-        """Compute the six PIDs from the model's SISO plants; feed-forward = model tau0."""
+        """Compute the six PIDs from the model's SISO plants; feed-forward = model tau0.
+
+        Raises
+        ------
+        ControllerError
+            The model is unusable, a gain is not positive, or the sampled closed loop on
+            the (MIMO) model is unstable at ``delay_samples``; the previous gains stay.
+        """
         self.check_model(model)
         inertia, damping = siso_plants(model)
-        self.pids = [design_gains(self.targets, j, d) for j, d in zip(inertia, damping)]
+        pids = [design_gains(self.targets, j, d) for j, d in zip(inertia, damping)]
+        previous = self.__dict__.copy()
+        self._set_gains(pids)
+        try:
+            check_sampled_stability(model, self, 'PID')
+        except ControllerError:
+            self.__dict__.update(previous)
+            raise
+        self.set_feedforward(model.tau0)
+        return self.pids
+
+    def _set_gains(self, pids):
+        self.pids = pids
         v = np.array([[p.kp, p.ki, p.kd, p.b, p.c, p.filter_n, p.tt] for p in self.pids])
         self.kp, self.ki, self.kd, self.b, self.c, self.nf, self.tt = v.T
         td = self.kd / self.kp
@@ -149,8 +182,29 @@ class PidController(Controller):
         self._ki_t = self.ki * self.period      # grouped as in ki * period * (r - q)
         self._t_tt = self.period / self.tt
         self._weighted_for = None
-        self.set_feedforward(model.tau0)
-        return self.pids
+
+    def linear_law(self):
+        """Return the six PIDs as one discrete linear system on m = [q - r; qd] (no saturation).
+
+        Controller state c = [D_{k-1}; e_{k-1}; I_k] (e = q - r, constant set-point):
+        ``D_k = a D_{k-1} - b_d (e_k - e_{k-1})``, ``u_k = -Kp e_k + I_k + D_k``,
+        ``I_{k+1} = I_k - Ki T e_k``. The qd columns of Bc and Dc are zero.
+
+        Returns
+        -------
+        Ac, Bc, Cc, Dc : numpy.ndarray
+            ``c' = Ac c + Bc m``, ``u = Cc c + Dc m``.
+        """
+        if self.pids is None:
+            raise ControllerError('PID has no gains yet: design(model) first')
+        n = self.n
+        a, bd = np.diag(self.ad), np.diag(self.bd)
+        eye, zero = np.eye(n), np.zeros((n, n))
+        cc = np.hstack([a, bd, eye])
+        dc = np.hstack([-np.diag(self.kp) - bd, zero])
+        ac = np.block([[a, bd, zero], [zero, zero, zero], [zero, zero, eye]])
+        bc = np.block([[-bd, zero], [eye, zero], [-np.diag(self._ki_t), zero]])
+        return ac, bc, cc, dc
 
     def closed_loop_poles(self):
         """Design poles of each joint's loop (1/s): the targets, identical for every joint."""
