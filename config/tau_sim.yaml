@@ -3,6 +3,7 @@
 tau_sim:
   ros__parameters:
     urdf: ""                      # empty: the installed urdf/tau.urdf
+    sensing: ideal                # the paper's world; tau_sim alone defaults to realistic
     period: 0.001                 # s: I/O at 1 kHz
     substeps: 1                   # RK4 steps per period: 1 = 1 kHz, as accurate as 4 (README)
     mode: lockstep                # lockstep: one period per command; free: wall-clock rate

@@ -19,6 +19,10 @@ bench
     Time the offline closed loop beside its bare Pinocchio calls, linearisation, the control
     laws, and (over ROS 2) round trips through the wall controller beside a bare echo node,
     a lockstep run and each node's peak memory, all in one run.
+robustness
+    The wall controllers designed for the realistic device, on it, with a delay of 0 to 5
+    control periods and an encoder 1, 2, 4 and 8 times coarser: stability (simulated, and
+    the spectral radius of the linear sampled loop), deviation, stiffness, rest noise.
 faults
     Break the ROS graph mid-contact (tau_sim or the controller killed and restarted, the
     linearizer late, the controller frozen) and measure how long the wall takes to be held
@@ -160,38 +164,64 @@ def _agreement(ros, offline):
             'within_1pct_or_1e-7': bool(np.all(diff <= np.maximum(0.01 * offline, 1e-7)))}
 
 
-def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=None):
-    """Run the paper's experiment for each controller; the JSON ``experiment`` prints."""
+def _sim_push_args(push, sensing):
+    """tau_sim parameters for an experiment's push and sensing (over its config file)."""
+    wrench = push['wrench'] if 'wrench' in push else [
+        push['force_n'] if i == push['axis'] else 0.0 for i in range(6)]
+    return [f'sensing:={sensing}', f"duration:={push['duration_s']}",
+            f"disturbance.start_times:=[{push['start_s']},{push['stop_s']}]",
+            'disturbance.wrenches:=[' + ','.join(str(float(v)) for v in [*wrench] + [0.0] * 6)
+            + ']']
+
+
+def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=None,
+                      sensing='ideal', wrench=None):
+    """Run the paper's experiment for each controller; the JSON ``experiment`` prints.
+
+    ``sensing`` is the device preset (``ideal``: the paper's; ``realistic``: with the
+    controllers designed for it) and ``wrench`` (6 values, N and N m) replaces the push.
+    """
     import pathlib
     from .figure import plot_figure3
     from .mechanism import Mechanism
-    from .resources import urdf_path
+    from .resources import config_path, urdf_path
     from .sim import scenario
     say = progress or (lambda line: None)
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     mech = Mechanism.from_urdf(urdf_path())
-    report = {'mode': 'ros' if ros else 'offline', 'push': scenario.PUSH, 'controllers': {}}
+    push = scenario.push_of(sensing, wrench)
+    w = np.asarray(push['wrench'] if 'wrench' in push else
+                   [push['force_n'] if i == push['axis'] else 0.0 for i in range(6)])
+    report = {'mode': 'ros' if ros else 'offline', 'sensing': sensing, 'push': push,
+              'controllers': {}}
     records = {}
     for kind in kinds:
-        offline, loop = scenario.run_experiment(mech, kind)
+        offline, loop = scenario.run_experiment(mech, kind, push=push, sensing=sensing)
         steps, step_checks = scenario.step_compliance(mech, loop)
-        entry = {}
+        entry = {'params': scenario.controller_file(kind, sensing)}
         if ros:
             from .bag import bag_summary, record_from_bag
             from .ros.experiment import run_ros_experiment
-            run = run_ros_experiment(kind, out, progress=say)
+            run = run_ros_experiment(
+                kind, out, config_path(scenario.controller_file(kind, sensing)),
+                progress=say, sim_args=_sim_push_args(push, sensing))
             record = record_from_bag(run['bag'], mech)
-            metrics = scenario.record_metrics(record)
+            record['push'] = push
+            metrics = scenario.record_metrics(record, wrench=w)
             entry.update(run)
             entry['bag_topics'] = {t: c for t, (_, c) in bag_summary(run['bag']).items()}
             entry['offline_agreement'] = _agreement(
-                metrics['max_dev_rad'], scenario.record_metrics(offline)['max_dev_rad'])
+                metrics['max_dev_rad'],
+                scenario.record_metrics(offline, wrench=w)['max_dev_rad'])
+            realism = scenario.realism_metrics({**record, 'faults': offline['faults']}, None)
         else:
             record = offline
-            metrics = scenario.record_metrics(record)
+            metrics = scenario.record_metrics(record, wrench=w)
+            realism = scenario.realism_metrics(record, loop)
         records[kind] = record
         entry.update(metrics)
+        entry.update(realism)
         entry['step'] = steps
         entry['step_checks'] = step_checks
         entry['meets_table_ii'] = all(step_checks.values()) and all(
@@ -202,11 +232,15 @@ def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=Non
         c = report['controllers']
         report['table_iii'] = scenario.table_iii(c['lqr'], c['pid'])
         report['paper_table_iii'] = scenario.PAPER_TABLE_III
-    figure = pathlib.Path(figure) if figure else out / ('figure3_ros.png' if ros
-                                                        else 'figure3.png')
+    suffix = ('_ros' if ros else '') + ('' if sensing == 'ideal' else f'_{sensing}')
+    figure = pathlib.Path(figure) if figure else out / f'figure3{suffix}.png'
     plot_figure3(records, figure)
     report['figure'] = str(figure)
     return report
+
+
+def _num(value):
+    return float('nan') if value is None else float(value)
 
 
 def _print_experiment(report):
@@ -216,8 +250,12 @@ def _print_experiment(report):
     if 'table_iii' in report:
         print(format_table_iii(report['table_iii']))
         print()
-    print(f"Table II compliance ({report['mode']} run; step tests on the offline nonlinear "
-          f"simulation)")
+    push = report['push']
+    what = (f"{push['force_n']:g} {'N along' if push['axis'] < 3 else 'N m about'} "
+            f"{'xyz'[push['axis'] % 3]}" if 'force_n' in push else f"wrench {push['wrench']}")
+    print(f"Table II compliance ({report['mode']} run, {report['sensing']} sensing, {what} "
+          f"from {push['start_s']:g} to {push['stop_s']:g} s; step tests on the offline "
+          f"nonlinear simulation)")
     rows = [
         ('overshoot, worst joint (%)', lambda e: max(s['overshoot_pct'] for s in e['step']),
          f"< {TABLE_II['overshoot_pct']}"),
@@ -231,7 +269,12 @@ def _print_experiment(report):
         ('TCP orientation dev., worst (rad)', lambda e: max(e['tcp_max_rot_rad']),
          f"< {TABLE_II['tcp_orientation_rad']}"),
         ('largest torque (N m)', lambda e: max(e['max_torque_nm']), '< 2'),
-        ('stiffness along z (N/mm)', lambda e: e['stiffness_n_per_mm'], ''),
+        ('stiffness along the push (N/mm)', lambda e: _num(e['stiffness_n_per_mm']), ''),
+        ('stiffness about the push (N m/rad)',
+         lambda e: _num(e['rotational_stiffness_nm_per_rad']), ''),
+        ('torque noise at rest, RMS (N m)', lambda e: _num(e['rest_torque_rms_nm']), ''),
+        ('stable (1) / not (0)', lambda e: float(e['stable']), ''),
+        ('faults', lambda e: float(len(e['faults'])), ''),
     ]
     kinds = list(c)
     print(f"  {'':36}" + ''.join(f'{k.upper():>12}' for k in kinds) + f"{'required':>12}")
@@ -253,13 +296,16 @@ def _cmd_experiment(args):
     start = time.monotonic()
     progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
     report = experiment_report(kinds, ros=args.ros, out_dir=args.out, progress=progress,
-                               figure=args.figure)
+                               figure=args.figure, sensing=args.sensing, wrench=args.wrench)
     report['wall_time_s'] = time.monotonic() - start
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         _print_experiment(report)
         print(f"Done in {report['wall_time_s']:.1f} s.")
+    # the paper's world must reproduce the paper; the realistic one reports what it gets
+    if args.sensing != 'ideal' or args.wrench is not None:
+        return 0
     return 0 if all(e['meets_table_ii'] for e in report['controllers'].values()) else 1
 
 
@@ -316,6 +362,32 @@ def _cmd_faults(args):
     return 0 if ok else 1
 
 
+def _cmd_robustness(args):
+    from .mechanism import Mechanism
+    from .resources import urdf_path
+    from .studies.robustness import robustness_report
+    kinds = ['lqr', 'pid'] if args.controller == 'all' else [args.controller]
+    progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
+    report = robustness_report(Mechanism.from_urdf(urdf_path()), kinds, progress=progress)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    for kind, e in report['controllers'].items():
+        print(f"{kind.upper()} ({kind}_realistic.yaml) on the realistic device: delay margin "
+              f"{e['delay_margin_samples']} samples (linear prediction "
+              f"{e['predicted_delay_margin_samples']}, without friction "
+              f"{e['delay_margin_without_friction_samples']}), encoder margin "
+              f"{e['encoder_margin']}x")
+        print(f"  {'delay':>5} {'encoder':>7} {'stable':>6} {'rho':>7} {'max dev rad':>11} "
+              f"{'N/mm':>7} {'rest N m':>8} {'Table II':>8}")
+        for c in e['cases']:
+            stiff = c['stiffness_n_per_mm']
+            print(f"  {c['delay_samples']:>5} {c['encoder_scale']:>6}x {str(c['stable']):>6} "
+                  f"{c['spectral_radius']:7.4f} {c['max_dev_rad']:11.2e} {stiff:7.1f} "
+                  f"{c['rest_torque_rms_nm']:8.3f} {str(c['meets_table_ii']):>8}")
+    return 0
+
+
 GOLDEN_TOPICS = ['/wall_setpoint', '/joint_states', '/effort_controller/commands']
 
 
@@ -364,6 +436,14 @@ def build_parser():
     exp.add_argument('--controller', choices=('lqr', 'pid', 'all'), default='all')
     exp.add_argument('--out', default='out', help='folder for bags and the figure (out/)')
     exp.add_argument('--figure', help='PNG of Figure 3 (default: in --out)')
+    exp.add_argument('--sensing', choices=('ideal', 'realistic'), default='ideal',
+                     help="the device: 'ideal' (the paper's, default) or 'realistic' "
+                          "(encoders, delay, friction, DAC, hand; the controllers of "
+                          "config/*_realistic.yaml)")
+    exp.add_argument('--wrench', type=float, nargs=6, metavar=('FX', 'FY', 'FZ', 'MX', 'MY',
+                                                               'MZ'),
+                     help='the push instead of the paper\'s (N, N m, at the TCP, world '
+                          'axes), for the same 0.25 s')
     exp.add_argument('--json', action='store_true', help='print one JSON object')
     exp.set_defaults(func=_cmd_experiment)
     bench = verbs.add_parser('bench', help='benchmarks, as ratios measured in one run')
@@ -381,6 +461,12 @@ def build_parser():
     flt.add_argument('--out', default='out', help='folder for bags and logs (out/faults/)')
     flt.add_argument('--json', action='store_true', help='print one JSON object')
     flt.set_defaults(func=_cmd_faults)
+    rob = verbs.add_parser('robustness', help='delay and encoder margins on the realistic '
+                                              'device')
+    rob.add_argument('--controller', choices=('lqr', 'pid', 'all'), default='all')
+    rob.add_argument('--json', action='store_true', help='print one JSON object')
+    rob.set_defaults(func=_cmd_robustness)
+
     gold = verbs.add_parser('golden', help='record the golden bag of the regression test')
     gold.add_argument('--controller', choices=('lqr', 'pid'), default='pid')
     gold.add_argument('--steps', type=int, default=120, help='joint states to keep')

@@ -43,7 +43,8 @@ def test_status_reports_the_loop(tau, model):
     assert loop.status() == {
         'controller': 'pid', 'mode': 'waiting_for_state', 'ready': False, 'fault': None,
         'rejected': None, 'rejected_states': 0, 'rejected_setpoints': 0,
-        'rejected_models': 0, 'rejected_params': 0, 'timeouts': 0, 'setpoint': None}
+        'rejected_models': 0, 'rejected_params': 0, 'timeouts': 0, 'faults': 0,
+        'faults_seen': [], 'setpoint': None}
     q0 = tau.q_home[tau.actuated_idx]
     loop.command(q0, np.zeros(6), 0.0)
     status = loop.status()
@@ -71,7 +72,8 @@ def test_counters_count_every_rejection(tau, model):
         with pytest.raises(ControllerError):
             loop.update_params({'torque_limit': -1.0})
     assert loop.counts == {'rejected_states': 0, 'rejected_setpoints': 2,
-                           'rejected_models': 0, 'rejected_params': 2, 'timeouts': 3}
+                           'rejected_models': 0, 'rejected_params': 2, 'timeouts': 3,
+                           'faults': 0}
 
 
 def test_modes_through_a_model_a_setpoint_and_a_new_model(tau, model):

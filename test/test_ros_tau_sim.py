@@ -66,7 +66,7 @@ def test_lockstep_counts_missed_steps_and_saturates(ros_node, tmp_path):
     log = tmp_path / 'sim.log'
     # 13 steps: 10 answered (within the 1 s time-out, however loaded the machine), 3 not
     with node_process('tau_haptics_ros.ros.tau_sim', '-p', 'duration:=0.013', '-p',
-                      'command_timeout:=1.0', log_path=log):
+                      'command_timeout:=1.0', '-p', 'sensing:=ideal', log_path=log):
         probe = SimProbe(ros_node)
         # answer the first 10 states with too much torque, then stop answering
         assert probe.spin_until(probe.answerer([5.0, -5.0, 0.5, 0.0, 0.0, 0.0], 10), 30.0), \
@@ -89,16 +89,28 @@ def test_lockstep_counts_missed_steps_and_saturates(ros_node, tmp_path):
     assert np.allclose(np.diff(t), 1e-3, atol=1e-9)
 
 
-def test_free_running_mode(ros_node, tmp_path):
+def test_free_running_on_its_own_defaults_is_the_realistic_device(tau, ros_node, tmp_path):
+    """tau_sim started on its own: free running, the realistic device's encoder counts."""
+    from tau_haptics_ros.sim.sensing import PRESETS
     with node_process('tau_haptics_ros.ros.tau_sim', '-p', 'mode:=free', '-p',
                       'duration:=0.1', log_path=tmp_path / 'free.log'):
         probe = SimProbe(ros_node)
         assert probe.spin_until(probe.all_states, 30.0), (len(probe.states), probe.status)
     assert probe.status['steps'] == 100 and probe.status['missed_steps'] == 0
+    assert probe.status['sensing'] == 'realistic' and probe.status['assembly_changed_s'] is None
     assert len(probe.states) == 101   # at wall-clock rate, the first state and one a step
     # no command: gravity pulls the device away from home
     q0, q1 = np.array(probe.states[0].position), np.array(probe.states[-1].position)
     assert np.abs(q1 - q0).max() > 1e-4
+    # the motors as their encoders report them: whole counts from home, offset half a count
+    counts = PRESETS['realistic'].encoder_counts_per_rev
+    for state in probe.states[::10]:
+        names = list(state.name)
+        for name, idx, reduction in zip(tau.actuated_joints, tau.actuated_idx,
+                                        tau.reductions):
+            delta = 2 * np.pi / (counts * reduction)
+            level = (state.position[names.index(name)] - tau.q_home[idx]) / delta - 0.5
+            assert abs(level - round(level)) < 1e-6, (name, level)
 
 
 def test_tcp_wrench_moves_the_device_as_offline(tau, ros_node, tmp_path):
@@ -107,7 +119,8 @@ def test_tcp_wrench_moves_the_device_as_offline(tau, ros_node, tmp_path):
     from tau_haptics_ros.sim.device import VirtualDevice
     push = [0.0, 0.0, 20.0, 0.0, 0.0, 0.5]
     with node_process('tau_haptics_ros.ros.tau_sim', '-p', 'duration:=0.01', '-p',
-                      'command_timeout:=5.0', log_path=tmp_path / 'sim.log'):
+                      'command_timeout:=5.0', '-p', 'sensing:=ideal',
+                      log_path=tmp_path / 'sim.log'):
         probe = SimProbe(ros_node)
         wrench_pub = ros_node.create_publisher(WrenchStamped, 'tcp_wrench', 10)
         # both ends of tcp_wrench matched (ours, and the device's by its status), and the

@@ -28,7 +28,18 @@ offline and in the node. A haptic device holds a person's hand, so the loop trus
   the LQR takes over bumplessly when the model comes;
 - taking over a running device (the first trusted state reports non-zero efforts: a
   restarted controller), the controller starts by continuing those torques, so it does not
-  let go of a push.
+  let go of a push;
+- a lost wall is a *fault*, never ``holding`` (:mod:`~tau_haptics_ros.control.watch`): a
+  joint further than ``loss.deviation`` from its set-point for longer than
+  ``loss.deviation_time``, a torque at its limit for longer than ``loss.saturation_time``
+  (both once the set-point has been held for ``loss.settle_time``, since a take-over or an
+  approach ends: recovering from a drift saturates the motors for up to 28 ms), or a
+  measured position that no longer assembles on the set-point's branch. The reaction:
+  gravity compensation of the measured position (the device floats: nothing pushes the
+  hand) for ``fault.hold_time`` s, then the torque ramped down to zero over
+  ``fault.ramp_time`` s. A new wall set-point (the same pose again will do) re-arms the
+  loop: it takes over bumplessly at the next state and approaches the set-point at the
+  bounded speed.
 
 Every torque returned is finite and within the torque limits.
 """
@@ -41,11 +52,23 @@ from .. import dynamics, kinematics
 from ..linear import linearize
 from .base import ControllerError
 from .config import build_controller, validate_params
+from .watch import FaultRamp, LossDetector, LossLimits
 
 __all__ = ['WallLoop', 'MODES']
 
 #: The loop's modes, as reported on the node's status topic.
-MODES = ('waiting_for_state', 'waiting_for_model', 'approaching', 'holding', 'safe')
+MODES = ('waiting_for_state', 'waiting_for_model', 'approaching', 'holding', 'safe', 'fault')
+
+#: Flat parameter names of the wall-loss limits and the fault reaction (see LossLimits).
+_LOSS_PARAMS = {'loss.deviation': 'deviation_rad', 'loss.deviation_time': 'deviation_time_s',
+                'loss.saturation_time': 'saturation_time_s', 'loss.settle_time': 'settle_s',
+                'fault.hold_time': 'hold_s', 'fault.ramp_time': 'ramp_s'}
+
+
+def loss_limits(params):
+    """Return the LossLimits of flat parameters (defaults where they name none)."""
+    return LossLimits(**{field: float(params[name]) for name, field in _LOSS_PARAMS.items()
+                         if name in params})
 
 
 class WallLoop:
@@ -83,7 +106,13 @@ class WallLoop:
         self.fault = None                    # why the safe / holding torque is commanded
         self.rejected = None                 # why the last input was refused
         self.counts = {'rejected_states': 0, 'rejected_setpoints': 0, 'rejected_models': 0,
-                       'rejected_params': 0, 'timeouts': 0}
+                       'rejected_params': 0, 'timeouts': 0, 'faults': 0}
+        self.faults = []                     # [{'t_s': stamp, 'reason': ...}], each lost wall
+        self.loss = LossDetector(loss_limits(self.params), mech.actuated_joints)
+        self._fault_ramp = None              # the fault reaction's torque scale
+        self._branch = None                  # assembly branch of the set-point
+        self._since_branch_check = 0
+        self._held_from = None               # stamp the set-point began to be held (s)
         self._safe_tau = None                # gravity holding at the last start
         self.fallback = False                # the LQR waits for its model: PIDs hold
         # the URDF's limits of the actuated joints (a velocity limit of 0 means none)
@@ -107,7 +136,7 @@ class WallLoop:
     def ready(self):
         """Tell whether the controller is designed and has a set-point to hold."""
         return (self.designed and not self.fallback and self.setpoint is not None
-                and self.mode != 'safe')
+                and self.mode not in ('safe', 'fault'))
 
     @property
     def taking_over(self):
@@ -133,6 +162,7 @@ class WallLoop:
         """JSON-ready summary: mode, readiness, fault, last rejection, counters."""
         return {'controller': self.kind, 'mode': self.mode, 'ready': self.ready,
                 'fault': self.fault, 'rejected': self.rejected, **self.counts,
+                'faults_seen': self.faults[-10:],
                 'setpoint': None if self.setpoint is None else self.setpoint.tolist()}
 
     # -- inputs -------------------------------------------------------------------------
@@ -179,7 +209,7 @@ class WallLoop:
             pose = kinematics.check_workspace(pose, self.params['workspace.half_side'],
                                               self.params['workspace.half_angle'])
             if self.setpoint_pose is not None and np.array_equal(pose, self.setpoint_pose):
-                return False
+                return self._rearm()
             q_full = kinematics.inverse_kinematics(self.mech, pose, q_guess=self.q_full)
             candidate = None
             if self.kind == 'pid':
@@ -190,6 +220,7 @@ class WallLoop:
             self.counts['rejected_setpoints'] += 1
             self.rejected = f'wall set-point refused, the set-point stays: {err}'
             raise
+        self._rearm()
         self.setpoint_pose = pose.copy()
         self._set_target(q_full, candidate)
         return True
@@ -266,6 +297,8 @@ class WallLoop:
         if ((q < self._lower).any() or (q > self._upper).any()
                 or (np.abs(qd) > self._vmax).any()):
             return self.reject(f'joint state rejected: {self._outside_limits(q, qd)}')
+        if self.mode == 'fault':
+            return self._fault_command(q, qd, t, now)
         restart = self.taking_over
         if not restart and self.last_stamp is not None and t < self.last_stamp:
             return self.reject(f'joint state rejected: stamp {t:.9f} s is earlier than the '
@@ -277,7 +310,17 @@ class WallLoop:
             except kinematics.KinematicsError as err:
                 return self.reject(f'joint state rejected: the measured position does not '
                                    f'assemble: {err}')
-            self._start(q, qd, _finite_or_none(effort, self.controller.n))
+            try:
+                self._start(q, qd, _finite_or_none(effort, self.controller.n))
+            except ControllerError as err:
+                # no controller can be designed here (the PIDs' sampled loop unstable at
+                # this pose, say): hold against gravity only, and try again at the next state
+                self.mode = 'safe'
+                self.fault = f'cannot take over here: {err}; safe state'
+                self.last_stamp = t
+                self.last_valid = t if now is None else float(now)
+                self.last_q, self.last_qd, self.last_tau = q, qd, self._safe_tau
+                return self._safe_tau
         self.last_stamp = t
         self.last_valid = t if now is None else float(now)
         if not self.designed:       # (not reached: the LQR waits holding with PIDs)
@@ -294,10 +337,14 @@ class WallLoop:
                 self.mode = 'safe'
                 self.fault = f'the control law gave non-finite torques {tau.tolist()}'
                 tau = self._safe_tau
-            elif self.fallback:
-                self.mode = 'waiting_for_model'
-                self.fault = ('waiting for a linear model (linear_model/*) to design the LQR; '
-                              'PIDs hold the set-point meanwhile')
+            else:
+                lost = self._watch(q, t)
+                if lost is not None:
+                    return self._enter_fault(q, qd, t, now, lost)
+                if self.fallback:
+                    self.mode = 'waiting_for_model'
+                    self.fault = ('waiting for a linear model (linear_model/*) to design the '
+                                  'LQR; PIDs hold the set-point meanwhile')
         self.rejected = None
         self.last_q, self.last_qd, self.last_tau = q, qd, tau
         return tau
@@ -308,8 +355,8 @@ class WallLoop:
         ``now`` is on the clock of :meth:`command`'s ``now``. Nothing is commanded before
         the first trusted state (there is no position to hold yet).
         """
-        if self.last_valid is None:
-            return None
+        if self.last_valid is None or self.mode == 'fault':
+            return None     # in a fault the device keeps the fault reaction's last torque
         elapsed = now - self.last_valid
         if self.mode != 'safe' and elapsed <= self.params['state_timeout']:
             return None
@@ -322,6 +369,70 @@ class WallLoop:
             self._safe_tau = self._gravity_torque(self.last_q)
             self.last_tau = self._safe_tau
         return self._safe_tau
+
+    # -- the wall-loss detector and the fault reaction ----------------------------------
+    def _watch(self, q, t):
+        """Return why the wall is lost at this state, or None (see control/watch.py)."""
+        if self._ramp is not None:
+            self._held_from = None
+        elif self._held_from is None:
+            self._held_from = t
+        if self._held_from is not None and t - self._held_from >= self.loss.limits.settle_s:
+            lost = self.loss.update(t, q, self.setpoint, self.controller.saturated)
+            if lost is not None:
+                return lost
+        else:
+            self.loss.reset()     # an approach or a take-over and their settling: no symptom
+        self._since_branch_check += 1
+        if self._since_branch_check < self.loss.limits.branch_every:
+            return None
+        self._since_branch_check = 0
+        try:
+            q_full = kinematics.solve_closure(self.mech, q, self.q_measured)
+        except kinematics.KinematicsError as err:
+            return f'wall lost: the measured position no longer assembles: {err}'
+        self.q_measured = q_full
+        if self._branch is None:
+            self._branch = kinematics.assembly_branch(self.mech, self.q_full)
+        branch = kinematics.assembly_branch(self.mech, q_full)
+        if not np.array_equal(branch, self._branch):
+            return (f'wall lost: the measured position assembles on another branch than the '
+                    f'set-point (assembly signature {branch.tolist()}, set-point '
+                    f'{self._branch.tolist()})')
+        return None
+
+    def _enter_fault(self, q, qd, t, now, reason):
+        """Stop holding: record the fault, start the reaction, return its first torque."""
+        self.mode = 'fault'
+        self.counts['faults'] += 1
+        self.faults.append({'t_s': float(t), 'reason': reason})
+        self._fault_ramp = FaultRamp(self.loss.limits, t)
+        self.loss.reset()
+        return self._fault_command(q, qd, t, now)
+
+    def _fault_command(self, q, qd, t, now):
+        """Return the fault reaction's torque: gravity compensation of ``q``, scaled in time."""
+        if self.last_stamp is not None and t < self.last_stamp:
+            return self.reject(f'joint state rejected: stamp {t:.9f} s is earlier than the '
+                               f'last accepted {self.last_stamp:.9f} s (stamps must not go '
+                               f'backwards)')
+        tau = self._gravity_torque(q) * self._fault_ramp.scale(t)
+        self.fault = (f'{self.faults[-1]["reason"]}; fault reaction: gravity compensation, '
+                      f'{self._fault_ramp.scale(t):.2f} of it (a new wall set-point re-arms)')
+        self.last_stamp = t
+        self.last_valid = t if now is None else float(now)
+        self.rejected = None
+        self.last_q, self.last_qd, self.last_tau = q, qd, tau
+        return tau
+
+    def _rearm(self):
+        """Leave a fault: the next trusted state takes over bumplessly (as after safe)."""
+        if self.mode != 'fault':
+            return False
+        self.mode = 'safe'
+        self.fault = 'fault cleared by a new wall set-point: control resumes at the next state'
+        self._fault_ramp = None
+        return True
 
     # -- internals ----------------------------------------------------------------------
     def reject(self, reason):
@@ -348,6 +459,7 @@ class WallLoop:
         try:
             q_full = kinematics.solve_closure(self.mech, q, self.q_measured)
             tau = dynamics.equilibrium_torque(self.mech, q_full)
+            self.q_measured = q_full
         except (kinematics.KinematicsError, ValueError):
             tau = self.controller.feedforward
         return self._limited(tau)
@@ -363,6 +475,8 @@ class WallLoop:
         continued = self._limited(effort) if running else None
         self.mode = 'holding'
         self.fault = None
+        self.loss.reset()
+        self._held_from = None
         if self.setpoint is None:
             # nothing to hold yet: hold here
             self.controller.set_feedforward(hold)
@@ -399,6 +513,9 @@ class WallLoop:
         """Aim at a new target configuration, approached from the current reference."""
         self.q_full = q_full
         self.setpoint = q_full[self.mech.actuated_idx].copy()
+        self._branch = None
+        self._held_from = None
+        self.loss.reset()
         if candidate is not None:
             self._swap(candidate, apply=False)
         if not self.designed:

@@ -77,25 +77,44 @@ def step_tests(mech, controller, step=STEP_RAD, duration=STEP_DURATION, substeps
     return results
 
 
-def disturbance_metrics(record, force=PUSH_N, axis=2, torque_limit=2.0):
+def disturbance_metrics(record, force=PUSH_N, axis=2, torque_limit=2.0, wrench=None):
     """Deviations and torques of a push record, and the Table II checks they pass.
 
     ``record`` holds ``q``, ``tau`` (actuated joints), ``tcp`` poses and ``setpoint``: joint
     deviations are from the set-point, the TCP's from its first sample (orientation as the
-    rotation vector relative to it, per axis).
+    rotation vector relative to it, per axis). The push is ``force`` N along world ``axis``
+    (0..2; 3..5 a moment in N m about x, y, z), or any ``wrench`` [fx, fy, fz, mx, my, mz].
+    The rendered stiffness is the force over the largest TCP displacement along it
+    (``stiffness_n_per_mm``, None without a force) and the moment over the largest rotation
+    about it (``rotational_stiffness_nm_per_rad``, None without a moment).
     """
+    if wrench is None:
+        wrench = np.zeros(6)
+        wrench[axis] = force
+    wrench = np.asarray(wrench, dtype=float)
     dev = np.abs(record['q'] - record['setpoint']).max(axis=0)
     tcp = record['tcp']
-    pos = np.abs(tcp[:, :3] - tcp[0, :3]).max(axis=0)
+    disp = tcp[:, :3] - tcp[0, :3]
+    pos = np.abs(disp).max(axis=0)
     ref = pin.rpy.rpyToMatrix(tcp[0, 3:])
-    rot = np.max([np.abs(pin.log3(pin.rpy.rpyToMatrix(p[3:]) @ ref.T)) for p in tcp], axis=0)
+    rotvec = np.array([pin.log3(pin.rpy.rpyToMatrix(p[3:]) @ ref.T) for p in tcp])
+    rot = np.abs(rotvec).max(axis=0)
     torque = np.abs(record['tau']).max(axis=0)
+    f, m = np.linalg.norm(wrench[:3]), np.linalg.norm(wrench[3:])
+    stiffness = rot_stiffness = None
+    if f > 0:
+        along = np.abs(disp @ (wrench[:3] / f)).max()
+        stiffness = float(f / max(along * 1000, 1e-12))
+    if m > 0:
+        about = np.abs(rotvec @ (wrench[3:] / m)).max()
+        rot_stiffness = float(m / max(about, 1e-12))
     return {
         'max_dev_rad': dev.tolist(),
         'max_torque_nm': torque.tolist(),
         'tcp_max_dev_mm': (pos * 1000).tolist(),
         'tcp_max_rot_rad': rot.tolist(),
-        'stiffness_n_per_mm': float(force / max(pos[axis] * 1000, 1e-12)),
+        'stiffness_n_per_mm': stiffness,
+        'rotational_stiffness_nm_per_rad': rot_stiffness,
         'samples': int(len(tcp)),
         'disturbance_checks': {
             'joint_deviation': bool(dev.max() < TABLE_II['joint_deviation_rad']),

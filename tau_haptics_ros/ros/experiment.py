@@ -179,7 +179,7 @@ def stop_nodes(procs):
 
 
 def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, timeout=120.0,
-                       progress=None):
+                       progress=None, sim_args=()):
     """Run the experiment for one controller over ROS 2; return the bag path and a summary.
 
     Parameters
@@ -192,6 +192,8 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
         Parameter files (default: the installed config/<kind>.yaml and config/tau_sim.yaml).
     progress : callable, optional
         Called with one line of text at each stage.
+    sim_args : sequence of str
+        ``name:=value`` parameters of tau_sim over its file (``sensing:=realistic``, a push).
     """
     say = progress or (lambda line: None)
     out_dir = pathlib.Path(out_dir)
@@ -241,7 +243,8 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
             wait_for(controller_ready, 60.0, 'the wall controller was not ready')
             say(f'{kind}: wall_controller ready (holding the TCP at home); starting tau_sim')
             procs.append(start_node('tau_haptics_ros.ros.tau_sim',
-                                    [sim_params, 'wait_for_subscribers:=2'], log_dir, 'tau_sim',
+                                    [sim_params, 'wait_for_subscribers:=2', *sim_args],
+                                    log_dir, 'tau_sim',
                                     env))
             shown = [-1]
 

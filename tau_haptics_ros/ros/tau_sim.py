@@ -24,7 +24,17 @@ Float64MultiArray commands are then only held. Pairing stays one state, one answ
 when the controller sends safe torques of its own after a fault.
 ``free`` advances at wall-clock rate with the latest command.
 
-Parameters: ``urdf``, ``period`` (s), ``substeps``, ``mode``, ``command_timeout`` (s),
+Sensing and actuation: ``sensing`` names a preset of ``sim/sensing.py``, ``realistic`` by
+default (encoder counts at the motors, the driver's backward-difference velocity, one period
+of delay, Coulomb friction, a 12-bit torque DAC, joint stops, assembly detection, the
+user's hand on the handle) or ``ideal`` (the paper's world: exact states, no delay). The
+actuated joints' ``joint_states`` are then what the device measures (counts, the driver's
+velocity); the passive joints', ``tcp_pose`` and the status are the simulation's truth, for
+analysis. The status adds ``sensing``, ``at_stops`` (joints at a URDF limit now),
+``stop_events`` and ``assembly_changed_s`` (simulated time the device left the assembly
+branch it started on, or null).
+
+Parameters: ``urdf``, ``sensing``, ``period`` (s), ``substeps``, ``mode``, ``command_timeout`` (s),
 ``duration`` (s of simulated time, 0 = forever), ``wait_for_subscribers`` (start once
 ``joint_states`` has this many subscribers and a commands publisher exists), ``start_timeout``
 (s), and the scripted disturbance ``disturbance.start_times`` (s) with
@@ -47,6 +57,7 @@ from std_msgs.msg import Float64MultiArray, String
 from ..mechanism import Mechanism
 from ..resources import urdf_path
 from ..sim.device import SUBSTEPS, VirtualDevice, WrenchProfile
+from ..sim.sensing import PRESETS, device_config
 from .conversions import JointStateReader, array_to_pose_msg
 from .qos import LATCHED, STATE
 from .runner import run_node
@@ -74,6 +85,9 @@ class TauSimNode(Node):
         d = self.declare_parameter
         d('urdf', '', ParameterDescriptor(description='URDF; empty: installed tau.urdf',
                                           read_only=True))
+        d('sensing', 'realistic', ParameterDescriptor(
+            description=f"device preset: {' or '.join(repr(k) for k in PRESETS)} (see "
+                        f"sim/sensing.py; 'ideal' is the paper's world)", read_only=True))
         d('period', 0.001, ParameterDescriptor(
             description='control period (s)', read_only=True,
             floating_point_range=[FloatingPointRange(from_value=1e-4, to_value=0.1)]))
@@ -98,7 +112,7 @@ class TauSimNode(Node):
             description='6 values per start time: fx fy fz (N) mx my mz (N m)',
             read_only=True))
         p = {name: self.get_parameter(name).value for name in (
-            'urdf', 'period', 'substeps', 'mode', 'command_timeout', 'duration',
+            'urdf', 'sensing', 'period', 'substeps', 'mode', 'command_timeout', 'duration',
             'wait_for_subscribers', 'start_timeout', 'disturbance.start_times',
             'disturbance.wrenches')}
         if p['mode'] not in ('lockstep', 'free'):
@@ -106,7 +120,11 @@ class TauSimNode(Node):
         self.p = p
         mech = Mechanism.from_urdf(p['urdf'] or urdf_path())
         profile = WrenchProfile(p['disturbance.start_times'], p['disturbance.wrenches'])
-        self.device = VirtualDevice(mech, p['period'], p['substeps'], profile=profile)
+        self.device = VirtualDevice(mech, p['period'], p['substeps'], profile=profile,
+                                    config=device_config(p['sensing']))
+        self._ideal = self.device.config.is_ideal
+        self._act = mech.actuated_idx
+        self._assembly_reported = False
         self.n_act = len(mech.actuated_idx)
         self.command = np.zeros(self.n_act)
         self.external = np.zeros(6)
@@ -270,8 +288,15 @@ class TauSimNode(Node):
     def _publish_state(self, final=False):
         dev = self.device
         t = dev.t
-        js = JointState(name=list(dev.mech.joint_names), position=dev.q.tolist(),
-                        velocity=dev.v.tolist(),
+        if self._ideal:
+            position, velocity = dev.q.tolist(), dev.v.tolist()
+        else:       # the motors as their encoders and drivers report them
+            q_meas, qd_meas = dev.measured_state()
+            position, velocity = dev.q.copy(), dev.v.copy()
+            position[self._act], velocity[self._act] = q_meas, qd_meas
+            position, velocity = position.tolist(), velocity.tolist()
+        js = JointState(name=list(dev.mech.joint_names), position=position,
+                        velocity=velocity,
                         effort=dev.mech.full_from_actuated(dev.applied).tolist())
         _stamp(js.header.stamp, t)
         pose = PoseStamped(pose=array_to_pose_msg(dev.tcp_pose()))
@@ -287,7 +312,12 @@ class TauSimNode(Node):
             self.sent_at_ns = time.time_ns()   # the clock of DDS source timestamps
             self.awaited_stamp = (js.header.stamp.sec, js.header.stamp.nanosec)
         self.js_pub.publish(js)
-        if dev.steps % 100 == 0:
+        if dev.assembly_changed and not self._assembly_reported:
+            self._assembly_reported = True
+            self.get_logger().error(f'the device left its assembly branch at '
+                                    f'{dev.assembly_changed_at:.3f} s')
+            self._publish_status()
+        elif dev.steps % 100 == 0:
             self._publish_status()
 
     def _matched(self):
@@ -308,7 +338,9 @@ class TauSimNode(Node):
             'steps': self.device.steps, 'sim_time_s': self.device.t, 'missed_steps': self.missed,
             'bad_commands': self.bad_commands, 'stale_commands': self.stale_commands,
             'started': self.started, 'done': self.done, 'matched': self._matched_seen,
-            'pid': self.pid})))
+            'pid': self.pid, 'sensing': self.p['sensing'],
+            'at_stops': list(self.device.at_stops), 'stop_events': self.device.stop_events,
+            'assembly_changed_s': self.device.assembly_changed_at})))
 
 
 def main(args=None):

@@ -43,7 +43,8 @@ import time
 import control
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -84,7 +85,12 @@ class WallControllerNode(Node):
                                        read_only=name == 'urdf')
             if name in RANGES:
                 lo, hi = RANGES[name]
-                desc.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi)]
+                if isinstance(default, int) and not isinstance(default, bool):
+                    desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi),
+                                                       step=1)]
+                else:
+                    desc.floating_point_range = [FloatingPointRange(from_value=lo,
+                                                                    to_value=hi)]
             self.declare_parameter(name, default, desc)
         params = {name: self.get_parameter(name).value for name in DEFAULTS}
         mech = Mechanism.from_urdf(params['urdf'] or urdf_path())
@@ -227,7 +233,8 @@ class WallControllerNode(Node):
         fault = self.loop.fault
         if fault != self._last_fault:
             if fault:
-                what = 'safe torque commanded' if self.loop.mode == 'safe' else 'not ready'
+                what = {'safe': 'safe torque commanded',
+                        'fault': 'FAULT'}.get(self.loop.mode, 'not ready')
                 self.get_logger().warning(f'{what}: {fault}')
             else:
                 self.get_logger().info('control resumed')

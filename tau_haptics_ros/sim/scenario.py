@@ -1,7 +1,12 @@
 """The paper's experiment (Section V): a stiff wall at the TCP's home, pushed with 5 N.
 
 The TCP starts at the origin, at rest, in contact with the wall; a force along z steps from 0
-to 5 N at 0.05 s, stays 0.25 s and returns to 0; 0.6 s are simulated. The wall controller is
+to 5 N at 0.05 s, stays 0.25 s and returns to 0; 0.6 s are simulated. That is the ``ideal``
+sensing (the paper's world). Under ``realistic`` sensing (``sim/sensing.py``'s preset:
+encoder counts, the driver's velocity, one period of delay, friction, a torque DAC, the
+user's hand) the controllers are the ones designed for it (``config/<kind>_realistic.yaml``)
+and the same push starts at 0.3 s, after 0.3 s at rest in which the torque noise at rest is
+measured. Any wrench (N, N m, at the TCP, world axes) can replace the push. The wall controller is
 the same :class:`~tau_haptics_ros.control.loop.WallLoop` that runs in the ``wall_controller``
 node, the device the same :class:`~tau_haptics_ros.sim.device.VirtualDevice` that runs in
 ``tau_sim``, so offline and ROS runs compute the same thing. Metrics are computed from a
@@ -18,15 +23,55 @@ from ..linear import linearize
 from ..resources import config_path
 from .closed_loop import run_device
 from .device import SUBSTEPS, VirtualDevice, WrenchProfile
+from .sensing import device_config
 
-__all__ = ['PAPER_TABLE_III', 'PUSH', 'paper_profile', 'paper_setup', 'run_experiment',
-           'record_metrics',
-           'step_compliance', 'table_iii', 'format_table_iii', 'HOME_POSE']
+__all__ = ['PAPER_TABLE_III', 'PUSH', 'PUSH_REALISTIC', 'SENSING', 'paper_profile',
+           'paper_setup', 'run_experiment', 'record_metrics', 'realism_metrics',
+           'controller_file', 'push_of', 'step_compliance', 'table_iii', 'format_table_iii',
+           'HOME_POSE']
 
 #: The paper's disturbance: 5 N along z at the TCP from 0.05 s to 0.30 s; 0.6 s simulated.
 PUSH = {'force_n': PUSH_N, 'start_s': PUSH_START, 'stop_s': PUSH_STOP, 'duration_s': PUSH_END,
         'axis': 2}
+#: The same push under realistic sensing, after 0.3 s at rest (the rest noise's window).
+PUSH_REALISTIC = {**PUSH, 'start_s': 0.3, 'stop_s': 0.55, 'duration_s': 0.85}
+#: The sensing presets an experiment runs in (``sim/sensing.py``'s PRESETS).
+SENSING = ('ideal', 'realistic')
 HOME_POSE = np.zeros(6)
+#: s after the start before the torque noise at rest is measured (the start's transient)
+REST_FROM = 0.1
+
+
+def controller_file(kind, sensing='ideal'):
+    """Return the parameter file name of a controller designed for ``sensing``.
+
+    ``sensing`` is a preset name or a DeviceConfig (an ideal one is ``ideal``, any other
+    ``realistic``).
+    """
+    if not isinstance(sensing, str):
+        sensing = 'ideal' if sensing.is_ideal else 'realistic'
+    if sensing not in SENSING:
+        raise ValueError(f'sensing: {sensing!r}, expected one of {SENSING}')
+    return f'{kind}.yaml' if sensing == 'ideal' else f'{kind}_{sensing}.yaml'
+
+
+def push_of(sensing='ideal', wrench=None):
+    """Return the push (a dict like PUSH) of an experiment; ``wrench`` (6 values) replaces it.
+
+    The push dict then holds ``wrench`` [fx, fy, fz, mx, my, mz] (N, N m, at the TCP, world
+    axes) instead of ``force_n`` and ``axis``, acting over the same 0.25 s.
+    """
+    base = PUSH if sensing == 'ideal' else PUSH_REALISTIC
+    if wrench is None:
+        return dict(base)
+    w = np.asarray(wrench, dtype=float).reshape(-1)
+    if w.shape != (6,) or not np.all(np.isfinite(w)) or not w.any():
+        raise ValueError(f'wrench: expected 6 finite values fx fy fz (N) mx my mz (N m), not '
+                         f'all zero, got {np.asarray(wrench).tolist()}')
+    push = {k: v for k, v in base.items() if k not in ('force_n', 'axis')}
+    push['wrench'] = w.tolist()
+    return push
+
 
 #: Table III of the paper: per joint, max deviation (1e-5 rad) and max torque (N m).
 PAPER_TABLE_III = {
@@ -40,44 +85,100 @@ PAPER_TABLE_III = {
 def paper_profile(push=None):
     """Return the WrenchProfile of the paper's push (or of another dict like PUSH)."""
     p = PUSH if push is None else push
+    if 'wrench' in p:
+        return WrenchProfile([p['start_s'], p['stop_s']], [p['wrench'], np.zeros(6)])
     return WrenchProfile.step(p['force_n'], p['start_s'], p['stop_s'], p['axis'])
 
 
-def paper_setup(mech, kind, params=None, model=None, push=None, substeps=SUBSTEPS):
+def paper_setup(mech, kind, params=None, model=None, push=None, substeps=SUBSTEPS,
+                sensing='ideal'):
     """Return the experiment's wall loop, holding home, and its device with the push.
 
     Arguments as :func:`run_experiment`; nothing has run yet.
     """
-    params = load_params(config_path(f'{kind}.yaml')) if params is None else params
+    if params is None:
+        params = load_params(config_path(controller_file(kind, sensing)))
     loop = WallLoop(mech, params)
     if kind == 'lqr':
         loop.set_model(linearize(mech) if model is None else model)
     loop.set_target_pose(HOME_POSE)
+    if push is None:
+        push = push_of('ideal' if controller_file(kind, sensing) == f'{kind}.yaml'
+                       else 'realistic')
     return loop, VirtualDevice(mech, loop.controller.period, substeps,
-                               profile=paper_profile(push))
+                               profile=paper_profile(push), config=device_config(sensing))
 
 
-def run_experiment(mech, kind, params=None, model=None, push=None, substeps=SUBSTEPS):
+def run_experiment(mech, kind, params=None, model=None, push=None, substeps=SUBSTEPS,
+                   sensing='ideal'):
     """Run the paper's experiment offline for one controller; return its record.
 
     Parameters
     ----------
     kind : {'lqr', 'pid'}
     params : dict, optional
-        Flat controller parameters (default: the installed ``config/<kind>.yaml``).
+        Flat controller parameters (default: the installed ``config/<kind>.yaml``, or
+        ``config/<kind>_realistic.yaml`` under realistic sensing).
     model : LinearModel, optional
         The LQR's design model (default: linearised at home, as the linearizer serves it).
+    push : dict, optional
+        Like PUSH (or :func:`push_of`'s, with a ``wrench``); default the sensing's push.
+    sensing : {'ideal', 'realistic'} or DeviceConfig
+        The device (``sim/sensing.py``); ideal reproduces the paper.
     """
-    loop, device = paper_setup(mech, kind, params, model, push, substeps)
-    record = run_device(device, loop.command, (PUSH if push is None else push)['duration_s'])
+    if push is None:
+        push = push_of('ideal' if controller_file(kind, sensing) == f'{kind}.yaml'
+                       else 'realistic')
+    loop, device = paper_setup(mech, kind, params, model, push, substeps, sensing)
+    record = run_device(device, loop.command, push['duration_s'])
     record['setpoint'] = loop.setpoint.copy()
     record['joint_names'] = list(loop.controller.joint_names)
+    record['push'] = dict(push)
+    record['faults'] = [dict(f) for f in loop.faults]
     return record, loop
 
 
-def record_metrics(record, force=PUSH['force_n'], axis=PUSH['axis'], torque_limit=2.0):
-    """Table III and Table II (disturbance part) numbers of a record (offline or a bag's)."""
-    return disturbance_metrics(record, force, axis, torque_limit)
+def record_metrics(record, force=PUSH['force_n'], axis=PUSH['axis'], torque_limit=2.0,
+                   wrench=None):
+    """Table III and Table II (disturbance part) numbers of a record (offline or a bag's).
+
+    ``wrench`` (6 values, N and N m) replaces ``force`` along ``axis``: the stiffness is then
+    along the force's direction and, for a moment, about its axis
+    (``rotational_stiffness_nm_per_rad``).
+    """
+    if wrench is None:
+        wrench = np.zeros(6)
+        wrench[axis] = force
+    return disturbance_metrics(record, wrench=wrench, torque_limit=torque_limit)
+
+
+def realism_metrics(record, loop, torque_limit=2.0):
+    """Measure what a run on a real device adds: stability, torque noise at rest, faults.
+
+    ``stable``: no fault, no assembly change, torques at their limit in under 1 % of the
+    samples, and every joint back within Table II's 1e-3 rad of the set-point over the last
+    0.1 s (no growing oscillation, no saturation chatter). ``rest_torque_rms_nm``: the RMS
+    of the commanded torque about its mean, per joint, from REST_FROM s to the push (the
+    largest joint, and ``rest_torque_rms_per_joint_nm``).
+    """
+    t, tau, q = record['t'], np.asarray(record['tau']), np.asarray(record['q'])
+    push = record.get('push', PUSH)
+    rest = (t >= REST_FROM) & (t < push['start_s'])
+    if rest.sum() >= 10:
+        window = tau[rest]
+        rms = np.sqrt(np.mean((window - window.mean(axis=0)) ** 2, axis=0))
+    else:
+        rms = np.full(tau.shape[1], np.nan)
+    saturated = float(np.mean(np.any(np.abs(tau) >= torque_limit - 1e-9, axis=1)))
+    tail = t >= t[-1] - 0.1
+    settled = float(np.abs(q[tail] - record['setpoint']).max())
+    faults = list(record.get('faults', loop.faults if loop is not None else []))
+    stable = (not faults and record.get('assembly_changed') is None and saturated < 0.01
+              and settled < 1e-3)
+    return {'stable': bool(stable), 'rest_torque_rms_nm': float(np.nanmax(rms)),
+            'rest_torque_rms_per_joint_nm': rms.tolist(), 'saturated_fraction': saturated,
+            'final_deviation_rad': settled, 'faults': faults,
+            'assembly_changed_s': record.get('assembly_changed')}
 
 
 def step_compliance(mech, loop):
