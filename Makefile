@@ -66,8 +66,8 @@ demo: $(STAMP)
 	@echo "==> python -m tau_haptics_ros model"
 	@$(VENV_PY) -m tau_haptics_ros model
 	@export $(TEST_ENV); \
-	  echo "==> python -m tau_haptics_ros experiment --ros (ROS_DOMAIN_ID=$$ROS_DOMAIN_ID)"; \
-	  $(VENV_PY) -m tau_haptics_ros experiment --ros --out out
+	  echo "==> python -m tau_haptics_ros experiment --ros --sensing both (ROS_DOMAIN_ID=$$ROS_DOMAIN_ID)"; \
+	  $(VENV_PY) -m tau_haptics_ros experiment --ros --sensing both --out out
 
 $(MUTANTS_STAMP): requirements-mutants.txt | $(STAMP)
 	$(VENV_PY) -m pip install --progress-bar off -r requirements-mutants.txt

@@ -9,6 +9,9 @@ measured in the same run:
   runs), and
   ``sim_floor_rtf``: the same number of bare Pinocchio ``constraintDynamics`` calls per
   simulated second, timed alone; ``sim_floor_over_rtf`` is the price of everything else;
+- ``sim_rtf_realistic``: the same under the ``realistic`` device preset, with the
+  controller designed for it; ``device_rtf_ideal`` / ``device_rtf_realistic``: the bare
+  device alone under each preset;
 - ``linearize_analytic_ms`` / ``linearize_fd_ms``: ``linearize`` at home;
 - ``lqr_step_us`` / ``pid_step_us``: one ``step`` of each controller object;
 - with ROS (:func:`~tau_haptics_ros.ros.bench_ros.run_ros_benchmarks`): round trips through
@@ -102,7 +105,41 @@ def sim_benchmark(mech, kind='pid', repeat=3, substeps=None):
     return {'sim_rtf': rtf, 'sim_floor_rtf': floor, 'sim_floor_over_rtf': floor / rtf,
             'sim_period_us': 1e6 * best / round(PUSH['duration_s'] / period),
             'constraint_dynamics_us': 1e6 * call, 'sim_substeps': substeps, **alternative,
-            'sim_breakdown_us': sim_breakdown(mech, kind, substeps, 4 * substeps * call)}
+            'sim_breakdown_us': sim_breakdown(mech, kind, substeps, 4 * substeps * call),
+            **realistic_benchmark(mech, kind, repeat)}
+
+
+def realistic_benchmark(mech, kind='pid', repeat=3):
+    """Time the same experiment under the ``realistic`` device preset (sim/sensing.py).
+
+    Returns ``sim_rtf_realistic`` (simulated s per wall s, best of ``repeat``: encoders,
+    the driver's velocity, the delay, friction, the DAC, stops, the hand; the controller of
+    ``config/<kind>_realistic.yaml``) and ``device_rtf_realistic`` / ``device_rtf_ideal``:
+    the bare device, a constant command, under each preset.
+    """
+    from .sim.closed_loop import run_device
+    from .sim.device import VirtualDevice
+    from .sim.scenario import PUSH_REALISTIC, paper_profile, paper_setup
+    from .sim.sensing import device_config
+    best = np.inf
+    for _ in range(repeat):
+        loop, device = paper_setup(mech, kind, sensing='realistic')
+        start = time.perf_counter()
+        run_device(device, loop.command, PUSH_REALISTIC['duration_s'])
+        best = min(best, time.perf_counter() - start)
+    out = {'sim_rtf_realistic': PUSH_REALISTIC['duration_s'] / best}
+    steps = 300
+    for preset in ('ideal', 'realistic'):
+        hold = np.zeros(len(mech.actuated_idx))
+
+        def bare():
+            device = VirtualDevice(mech, 1e-3, profile=paper_profile(),
+                                   config=device_config(preset))
+            for _ in range(steps):
+                device.measured_state()
+                device.advance(hold)
+        out[f'device_rtf_{preset}'] = steps * 1e-3 / _best_of(bare, repeat, 1)
+    return out
 
 
 def sim_breakdown(mech, kind, substeps, dynamics_s):

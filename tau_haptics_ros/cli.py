@@ -211,9 +211,11 @@ def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=Non
             metrics = scenario.record_metrics(record, wrench=w)
             entry.update(run)
             entry['bag_topics'] = {t: c for t, (_, c) in bag_summary(run['bag']).items()}
+            # the bag's joint_states hold what the device measured (the truth when ideal)
+            measured = {**offline, 'q': offline['q_meas']}
             entry['offline_agreement'] = _agreement(
                 metrics['max_dev_rad'],
-                scenario.record_metrics(offline, wrench=w)['max_dev_rad'])
+                scenario.record_metrics(measured, wrench=w)['max_dev_rad'])
             realism = scenario.realism_metrics({**record, 'faults': offline['faults']}, None)
         else:
             record = offline
@@ -290,11 +292,50 @@ def _print_experiment(report):
     print(f"Figure 3: {report['figure']}")
 
 
+SIDE_BY_SIDE = [
+    ('joint deviation, worst (1e-5 rad)', lambda e: 1e5 * max(e['max_dev_rad'])),
+    ('TCP position dev., worst (mm)', lambda e: max(e['tcp_max_dev_mm'])),
+    ('TCP orientation dev., worst (mrad)', lambda e: 1e3 * max(e['tcp_max_rot_rad'])),
+    ('largest torque (N m)', lambda e: max(e['max_torque_nm'])),
+    ('stiffness along the push (N/mm)', lambda e: _num(e['stiffness_n_per_mm'])),
+    ('torque noise at rest, RMS (N m)', lambda e: _num(e['rest_torque_rms_nm'])),
+    ('stable (1) / not (0)', lambda e: float(e['stable'])),
+    ('meets Table II (1) / not (0)', lambda e: float(e['meets_table_ii'])),
+]
+
+
+def _print_side_by_side(reports):
+    cols = [(kind, sensing, r['controllers'][kind]) for sensing, r in reports.items()
+            for kind in r['controllers']]
+    cols.sort(key=lambda c: (c[0], c[1]))
+    print(f"The wall in the paper's world and on the device as it really is "
+          f"({next(iter(reports.values()))['mode']} runs; realistic: encoders, the driver's "
+          f"velocity, 1 period of delay, friction, DAC, the hand; config/*_realistic.yaml)")
+    print(f"  {'':36}" + ''.join(f'{(k.upper() + " " + s):>16}' for k, s, _ in cols))
+    for label, get in SIDE_BY_SIDE:
+        print(f'  {label:36}' + ''.join(f'{get(e):>16.4g}' for _, _, e in cols))
+
+
 def _cmd_experiment(args):
     import time
     kinds = ['lqr', 'pid'] if args.controller == 'all' else [args.controller]
     start = time.monotonic()
     progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
+    if args.sensing == 'both':
+        reports = {sensing: experiment_report(kinds, ros=args.ros, out_dir=args.out,
+                                              progress=progress, sensing=sensing,
+                                              wrench=args.wrench)
+                   for sensing in ('ideal', 'realistic')}
+        if args.json:
+            print(json.dumps(reports, indent=2))
+            return 0
+        for sensing, report in reports.items():
+            _print_experiment(report)
+            print()
+        _print_side_by_side(reports)
+        print(f'Done in {time.monotonic() - start:.1f} s.')
+        ideal = reports['ideal']['controllers'].values()
+        return 0 if args.wrench is not None or all(e['meets_table_ii'] for e in ideal) else 1
     report = experiment_report(kinds, ros=args.ros, out_dir=args.out, progress=progress,
                                figure=args.figure, sensing=args.sensing, wrench=args.wrench)
     report['wall_time_s'] = time.monotonic() - start
@@ -436,10 +477,10 @@ def build_parser():
     exp.add_argument('--controller', choices=('lqr', 'pid', 'all'), default='all')
     exp.add_argument('--out', default='out', help='folder for bags and the figure (out/)')
     exp.add_argument('--figure', help='PNG of Figure 3 (default: in --out)')
-    exp.add_argument('--sensing', choices=('ideal', 'realistic'), default='ideal',
-                     help="the device: 'ideal' (the paper's, default) or 'realistic' "
+    exp.add_argument('--sensing', choices=('ideal', 'realistic', 'both'), default='ideal',
+                     help="the device: 'ideal' (the paper's, default), 'realistic' "
                           "(encoders, delay, friction, DAC, hand; the controllers of "
-                          "config/*_realistic.yaml)")
+                          "config/*_realistic.yaml) or 'both', side by side")
     exp.add_argument('--wrench', type=float, nargs=6, metavar=('FX', 'FY', 'FZ', 'MX', 'MY',
                                                                'MZ'),
                      help='the push instead of the paper\'s (N, N m, at the TCP, world '

@@ -147,5 +147,5 @@ def test_a_position_on_another_assembly_branch_is_a_fault(tau):
                               kinematics.assembly_branch(tau, tau.q_home))
     loop.q_measured = other            # the device was carried there (the loop tracks it)
     for k in range(loop.loss.limits.branch_every):
-        loop.command(q_act, np.zeros(6), 0.02 + 0.001 * k)
+        loop.command(q_act, np.zeros(6), 0.1 + 0.001 * k)
     assert loop.mode == 'fault' and 'another branch' in loop.faults[-1]['reason']

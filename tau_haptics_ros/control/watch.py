@@ -46,7 +46,8 @@ class LossLimits:
         (s); Table II's settling time.
     branch_every : int
         Control periods between two checks that the measured position assembles on the
-        set-point's branch (a closure solve each).
+        set-point's branch (a closure solve and a determinant, ~100 us together: every
+        50 periods costs 2 us a period and sees a change of branch within 50 ms).
     hold_s, ramp_s : float
         The reaction: gravity compensation of the measured position (the device floats,
         no stiffness, nothing pushes the hand) for ``hold_s``, then the torque ramped down
@@ -57,7 +58,7 @@ class LossLimits:
     deviation_time_s: float = 0.05
     saturation_time_s: float = 0.02
     settle_s: float = 0.1
-    branch_every: int = 10
+    branch_every: int = 50
     hold_s: float = 1.0
     ramp_s: float = 1.0
 

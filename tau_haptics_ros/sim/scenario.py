@@ -158,12 +158,12 @@ def realism_metrics(record, loop, torque_limit=2.0):
     ``stable``: no fault, no assembly change, torques at their limit in under 1 % of the
     samples, and every joint back within Table II's 1e-3 rad of the set-point over the last
     0.1 s (no growing oscillation, no saturation chatter). ``rest_torque_rms_nm``: the RMS
-    of the commanded torque about its mean, per joint, from REST_FROM s to the push (the
-    largest joint, and ``rest_torque_rms_per_joint_nm``).
+    of the commanded torque about its mean, per joint, from REST_FROM s (or half-way to an
+    earlier push) to the push (the largest joint, and ``rest_torque_rms_per_joint_nm``).
     """
     t, tau, q = record['t'], np.asarray(record['tau']), np.asarray(record['q'])
     push = record.get('push', PUSH)
-    rest = (t >= REST_FROM) & (t < push['start_s'])
+    rest = (t >= min(REST_FROM, 0.5 * push['start_s'])) & (t < push['start_s'])
     if rest.sum() >= 10:
         window = tau[rest]
         rms = np.sqrt(np.mean((window - window.mean(axis=0)) ** 2, axis=0))
