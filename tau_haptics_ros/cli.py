@@ -410,6 +410,9 @@ def _cmd_robustness(args):
     kinds = ['lqr', 'pid'] if args.controller == 'all' else [args.controller]
     progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
     report = robustness_report(Mechanism.from_urdf(urdf_path()), kinds, progress=progress)
+    if args.figure:
+        from .figure import plot_tradeoff
+        report['figure'] = str(plot_tradeoff(report, args.figure))
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
@@ -505,6 +508,8 @@ def build_parser():
     rob = verbs.add_parser('robustness', help='delay and encoder margins on the realistic '
                                               'device')
     rob.add_argument('--controller', choices=('lqr', 'pid', 'all'), default='all')
+    rob.add_argument('--figure', help='PNG of the trade-off: stiffness, rest noise and '
+                                      'spectral radius against delay')
     rob.add_argument('--json', action='store_true', help='print one JSON object')
     rob.set_defaults(func=_cmd_robustness)
 

@@ -1,6 +1,6 @@
-"""Figure 3 of the paper: joint deviation and torque per joint, both controllers."""
+"""Figures: the paper's Figure 3 (deviation and torque per joint), and the trade-off."""
 
-__all__ = ['plot_figure3']
+__all__ = ['plot_figure3', 'plot_tradeoff']
 
 LABELS = {'lqr': 'MIMO (LQR)', 'pid': 'SISO (6 PIDs)'}
 COLORS = {'lqr': 'tab:blue', 'pid': 'tab:orange'}
@@ -41,6 +41,48 @@ def plot_figure3(records, path, title=None):
         ax.set_xlabel('time (s)')
     fig.suptitle(title or 'Joint deviation and torque under a 5 N push at the TCP '
                  '(0.05 s to 0.30 s)', fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_tradeoff(report, path):
+    """Write the robustness trade-off as a PNG: stiffness and rest noise against delay.
+
+    Parameters
+    ----------
+    report : dict
+        :func:`~tau_haptics_ros.studies.robustness.robustness_report`'s.
+    path : path
+        PNG to write.
+    """
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, (ax_k, ax_n, ax_r) = plt.subplots(1, 3, figsize=(13, 3.6))
+    for kind, entry in report['controllers'].items():
+        cases = sorted((c for c in entry['cases'] if c['encoder_scale'] == 1),
+                       key=lambda c: c['delay_samples'])
+        d = [c['delay_samples'] for c in cases]
+        stable = [c['stable'] for c in cases]
+        stiff = [c['stiffness_n_per_mm'] if s else float('nan') for c, s in zip(cases, stable)]
+        noise = [c['rest_torque_rms_nm'] if s else float('nan') for c, s in zip(cases, stable)]
+        style = dict(color=COLORS.get(kind), marker='o', label=LABELS.get(kind))
+        ax_k.plot(d, stiff, **style)
+        ax_n.plot(d, noise, **style)
+        ax_r.plot(d, [c['spectral_radius'] for c in cases], **style)
+    ax_k.set_ylabel('stiffness along z (N/mm)')
+    ax_n.set_ylabel('torque noise at rest, RMS (N m)')
+    ax_r.set_ylabel('spectral radius, linear sampled loop')
+    ax_r.axhline(1.0, color='k', lw=0.8)
+    for ax in (ax_k, ax_n, ax_r):
+        ax.set_xlabel('delay (control periods of 1 ms)')
+        ax.grid(True, alpha=0.3)
+    ax_k.legend(fontsize=8)
+    fig.suptitle('Realistic device, nominal encoder, 5 N push along z: designs for 1 period '
+                 'of delay run at 0-5 (unstable cases left out of the first two)', fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
