@@ -118,8 +118,11 @@ def test_tcp_wrench_moves_the_device_as_offline(tau, ros_node, tmp_path):
     from geometry_msgs.msg import WrenchStamped
     from tau_haptics_ros.sim.device import VirtualDevice
     push = [0.0, 0.0, 20.0, 0.0, 0.0, 0.5]
+    # the first state stays unanswered while the wrench is acknowledged: the device's
+    # command time-out must cover that wait however loaded the machine (5 s did not, once,
+    # at a load of 7.5 on 2 cores); a miss still fails the test, it only takes longer
     with node_process('tau_haptics_ros.ros.tau_sim', '-p', 'duration:=0.01', '-p',
-                      'command_timeout:=5.0', '-p', 'sensing:=ideal',
+                      'command_timeout:=30.0', '-p', 'sensing:=ideal',
                       log_path=tmp_path / 'sim.log'):
         probe = SimProbe(ros_node)
         wrench_pub = ros_node.create_publisher(WrenchStamped, 'tcp_wrench', 10)
