@@ -23,6 +23,9 @@ robustness
     The wall controllers designed for the realistic device, on it, with a delay of 0 to 5
     control periods and an encoder 1, 2, 4 and 8 times coarser: stability (simulated, and
     the spectral radius of the linear sampled loop), deviation, stiffness, rest noise.
+soak
+    The three nodes as separate processes in free (real-time) mode on the realistic device,
+    with busy processes beside them and a 5 N push every few seconds: was the wall lost?
 faults
     Break the ROS graph mid-contact (tau_sim or the controller killed and restarted, the
     linearizer late, the controller frozen) and measure how long the wall takes to be held
@@ -432,6 +435,26 @@ def _cmd_robustness(args):
     return 0
 
 
+def _cmd_soak(args):
+    from .ros.soak import run_soaks
+    kinds = ['lqr', 'pid'] if args.controller == 'all' else [args.controller]
+    progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
+    report = run_soaks(kinds, args.seconds, args.load, args.out, progress)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(f"Soak: {report['seconds']:g} s in free (real-time) mode on the realistic "
+              f"device, {report['load']} busy processes beside the nodes, a 5 N push every "
+              f"3 s in changing directions")
+        print(f"  {'':5} {'lost':>5} {'max TCP dev mm':>14} {'max rot mrad':>12} "
+              f"{'late commands':>13} {'faults':>6} {'RTF':>5}")
+        for kind, r in report['controllers'].items():
+            print(f"  {kind.upper():5} {str(r['lost']):>5} {r['max_tcp_dev_mm']:14.4f} "
+                  f"{1e3 * r['max_tcp_rot_rad']:12.3f} {r['late_commands']:13d} "
+                  f"{len(r['faults']):6d} {r['real_time_factor']:5.2f}")
+    return 0 if not any(r['lost'] for r in report['controllers'].values()) else 1
+
+
 GOLDEN_TOPICS = ['/wall_setpoint', '/joint_states', '/effort_controller/commands']
 
 
@@ -512,6 +535,14 @@ def build_parser():
                                       'spectral radius against delay')
     rob.add_argument('--json', action='store_true', help='print one JSON object')
     rob.set_defaults(func=_cmd_robustness)
+
+    soak = verbs.add_parser('soak', help='the three nodes in real time under load, pushed')
+    soak.add_argument('--seconds', type=float, default=60.0, help='simulated s (default 60)')
+    soak.add_argument('--load', type=int, default=2, help='busy processes beside the nodes')
+    soak.add_argument('--controller', choices=('lqr', 'pid', 'all'), default='all')
+    soak.add_argument('--out', default='out', help='folder for the node logs (out/soak/)')
+    soak.add_argument('--json', action='store_true', help='print one JSON object')
+    soak.set_defaults(func=_cmd_soak)
 
     gold = verbs.add_parser('golden', help='record the golden bag of the regression test')
     gold.add_argument('--controller', choices=('lqr', 'pid'), default='pid')

@@ -78,6 +78,7 @@ def test_lockstep_counts_missed_steps_and_saturates(ros_node, tmp_path):
     assert 'command ignored: expected 6 finite torques' in log.read_text()
     assert probe.status['steps'] == 13
     assert probe.status['missed_steps'] == 3  # the three steps nobody answered
+    assert probe.status['late_commands'] == 0  # lockstep waits for the answer
     assert len(probe.states) == 14
     effort = np.array(probe.states[5].effort)
     names = list(probe.states[5].name)
@@ -97,6 +98,9 @@ def test_free_running_on_its_own_defaults_is_the_realistic_device(tau, ros_node,
         probe = SimProbe(ros_node)
         assert probe.spin_until(probe.all_states, 30.0), (len(probe.states), probe.status)
     assert probe.status['steps'] == 100 and probe.status['missed_steps'] == 0
+    # nobody answers: every period's command (none) misses its state
+    assert probe.status['late_commands'] == 100
+    assert probe.status['wall_time_s'] > 0
     assert probe.status['sensing'] == 'realistic' and probe.status['assembly_changed_s'] is None
     assert len(probe.states) == 101   # at wall-clock rate, the first state and one a step
     # no command: gravity pulls the device away from home

@@ -21,7 +21,6 @@ import sys
 import time
 
 import rclpy
-import rclpy.executors
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -31,6 +30,7 @@ from ..bag import write_bag
 from ..resources import config_path
 from .conversions import array_to_pose_msg
 from .qos import LATCHED, RECORD_LATCHED, RECORD_VOLATILE
+from .runner import make_executor
 
 __all__ = ['TOPICS', 'PER_STATE', 'ros_environment', 'run_ros_experiment', 'Recorder',
            'start_node', 'stop_nodes', 'spin_until', 'graph_node']
@@ -127,20 +127,24 @@ def start_node(module, params, log_dir, name, env):
 
 
 @contextlib.contextmanager
-def graph_node(name, env):
+def graph_node(name, env, executor_kind='single'):
     """Yield ``(node, executor)``: a node in a context of its own, in ``env``'s ROS domain.
 
-    The node, its executor and the context are shut down when the block ends.
+    ``executor_kind`` is one of :data:`.runner.EXECUTORS`: 'single' (rclpy's Python
+    SingleThreadedExecutor) or 'events' (its C++ EventsExecutor, which serves a 1 kHz
+    subscription for a fraction of the CPU; serve it with ``spin_once``). The node, its
+    executor and the context are shut down when the block ends.
     """
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=int(env['ROS_DOMAIN_ID']))
     node = rclpy.create_node(name, context=context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor = make_executor(executor_kind, context=context)
     executor.add_node(node)
     try:
         yield node, executor
     finally:
         executor.remove_node(node)
+        executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=context)
 

@@ -22,7 +22,13 @@ by stamp instead, which is exact: only the command stamped with the awaited stat
 advances the device, any other is held as the latest command (``stale_commands``); the
 Float64MultiArray commands are then only held. Pairing stays one state, one answer, even
 when the controller sends safe torques of its own after a fault.
-``free`` advances at wall-clock rate with the latest command.
+``free`` advances at wall-clock rate with the latest command. A period at whose tick the
+latest command does not answer the state published at the previous tick (its
+``joint_commands`` stamp is an earlier state's, or a safe torque's, or the controller
+answers only on ``effort_controller/commands``) is counted in ``late_commands`` (always 0
+in lockstep, which waits for the answer); ``wall_time_s`` is the wall time from the first
+state to the last (steady clock; null in lockstep), so ``sim_time_s / wall_time_s`` is the
+real-time factor.
 
 Sensing and actuation: ``sensing`` names a preset of ``sim/sensing.py``, ``realistic`` by
 default (encoder counts at the motors, the driver's backward-difference velocity, one period
@@ -131,6 +137,10 @@ class TauSimNode(Node):
         self.missed = 0
         self.bad_commands = 0
         self.stale_commands = 0
+        self.late_commands = 0        # free mode: periods whose command answered no state
+        self.answered_stamp = None    # the stamp of the state the latest command answers
+        self.started_at = None        # free mode: steady clock s at the first state ...
+        self.stopped_at = None        # ... and at the last
         self.sent_at_ns = 0
         self.awaiting = False
         self.sent_at = 0.0
@@ -195,6 +205,8 @@ class TauSimNode(Node):
             return
         self.stamped = True
         stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        if self.p['mode'] == 'free':
+            self.answered_stamp = stamp
         if self.p['mode'] == 'lockstep' and self.awaiting and stamp != self.awaited_stamp:
             # not the answer to the state we wait for (an earlier state's, or a safe torque
             # the controller sent on its own): hold it, keep waiting
@@ -278,11 +290,16 @@ class TauSimNode(Node):
             self.started = self._ready_to_start()
             if not self.started:
                 return
+            self.started_at = time.monotonic()
         else:
+            if self.answered_stamp != self.awaited_stamp:
+                # the latest command answers an earlier state (or none): it missed its period
+                self.late_commands += 1
             self.device.advance(self.command, self.external)
         self._publish_state()
         if self._finished():
             self.done = True
+            self.stopped_at = time.monotonic()
             self._publish_status()
 
     def _publish_state(self, final=False):
@@ -337,6 +354,9 @@ class TauSimNode(Node):
         self.status_pub.publish(String(data=json.dumps({
             'steps': self.device.steps, 'sim_time_s': self.device.t, 'missed_steps': self.missed,
             'bad_commands': self.bad_commands, 'stale_commands': self.stale_commands,
+            'late_commands': self.late_commands,
+            'wall_time_s': (None if self.started_at is None
+                            else (self.stopped_at or time.monotonic()) - self.started_at),
             'started': self.started, 'done': self.done, 'matched': self._matched_seen,
             'pid': self.pid, 'sensing': self.p['sensing'],
             'at_stops': list(self.device.at_stops), 'stop_events': self.device.stop_events,

@@ -1,0 +1,406 @@
+"""Soak: the wall over ROS 2 in free (real-time) mode, on the realistic device, under load.
+
+The three nodes run as separate processes on loopback: ``tau_sim`` in ``free`` mode (the
+device advances at wall-clock rate with whatever command came last) under the ``realistic``
+preset, the ``linearizer`` (for the LQR) and the ``wall_controller`` with
+``config/<kind>_realistic.yaml`` (its own ``state_timeout``), beside ``load`` busy
+processes. The user's hand pushes the TCP with ``force`` N for ``PUSH_DURATION`` s every
+``push_every`` s from ``FIRST_PUSH`` s on, along +z, +x, -y, -z, +y, -x in turn (tau_sim's
+scripted disturbance, so the push is in simulated time).
+
+Sequence: start the load; start the linearizer (LQR only) and the wall controller; publish
+the wall set-point (the TCP at home) latched; once the controller reports itself ready,
+start tau_sim, which begins once the controller and this monitor subscribe its
+``joint_states``; wait for ``tau_sim/status`` to say done and for every TCP pose to be in;
+stop the nodes and the load (always).
+
+The wall is *lost* when, after ``SETTLE_S`` of simulated time, the TCP (``tcp_pose``: the
+simulation's truth, not what the controller measures) leaves Table II's disturbance limits
+around its first pose (position by more than 1 mm on any axis, orientation by more than
+1e-3 rad on any axis of the rotation vector of R R0^T, as
+:func:`~tau_haptics_ros.control.requirements.disturbance_metrics` measures it), or when
+tau_sim reports that the device left its assembly branch, at any time. Statuses count only
+from the processes this run started (their ``pid``): a latched status can outlive its node.
+"""
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pinocchio as pin
+from geometry_msgs.msg import PoseStamped
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from ..control.requirements import TABLE_II
+from ..resources import config_path
+from .conversions import array_to_pose_msg, pose_msg_to_array
+from .experiment import graph_node, ros_environment, spin_until, start_node, stop_nodes
+from .qos import LATCHED, RECORD_LATCHED
+
+__all__ = ['KINDS', 'PUSH_DIRECTIONS', 'PUSH_DURATION', 'FIRST_PUSH', 'SETTLE_S',
+           'push_profile', 'TcpWatch', 'run_soak', 'run_soaks']
+
+#: Controllers a soak runs.
+KINDS = ('lqr', 'pid')
+#: The pushes' directions in turn: (world axis, sign): +z, +x, -y, -z, +y, -x.
+PUSH_DIRECTIONS = ((2, 1.0), (0, 1.0), (1, -1.0), (2, -1.0), (1, 1.0), (0, -1.0))
+PUSH_DURATION = 0.25   # s of each push
+FIRST_PUSH = 1.0       # s: simulated time of the first push
+SETTLE_S = 0.5         # s of simulated time before the TCP is held to Table II's limits
+READY_TIMEOUT = 120.0  # s for the controller to be ready (the LQR waits for its model)
+DRAIN_TIMEOUT = 15.0   # s for the last TCP poses to come in after tau_sim is done
+PROGRESS_EVERY = 5.0   # s of simulated time between progress lines
+LOAD_CODE = 'while True: pass'
+
+
+def push_profile(seconds, push_every=3.0, force=5.0):
+    """Return tau_sim's scripted disturbance for a soak: ``(start_times, wrenches)``.
+
+    A push of ``force`` N for ``PUSH_DURATION`` s every ``push_every`` s from ``FIRST_PUSH``
+    s on while before ``seconds``, in the directions of ``PUSH_DIRECTIONS`` in turn; zero
+    in between. ``wrenches`` holds 6 values (fx fy fz mx my mz) per start time.
+
+    Raises
+    ------
+    ValueError
+        ``push_every`` not longer than a push, or a non-finite or negative value.
+    """
+    values = np.array([seconds, push_every, force], dtype=float)
+    if not np.all(np.isfinite(values)) or seconds <= 0 or force < 0:
+        raise ValueError(f'soak: seconds {seconds} must be > 0 and force {force} N >= 0, '
+                         f'both finite')
+    if not push_every > PUSH_DURATION:
+        raise ValueError(f'soak: push_every {push_every} s must be longer than a push '
+                         f'({PUSH_DURATION} s)')
+    times, wrenches = [0.0], [0.0] * 6
+    k = 0
+    while FIRST_PUSH + k * push_every < seconds:
+        start = round(FIRST_PUSH + k * push_every, 9)
+        axis, sign = PUSH_DIRECTIONS[k % len(PUSH_DIRECTIONS)]
+        push = [0.0] * 6
+        push[axis] = sign * float(force)
+        times += [start, round(start + PUSH_DURATION, 9)]
+        wrenches += push + [0.0] * 6
+        k += 1
+    return times, wrenches
+
+
+class TcpWatch:
+    """The TCP against Table II's disturbance limits around its first pose (ROS-free).
+
+    Feed it poses [px, py, pz, alpha, beta, gamma] (m, rad) in time order with :meth:`add`;
+    the deviations count from ``settle`` s of (simulated) time on.
+
+    Attributes
+    ----------
+    max_dev_m, max_rot_rad : ndarray
+        Largest position (m) and rotation-vector (rad) deviation per axis after ``settle``.
+    lost_at, lost_reason : float or None, str or None
+        The first time (s) the TCP was outside the limits after ``settle``, and how.
+    """
+
+    def __init__(self, settle=SETTLE_S, position_limit=TABLE_II['tcp_position_m'],
+                 orientation_limit=TABLE_II['tcp_orientation_rad']):
+        self.settle = settle
+        self.position_limit = position_limit
+        self.orientation_limit = orientation_limit
+        self.p0 = self.r0 = None
+        self.max_dev_m = np.zeros(3)
+        self.max_rot_rad = np.zeros(3)
+        self.samples = 0
+        self.lost_at = None
+        self.lost_reason = None
+
+    def add(self, t, pose):
+        """Take the pose at time ``t`` (s); the first one taken is the reference."""
+        pose = np.asarray(pose, dtype=float)
+        self.samples += 1
+        if self.p0 is None:
+            self.p0, self.r0 = pose[:3].copy(), pin.rpy.rpyToMatrix(pose[3:])
+            return
+        if t < self.settle:
+            return
+        dev = np.abs(pose[:3] - self.p0)
+        rot = np.abs(pin.log3(pin.rpy.rpyToMatrix(pose[3:]) @ self.r0.T))
+        np.maximum(self.max_dev_m, dev, out=self.max_dev_m)
+        np.maximum(self.max_rot_rad, rot, out=self.max_rot_rad)
+        if self.lost_at is None:
+            if dev.max() > self.position_limit:
+                self.lose(t, f'TCP {dev.max() * 1e3:.3f} mm from its first pose (limit '
+                             f'{self.position_limit * 1e3:g} mm)')
+            elif rot.max() > self.orientation_limit:
+                self.lose(t, f'TCP rotated {rot.max():.2e} rad from its first pose (limit '
+                             f'{self.orientation_limit:g} rad)')
+
+    def lose(self, t, reason):
+        """Record that the wall was lost at ``t`` (s) for ``reason``, unless it already was."""
+        if self.lost_at is None:
+            self.lost_at, self.lost_reason = float(t), reason
+
+
+class _Monitor:
+    """This process's side of the graph: the set-point, the TCP poses and the statuses.
+
+    The poses are kept as received (serialized) and measured at the end, so that the
+    monitor takes as little CPU from the nodes as it can while they run. ``joint_states``
+    is subscribed (raw, only counted) so that tau_sim starts once this monitor listens too,
+    and unsubscribed once it has started.
+    """
+
+    def __init__(self, node):
+        self.poses = []           # serialized geometry_msgs/PoseStamped, in arrival order
+        self.states = 0
+        self.status = {}          # node name -> its latest status, whichever process sent it
+        self.pids = {}            # node name -> pid of the process this run started
+        self.mode_counts = {}     # the running controller's statuses, per mode
+        node.create_subscription(PoseStamped, '/tcp_pose', self.poses.append, RECORD_LATCHED,
+                                 raw=True)
+        self.node = node
+        self.state_sub = node.create_subscription(JointState, '/joint_states', self._on_state,
+                                                  RECORD_LATCHED, raw=True)
+        for name in ('wall_controller', 'tau_sim'):
+            node.create_subscription(String, f'/{name}/status',
+                                     lambda m, n=name: self._on_status(n, m), LATCHED)
+        home = PoseStamped(pose=array_to_pose_msg(np.zeros(6)))
+        home.header.frame_id = 'world'
+        # latched, as a wall set-point should be: a controller that starts later gets it
+        self.setpoint_pub = node.create_publisher(PoseStamped, '/wall_setpoint', LATCHED)
+        self.setpoint_pub.publish(home)
+
+    def _on_state(self, data):
+        self.states += 1
+
+    def stop_listening_to_states(self):
+        """Unsubscribe ``joint_states`` (once tau_sim has started: it takes CPU from it)."""
+        if self.state_sub is not None:
+            self.node.destroy_subscription(self.state_sub)
+            self.state_sub = None
+
+    def _on_status(self, name, msg):
+        status = json.loads(msg.data)
+        self.status[name] = status
+        if name == 'wall_controller' and status.get('pid') == self.pids.get(name):
+            mode = status.get('mode')
+            self.mode_counts[mode] = self.mode_counts.get(mode, 0) + 1
+
+    def current(self, name):
+        """Return the latest status of the ``name`` process this run started ({} if none)."""
+        status = self.status.get(name, {})
+        return status if status.get('pid') == self.pids.get(name) else {}
+
+    def measure(self, settle=SETTLE_S):
+        """Measure every pose received, in stamp order.
+
+        Returns a :class:`TcpWatch` and the trace: times (K,) in s and poses (K, 6)
+        [px, py, pz, alpha, beta, gamma] (m, rad; NaN where a pose was not finite).
+        """
+        watch = TcpWatch(settle)
+        poses = []
+        for data in self.poses:
+            msg = deserialize_message(data, PoseStamped)
+            poses.append((msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, msg.pose))
+        poses.sort(key=lambda item: item[0])
+        trace = np.full((len(poses), 6), np.nan)
+        for k, (t, pose) in enumerate(poses):
+            try:
+                trace[k] = pose_msg_to_array(pose)
+            except ValueError as err:        # a non-finite pose: the simulation diverged
+                watch.lose(t, str(err))
+                continue
+            watch.add(t, trace[k])
+        return watch, np.array([t for t, _ in poses]), trace
+
+
+def _start_load(count):
+    return [subprocess.Popen([sys.executable, '-c', LOAD_CODE], stdin=subprocess.DEVNULL,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            for _ in range(int(count))]
+
+
+def _stop_load(procs):
+    for proc in procs:
+        proc.kill()
+    for proc in procs:
+        proc.wait()
+
+
+def _cpu_seconds(pid):
+    # user + system CPU time of a running process (Linux /proc), or None
+    try:
+        fields = pathlib.Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def _list_param(name, values):
+    return f"{name}:=[{', '.join(repr(float(v)) for v in values)}]"
+
+
+def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_every=3.0,
+             force=5.0):
+    """Soak one controller over ROS 2 in free mode under load (see the module text).
+
+    Parameters
+    ----------
+    kind : {'lqr', 'pid'}
+    seconds : float
+        Simulated time tau_sim runs (s); in free mode about as long in wall time.
+    load : int
+        Busy processes beside the nodes.
+    out_dir : path
+        Node logs go to ``out_dir/soak/logs_<kind>/``.
+    progress : callable, optional
+        Called with one line of text at each stage.
+    push_every, force : float
+        A push of ``force`` N every ``push_every`` s (:func:`push_profile`).
+
+    Returns
+    -------
+    dict
+        ``lost`` (bool), ``lost_at_s`` and ``lost_reason`` (the first loss, or None),
+        ``max_tcp_dev_mm`` and ``max_tcp_rot_rad`` (largest over the axes after the
+        settling time), ``late_commands`` (tau_sim's count of periods at whose tick the
+        latest command did not answer the state of the tick before), ``faults`` (the
+        controller's ``faults_seen``, its last 10 faults: {t_s, reason}) and
+        ``fault_count`` (all of them), ``steps``, ``sim_time_s``,
+        ``wall_time_s`` (tau_sim's, first state to last), ``real_time_factor``,
+        ``mode_counts`` (the controller's statuses per mode), ``controller_mode`` (its
+        last), ``assembly_changed_s``, ``done``, ``poses`` (TCP poses received),
+        ``pushes``, ``exited`` (nodes that ended on their own, with their exit codes),
+        ``cpu_s`` (CPU seconds each node process and this monitor used, start to end),
+        ``trace`` (the TCP poses received: ``t`` (K,) s and ``pose`` (K, 6) m, rad, in an
+        .npz) and ``logs``.
+
+    Raises
+    ------
+    ValueError
+        An unknown controller, or a bad push profile or load.
+    TimeoutError
+        The controller was not ready, or tau_sim did not start.
+    RuntimeError
+        A node exited while the soak waited for it.
+    """
+    if kind not in KINDS:
+        raise ValueError(f'soak: controller {kind!r}, expected one of {KINDS}')
+    if int(load) != load or load < 0:
+        raise ValueError(f'soak: load {load} must be a whole number of processes >= 0')
+    seconds = float(seconds)
+    times, wrenches = push_profile(seconds, push_every, force)
+    say = progress or (lambda line: None)
+    log_dir = pathlib.Path(out_dir) / 'soak' / f'logs_{kind}'
+    log_dir.mkdir(parents=True, exist_ok=True)
+    env = ros_environment()
+    sim_args = [config_path('tau_sim.yaml'), 'sensing:=realistic', 'mode:=free',
+                f'duration:={seconds!r}', 'wait_for_subscribers:=2',
+                _list_param('disturbance.start_times', times),
+                _list_param('disturbance.wrenches', wrenches)]
+    busy = []
+    procs = {}
+    try:
+        busy = _start_load(load)
+        say(f'{kind}: {len(busy)} busy processes started')
+        # the C++ executor: it serves the 1 kHz poses for a fraction of the Python one's CPU
+        with graph_node(f'soak_monitor_{kind}', env, 'events') as (node, executor):
+            monitor = _Monitor(node)
+            cpu_start = time.process_time()
+
+            def start(name, args):
+                procs[name] = start_node(f'tau_haptics_ros.ros.{name}', args, log_dir, name,
+                                         env)
+                monitor.pids[name] = procs[name][0].pid
+
+            def exited():
+                return {name: proc.returncode for name, (proc, _) in procs.items()
+                        if proc.poll() is not None}
+
+            def wait_for(predicate, limit, what):
+                # a node that died ends the wait at once: it will not be ready later
+                spin_until(executor, lambda: predicate() or exited(), limit,
+                           f'{kind}: {what} within {limit:.0f} s; node logs in {log_dir}')
+                if exited():
+                    raise RuntimeError(f'{kind}: {what}: nodes exited {exited()}; node logs '
+                                       f'in {log_dir}')
+
+            if kind == 'lqr':
+                start('linearizer', [])
+            start('wall_controller', [config_path(f'{kind}_realistic.yaml')])
+            wait_for(lambda: monitor.current('wall_controller').get('ready'), READY_TIMEOUT,
+                     'the wall controller was not ready')
+            say(f'{kind}: wall_controller ready (holding the TCP at home); starting tau_sim '
+                f'(free, realistic, {seconds:g} s, {len(times) // 2} pushes of {force:g} N)')
+            start('tau_sim', sim_args)
+            wait_for(lambda: monitor.current('tau_sim').get('started'), READY_TIMEOUT,
+                     'tau_sim did not start')
+            monitor.stop_listening_to_states()
+            shown = [-1]
+
+            def sim_done():
+                status = monitor.current('tau_sim')
+                block = int(status.get('sim_time_s', 0.0) // PROGRESS_EVERY)
+                if block != shown[0]:
+                    shown[0] = block
+                    say(f"{kind}: tau_sim at {status['sim_time_s']:.1f} s simulated "
+                        f"({status['steps']} steps, {status['late_commands']} late commands, "
+                        f"controller {monitor.current('wall_controller').get('mode')})")
+                return bool(status.get('done')) or bool(exited())
+            # free mode runs at wall-clock rate, or slower on a loaded machine
+            spin_until(executor, sim_done, 3 * seconds + 60.0)
+            status = monitor.current('tau_sim')
+            if status.get('done'):
+                # the last poses, however late the monitor's share of the CPU brings them
+                spin_until(executor, lambda: len(monitor.poses) >= status['steps'] + 1,
+                           DRAIN_TIMEOUT)
+            # the last statuses (a fault reported at the end)
+            spin_until(executor, lambda: False, 0.3)
+            controller = monitor.current('wall_controller')
+            status = monitor.current('tau_sim')
+            ended = exited()
+            mode_counts = dict(monitor.mode_counts)
+            cpu = {name: _cpu_seconds(proc.pid) for name, (proc, _) in procs.items()}
+            cpu['monitor'] = time.process_time() - cpu_start
+            watch, t_trace, trace = monitor.measure()
+    finally:
+        stop_nodes(list(procs.values()))
+        _stop_load(busy)
+    trace_path = log_dir / 'tcp_trace.npz'
+    np.savez_compressed(trace_path, t=t_trace, pose=trace)
+    if status.get('assembly_changed_s') is not None:
+        watch.lose(status['assembly_changed_s'], 'the device left its assembly branch')
+    sim_time, wall_time = status.get('sim_time_s', 0.0), status.get('wall_time_s')
+    result = {
+        'controller': kind, 'seconds': seconds, 'load': int(load),
+        'lost': watch.lost_at is not None, 'lost_at_s': watch.lost_at,
+        'lost_reason': watch.lost_reason,
+        'max_tcp_dev_mm': float(watch.max_dev_m.max() * 1e3),
+        'max_tcp_rot_rad': float(watch.max_rot_rad.max()),
+        'late_commands': status.get('late_commands'),
+        'faults': controller.get('faults_seen', []), 'fault_count': controller.get('faults'),
+        'steps': status.get('steps', 0), 'sim_time_s': sim_time, 'wall_time_s': wall_time,
+        'real_time_factor': sim_time / wall_time if wall_time else None,
+        'mode_counts': mode_counts, 'controller_mode': controller.get('mode'),
+        'assembly_changed_s': status.get('assembly_changed_s'),
+        'done': bool(status.get('done')), 'poses': watch.samples,
+        'pushes': len(times) // 2, 'exited': ended, 'cpu_s': cpu,
+        'trace': str(trace_path), 'logs': str(log_dir)}
+    say(f"{kind}: {'LOST' if result['lost'] else 'held'}: TCP within "
+        f"{result['max_tcp_dev_mm']:.3f} mm / {result['max_tcp_rot_rad']:.2e} rad, "
+        f"{result['late_commands']} late commands in {result['steps']} steps, RTF "
+        f"{result['real_time_factor'] or 0:.2f}, {result['fault_count']} faults")
+    return result
+
+
+def run_soaks(kinds=KINDS, seconds=60.0, load=2, out_dir='out', progress=None):
+    """Soak several controllers one after the other (:func:`run_soak`).
+
+    Returns ``{'seconds', 'load', 'controllers': {kind: result}}``.
+    """
+    return {'seconds': float(seconds), 'load': int(load),
+            'controllers': {kind: run_soak(kind, seconds, load, out_dir, progress)
+                            for kind in kinds}}

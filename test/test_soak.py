@@ -1,0 +1,41 @@
+"""The soak's own measures, offline: its push profile and its test of a lost wall.
+
+The soak itself (``python -m tau_haptics_ros soak``, :mod:`tau_haptics_ros.ros.soak`: the
+three nodes in free, real-time mode on the realistic device beside busy processes, pushed
+in changing directions) does not hold the wall on the 2-core machine yet (README), so no
+test runs it over ROS: a test of it would fail.
+"""
+
+import numpy as np
+import pytest
+
+from tau_haptics_ros.ros.soak import FIRST_PUSH, PUSH_DURATION, TcpWatch, push_profile
+
+
+def test_the_pushes_change_direction_and_stop():
+    times, wrenches = push_profile(8.0, push_every=3.0, force=5.0)
+    w = np.array(wrenches).reshape(-1, 6)
+    assert times == [0.0, 1.0, 1.25, 4.0, 4.25, 7.0, 7.25]
+    assert not w[0].any()                       # at rest until the first push
+    assert w[1].tolist() == [0, 0, 5, 0, 0, 0]  # +z
+    assert w[3].tolist() == [5, 0, 0, 0, 0, 0]  # +x
+    assert w[5].tolist() == [0, -5, 0, 0, 0, 0]  # -y
+    assert not w[2::2].any()                    # each push ends after PUSH_DURATION
+    assert np.allclose(np.array(times[2::2]) - times[1::2], PUSH_DURATION)
+    assert push_profile(FIRST_PUSH, 3.0, 5.0) == ([0.0], [0.0] * 6)     # no push fits
+    with pytest.raises(ValueError, match='push_every 0.2 s must be longer than a push'):
+        push_profile(8.0, push_every=0.2)
+
+
+def test_the_wall_is_lost_outside_table_ii_after_the_settling_time():
+    watch = TcpWatch(settle=0.5)
+    watch.add(0.0, np.zeros(6))
+    watch.add(0.2, [0.005, 0, 0, 0, 0, 0])           # settling: not counted
+    watch.add(0.6, [0, 0, 0.0009, 0, 0.0009, 0])     # within both limits
+    assert watch.lost_at is None
+    assert watch.max_dev_m.max() == pytest.approx(0.0009)
+    assert watch.max_rot_rad[1] == pytest.approx(0.0009)
+    watch.add(0.7, [0, 0, 0, 0.0011, 0, 0])          # rotated past 1 mrad about x
+    assert watch.lost_at == 0.7 and 'rotated' in watch.lost_reason
+    watch.add(0.8, [0.002, 0, 0, 0, 0, 0])           # lost once: the first loss stays
+    assert watch.lost_at == 0.7 and watch.max_dev_m[0] == pytest.approx(0.002)
