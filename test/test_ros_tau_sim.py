@@ -151,3 +151,20 @@ def test_tcp_wrench_moves_the_device_as_offline(tau, ros_node, tmp_path):
     final = probe.states[-1]
     assert np.abs(np.array(final.position) - device.q).max() < 1e-12
     assert np.abs(device.q - tau.q_home).max() > 1e-5  # it did move
+
+
+def test_a_breakthrough_is_reported_stops_and_assembly(ros_node, tmp_path):
+    """40 N along z with no torque: the device reports joints at their stops, a new assembly."""
+    log = tmp_path / 'sim.log'
+    with node_process('tau_haptics_ros.ros.tau_sim', '-p', 'duration:=0.55', '-p',
+                      'command_timeout:=5.0', '-p', 'sensing:=realistic', '-p',
+                      'disturbance.start_times:=[0.0]', '-p',
+                      'disturbance.wrenches:=[0.0,0.0,40.0,0.0,0.0,0.0]', log_path=log):
+        probe = SimProbe(ros_node)
+        answered = probe.spin_until(probe.answerer([0.0] * 6), 60.0)
+        assert answered, (probe.status, log.read_text())
+    status = probe.status
+    assert status['missed_steps'] == 0 and status['sensing'] == 'realistic'
+    assert status['stop_events'] >= 1            # offline: chain1_ball_x at 0.16 s
+    assert status['assembly_changed_s'] is not None and status['assembly_changed_s'] <= 0.55
+    assert 'left its assembly branch' in log.read_text()
