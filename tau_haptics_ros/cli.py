@@ -167,16 +167,6 @@ def _agreement(ros, offline):
             'within_1pct_or_1e-7': bool(np.all(diff <= np.maximum(0.01 * offline, 1e-7)))}
 
 
-def _sim_push_args(push, sensing):
-    """tau_sim parameters for an experiment's push and sensing (over its config file)."""
-    wrench = push['wrench'] if 'wrench' in push else [
-        push['force_n'] if i == push['axis'] else 0.0 for i in range(6)]
-    return [f'sensing:={sensing}', f"duration:={push['duration_s']}",
-            f"disturbance.start_times:=[{push['start_s']},{push['stop_s']}]",
-            'disturbance.wrenches:=[' + ','.join(str(float(v)) for v in [*wrench] + [0.0] * 6)
-            + ']']
-
-
 def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=None,
                       sensing='ideal', wrench=None):
     """Run the paper's experiment for each controller; the JSON ``experiment`` prints.
@@ -205,10 +195,10 @@ def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=Non
         entry = {'params': scenario.controller_file(kind, sensing)}
         if ros:
             from .bag import bag_summary, record_from_bag
-            from .ros.experiment import run_ros_experiment
+            from .ros.experiment import run_ros_experiment, sim_push_args
             run = run_ros_experiment(
                 kind, out, config_path(scenario.controller_file(kind, sensing)),
-                progress=say, sim_args=_sim_push_args(push, sensing))
+                progress=say, sim_args=sim_push_args(push, sensing))
             record = record_from_bag(run['bag'], mech)
             record['push'] = push
             metrics = scenario.record_metrics(record, wrench=w)

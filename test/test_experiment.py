@@ -151,3 +151,26 @@ def test_golden_bag_replayed_into_wall_controller(tau, ros_node, tmp_path):
     diff = np.abs(np.array(answers) - np.array(efforts))
     assert diff.max() <= 1e-9, diff.max()
     assert np.abs(np.array(efforts)).max() > 0.1  # a real control signal, not zeros
+
+
+@pytest.mark.ros
+def test_the_realistic_device_over_ros_is_the_offline_one(tau, tmp_path):
+    """The PIDs on the realistic device: the bag holds what the offline run measured.
+
+    tau_sim publishes the motors as their encoders and drivers report them, so the bag's
+    actuated positions are the offline run's ``q_meas`` (whole counts) and its commands the
+    offline torques, state for state, through the delay, the friction and the hand.
+    """
+    from tau_haptics_ros.resources import config_path
+    from tau_haptics_ros.ros.experiment import run_ros_experiment, sim_push_args
+    push = scenario.push_of('realistic')
+    run = run_ros_experiment('pid', tmp_path, config_path('pid_realistic.yaml'),
+                             sim_args=sim_push_args(push, 'realistic'))
+    assert run['missed_steps'] == 0
+    record = record_from_bag(run['bag'], tau)
+    offline, _ = scenario.run_experiment(tau, 'pid', sensing='realistic')
+    steps = int(round(push['duration_s'] / 1e-3)) + 1
+    assert record['counts'] == {'joint_states': steps, 'commands': steps, 'tcp_pose': steps}
+    assert np.allclose(record['q'], offline['q_meas'], atol=1e-12, rtol=0)
+    assert np.allclose(record['tau'], offline['tau'], atol=1e-9, rtol=0)
+    assert np.allclose(record['tcp'], offline['tcp'], atol=1e-12, rtol=0)

@@ -32,8 +32,8 @@ from .conversions import array_to_pose_msg
 from .qos import LATCHED, RECORD_LATCHED, RECORD_VOLATILE
 from .runner import make_executor
 
-__all__ = ['TOPICS', 'PER_STATE', 'ros_environment', 'run_ros_experiment', 'Recorder',
-           'start_node', 'stop_nodes', 'spin_until', 'graph_node']
+__all__ = ['TOPICS', 'PER_STATE', 'ros_environment', 'run_ros_experiment', 'sim_push_args',
+           'Recorder', 'start_node', 'stop_nodes', 'spin_until', 'graph_node']
 
 #: Every topic of the experiment: (message class, rosbag2 type name, transient local: the
 #: publisher keeps a history that a late subscriber asks for, see :mod:`.qos`).
@@ -180,6 +180,20 @@ def stop_nodes(procs):
             proc.kill()
             proc.wait()
         log.close()
+
+
+def sim_push_args(push, sensing):
+    """Return tau_sim's parameters (``name:=value``) for a push and a sensing preset.
+
+    ``push`` is a dict like :data:`~tau_haptics_ros.sim.scenario.PUSH` (or with a
+    ``wrench``); the parameters go over tau_sim's file.
+    """
+    wrench = push['wrench'] if 'wrench' in push else [
+        push['force_n'] if i == push['axis'] else 0.0 for i in range(6)]
+    return [f'sensing:={sensing}', f"duration:={push['duration_s']}",
+            f"disturbance.start_times:=[{push['start_s']},{push['stop_s']}]",
+            'disturbance.wrenches:=[' + ','.join(str(float(v)) for v in [*wrench] + [0.0] * 6)
+            + ']']
 
 
 def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, timeout=120.0,
