@@ -429,13 +429,14 @@ def _cmd_soak(args):
     from .ros.soak import run_soaks
     kinds = ['lqr', 'pid'] if args.controller == 'all' else [args.controller]
     progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
-    report = run_soaks(kinds, args.seconds, args.load, args.out, progress)
+    report = run_soaks(kinds, args.seconds, args.load, args.out, progress,
+                       load_nice=args.load_nice)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         print(f"Soak: {report['seconds']:g} s in free (real-time) mode on the realistic "
-              f"device, {report['load']} busy processes beside the nodes, a 5 N push every "
-              f"3 s in changing directions")
+              f"device, {report['load']} busy processes beside the nodes (nice "
+              f"{report['load_nice']}), a 5 N push every 3 s in changing directions")
         print(f"  {'':5} {'lost':>5} {'max TCP dev mm':>14} {'max rot mrad':>12} "
               f"{'late commands':>13} {'faults':>6} {'RTF':>5}")
         for kind, r in report['controllers'].items():
@@ -529,6 +530,9 @@ def build_parser():
     soak = verbs.add_parser('soak', help='the three nodes in real time under load, pushed')
     soak.add_argument('--seconds', type=float, default=60.0, help='simulated s (default 60)')
     soak.add_argument('--load', type=int, default=2, help='busy processes beside the nodes')
+    soak.add_argument('--load-nice', type=int, default=0, choices=range(0, 20),
+                      metavar='0..19', help="the busy processes' niceness (default 0, the "
+                                            "nodes' priority; 19: below the control loop)")
     soak.add_argument('--controller', choices=('lqr', 'pid', 'all'), default='all')
     soak.add_argument('--out', default='out', help='folder for the node logs (out/soak/)')
     soak.add_argument('--json', action='store_true', help='print one JSON object')

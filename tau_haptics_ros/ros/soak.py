@@ -217,9 +217,12 @@ class _Monitor:
         return watch, np.array([t for t, _ in poses]), trace
 
 
-def _start_load(count):
+def _start_load(count, niceness=0):
+    def lower():
+        os.nice(niceness)
     return [subprocess.Popen([sys.executable, '-c', LOAD_CODE], stdin=subprocess.DEVNULL,
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                             preexec_fn=lower if niceness else None)
             for _ in range(int(count))]
 
 
@@ -244,7 +247,7 @@ def _list_param(name, values):
 
 
 def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_every=3.0,
-             force=5.0):
+             force=5.0, load_nice=0):
     """Soak one controller over ROS 2 in free mode under load (see the module text).
 
     Parameters
@@ -254,6 +257,9 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
         Simulated time tau_sim runs (s); in free mode about as long in wall time.
     load : int
         Busy processes beside the nodes.
+    load_nice : int
+        Their niceness (0: the nodes' priority; 19: below it, as a real-time control
+        computer runs its loop above other work).
     out_dir : path
         Node logs go to ``out_dir/soak/logs_<kind>/``.
     progress : callable, optional
@@ -304,7 +310,7 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
     busy = []
     procs = {}
     try:
-        busy = _start_load(load)
+        busy = _start_load(load, load_nice)
         say(f'{kind}: {len(busy)} busy processes started')
         # the C++ executor: it serves the 1 kHz poses for a fraction of the Python one's CPU
         with graph_node(f'soak_monitor_{kind}', env, 'events') as (node, executor):
@@ -396,11 +402,13 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
     return result
 
 
-def run_soaks(kinds=KINDS, seconds=60.0, load=2, out_dir='out', progress=None):
+def run_soaks(kinds=KINDS, seconds=60.0, load=2, out_dir='out', progress=None, load_nice=0):
     """Soak several controllers one after the other (:func:`run_soak`).
 
     Returns ``{'seconds', 'load', 'controllers': {kind: result}}``.
     """
     return {'seconds': float(seconds), 'load': int(load),
-            'controllers': {kind: run_soak(kind, seconds, load, out_dir, progress)
+            'load_nice': int(load_nice),
+            'controllers': {kind: run_soak(kind, seconds, load, out_dir, progress,
+                                           load_nice=load_nice)
                             for kind in kinds}}
