@@ -148,7 +148,21 @@ def test_device_config_builds_presets_with_overrides():
     ((), {'passive_armature': -1e-6}, 'passive_armature: expected a finite inertia >= 0'),
     ((), {'hand': 'firm'}, 'hand: expected None or a HandModel'),
     ((), {'hand': {'mass': -1}}, 'hand mass: expected a positive finite number, got -1'),
-    ((), {'hand': {'grip': 1}}, 'hand: unknown field(s) grip'),
+    ((), {'hand': {'grip': 1}}, 'hand: unknown field(s) grip; expected some of mass, '
+                                'stiffness, damping'),
+    ((), {'delay': 1, 'lag': 2}, 'unknown field(s) delay, lag; expected some of '
+                                 'encoder_counts_per_rev, encoder_offset,'),
+    ((None,), {'seed': 1.5}, 'device config seed: expected an integer, got 1.5'),
+    ((), {'encoder_counts_per_rev': 0}, 'None or an integer >= 1 (counts per motor '
+                                        'revolution), got 0'),
+    ((), {'torque_bits': 33}, 'torque_bits: expected None or an integer from 2 to 32'),
+    ((), {'velocity_filter_hz': 0.0}, 'velocity_filter_hz: expected None or a positive'),
+    ((), {'velocity_filter_hz': float('inf')}, 'velocity_filter_hz'),
+    ((), {'encoder_offset': float('nan')}, 'encoder_offset'),
+    ((), {'hand': 3}, 'hand: expected None or a HandModel (or, through device_config, a '
+                      'dict of its mass, stiffness, damping)'),
+    ((['ideal'],), {}, "expected a preset name ('ideal', 'realistic'), a DeviceConfig or "
+                       "None, got ['ideal']"),
 ])
 def test_bad_configurations_are_refused_by_name(args, kwargs, message):
     with pytest.raises(DeviceConfigError) as err:
@@ -196,3 +210,29 @@ def test_hand_coupling_sums_its_forces():
     second = hand.coupling([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 1e-3)
     assert hand.total == pytest.approx([a + b for a, b in zip(first, second)])
     assert hand.force.tolist() == second and 0 < first[2] < second[2] < 5.0
+
+
+def test_the_edges_of_each_range_are_accepted():
+    config = device_config(encoder_counts_per_rev=1, encoder_offset=0.0, physics_substeps=1,
+                           torque_bits=2, assembly_check_every=1, velocity_filter_hz=0.5,
+                           seed=np.int64(3))
+    assert (config.encoder_counts_per_rev, config.physics_substeps, config.torque_bits,
+            config.assembly_check_every) == (1, 1, 2, 1)
+    assert device_config(torque_bits=32).torque_bits == 32
+
+
+def test_backward_difference_of_exact_positions_without_an_encoder():
+    """No encoder: the driver differences the true positions over the period."""
+    period = 1e-3
+    sensor = VelocitySensor('backward_difference', period, [TAU_COUNT])
+    got = [sensor.update(np.array([9.0]), np.array([q]), None) for q in (0.5, 0.5025, 0.5)]
+    assert got[0].tolist() == [0.0]
+    assert got[1][0] == pytest.approx(2.5) and got[2][0] == pytest.approx(-2.5)
+
+
+def test_a_dac_refuses_limits_it_cannot_span():
+    for limits in ([2.0, 0.0], [2.0, -1.0]):
+        with pytest.raises(ValueError):
+            TorqueDac(np.array(limits), 12)
+    dac = TorqueDac(np.array([0.5, 0.5]), 4)          # steps of 2 * 0.5 / 16 = 1/16 N m
+    assert dac([0.1, -0.49]).tolist() == [0.125, -0.5]

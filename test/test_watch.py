@@ -25,10 +25,13 @@ def test_deviation_counts_only_beyond_its_time():
     det = LossDetector(LossLimits(deviation_rad=1e-3, deviation_time_s=0.05), NAMES)
     ref, calm = np.zeros(3), np.zeros(3, dtype=bool)
     off = np.array([0.0, 2e-3, 0.0])
+    assert det.update(2.0, off, ref, calm) is None
+    assert det.update(2.05, off, ref, calm) is None        # 0.05 s: not longer than
+    why = det.update(2.051, off, ref, calm)
+    assert why == ('wall lost: j2 0.002 rad from its reference (limit 0.001 rad) for '
+                   '0.051 s (limit 0.05 s)')
+    det.reset()
     assert det.update(0.0, off, ref, calm) is None
-    assert det.update(0.05, off, ref, calm) is None        # 0.05 s: not longer than
-    why = det.update(0.051, off, ref, calm)
-    assert why.startswith('wall lost: j2 0.002 rad from its reference (limit 0.001 rad)')
     det.reset()
     assert det.update(0.06, off, ref, calm) is None         # forgotten
     assert det.update(0.08, np.full(3, 1e-3), ref, calm) is None   # at the limit: not beyond
@@ -57,11 +60,17 @@ def test_fault_ramp_holds_then_ramps_down():
 
 
 @pytest.mark.parametrize('field, value', [('deviation_rad', 0.0), ('saturation_time_s', -1.0),
-                                          ('hold_s', float('nan')), ('branch_every', 0),
+                                          ('hold_s', float('nan')), ('hold_s', -1.0),
+                                          ('settle_s', -0.1), ('branch_every', 0),
                                           ('branch_every', 2.5)])
 def test_bad_limits_are_named(field, value):
     with pytest.raises(ControllerError, match=field):
         LossLimits(**{field: value})
+
+
+def test_the_smallest_limits_are_accepted():
+    limits = LossLimits(hold_s=0.0, ramp_s=0.0, settle_s=0.0, branch_every=1)
+    assert limits.branch_every == 1 and limits.hold_s == 0.0
 
 
 PUSH_AT = 0.15   # s: the set-point held for loss.settle_time (0.1 s) already
