@@ -236,3 +236,44 @@ def test_a_dac_refuses_limits_it_cannot_span():
             TorqueDac(np.array(limits), 12)
     dac = TorqueDac(np.array([0.5, 0.5]), 4)          # steps of 2 * 0.5 / 16 = 1/16 N m
     assert dac([0.1, -0.49]).tolist() == [0.125, -0.5]
+
+
+def test_the_hand_on_a_moving_handle_follows_its_ode_on_every_axis():
+    """Against a fine explicit RK4 of m xdd = F_u - k (x - p) - b (xd - pd), p = p0 + u t.
+
+    The handle moves at a constant velocity u (different per axis) and the push differs per
+    axis: the implicit midpoint at 1 ms follows the fine solution's force to 1 %, and the
+    coupling adds each axis's force to its own total.
+    """
+    model = HandModel(mass=0.3, stiffness=500.0, damping=5.0)
+    p0, u = np.array([0.01, -0.02, 0.03]), np.array([0.05, -0.02, 0.01])
+    push = np.array([2.0, -1.0, 5.0])
+    hand = Hand(model, p0)
+    hand.push = push.tolist()
+    h, steps = 1e-3, 200
+    forces = []
+    for k in range(steps):
+        hand.total = [0.0, 0.0, 0.0]
+        forces.append(hand.coupling((p0 + u * k * h).tolist(), u.tolist(), h))
+        assert hand.total == forces[-1]
+    # the reference: RK4 at 1e-6 s of the same ODE, from rest at p0
+    m, kk, b = model.mass, model.stiffness, model.damping
+    x, v, fine = p0.copy(), np.zeros(3), []
+    dt = 1e-6
+
+    def acc(t, x, v):
+        return (push - kk * (x - (p0 + u * t)) - b * (v - u)) / m
+    for n in range(int(steps * h / dt)):
+        t = n * dt
+        k1x, k1v = v, acc(t, x, v)
+        k2x, k2v = v + 0.5 * dt * k1v, acc(t + 0.5 * dt, x + 0.5 * dt * k1x, v + 0.5 * dt * k1v)
+        k3x, k3v = v + 0.5 * dt * k2v, acc(t + 0.5 * dt, x + 0.5 * dt * k2x, v + 0.5 * dt * k2v)
+        k4x, k4v = v + dt * k3v, acc(t + dt, x + dt * k3x, v + dt * k3v)
+        x = x + dt / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
+        v = v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        if (n + 1) % int(h / dt) == 0:
+            fine.append(kk * (x - (p0 + u * (t + dt))) + b * (v - u))
+    forces, fine = np.array(forces), np.array(fine)
+    scale = np.abs(fine).max(axis=0)
+    assert np.all(np.abs(forces[50:] - fine[50:]).max(axis=0) < 0.01 * scale), (
+        np.abs(forces - fine).max(axis=0), scale)
