@@ -184,8 +184,7 @@ def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=Non
     out.mkdir(parents=True, exist_ok=True)
     mech = Mechanism.from_urdf(urdf_path())
     push = scenario.push_of(sensing, wrench)
-    w = np.asarray(push['wrench'] if 'wrench' in push else
-                   [push['force_n'] if i == push['axis'] else 0.0 for i in range(6)])
+    w = scenario.push_wrench(push)
     report = {'mode': 'ros' if ros else 'offline', 'sensing': sensing, 'push': push,
               'controllers': {}}
     records = {}

@@ -15,13 +15,27 @@ import math
 
 import numpy as np
 
-__all__ = ['Controller', 'ControllerError']
+__all__ = ['Controller', 'ControllerError', 'check_fields']
 
 _add_reduce = np.add.reduce
 
 
 class ControllerError(ValueError):
     """A controller configuration or design that cannot be used, with the reason."""
+
+
+def check_fields(obj, what, names, expected, strict=True):
+    """Refuse a field of ``obj`` that is not finite and above zero (or >= 0 if not ``strict``).
+
+    Raises
+    ------
+    ControllerError
+        ``'<what> <name>: expected <expected>, got <value>'`` for the first bad field.
+    """
+    for name in names:
+        value = getattr(obj, name)
+        if not (np.isfinite(value) and (value > 0 if strict else value >= 0)):
+            raise ControllerError(f'{what} {name}: expected {expected}, got {value!r}')
 
 
 class Controller:

@@ -297,13 +297,13 @@ class WallLoop:
         if ((q < self._lower).any() or (q > self._upper).any()
                 or (np.abs(qd) > self._vmax).any()):
             return self.reject(f'joint state rejected: {self._outside_limits(q, qd)}')
-        if self.mode == 'fault':
-            return self._fault_command(q, qd, t, now)
         restart = self.taking_over
         if not restart and self.last_stamp is not None and t < self.last_stamp:
             return self.reject(f'joint state rejected: stamp {t:.9f} s is earlier than the '
                                f'last accepted {self.last_stamp:.9f} s (stamps must not go '
                                f'backwards)')
+        if self.mode == 'fault':
+            return self._fault_command(q, qd, t, now)
         if restart:
             try:
                 self.q_measured = kinematics.solve_closure(self.mech, q, self.q_measured)
@@ -412,13 +412,10 @@ class WallLoop:
 
     def _fault_command(self, q, qd, t, now):
         """Return the fault reaction's torque: gravity compensation of ``q``, scaled in time."""
-        if self.last_stamp is not None and t < self.last_stamp:
-            return self.reject(f'joint state rejected: stamp {t:.9f} s is earlier than the '
-                               f'last accepted {self.last_stamp:.9f} s (stamps must not go '
-                               f'backwards)')
-        tau = self._gravity_torque(q) * self._fault_ramp.scale(t)
+        scale = self._fault_ramp.scale(t)
+        tau = self._gravity_torque(q) * scale
         self.fault = (f'{self.faults[-1]["reason"]}; fault reaction: gravity compensation, '
-                      f'{self._fault_ramp.scale(t):.2f} of it (a new wall set-point re-arms)')
+                      f'{scale:.2f} of it (a new wall set-point re-arms)')
         self.last_stamp = t
         self.last_valid = t if now is None else float(now)
         self.rejected = None

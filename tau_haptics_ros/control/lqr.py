@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass
 import control
 import numpy as np
 
-from .base import Controller, ControllerError
+from .base import Controller, ControllerError, check_fields
 from .estimator import KalmanEstimator, KalmanSettings
 from .sampled import check_sampled_stability, discrete_plant
 
@@ -69,11 +69,8 @@ class LqrWeights:
     discrete: bool = True
 
     def __post_init__(self):
-        for name in ('position', 'velocity', 'integral', 'effort'):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0):
-                raise ControllerError(f'LQR weight {name}: expected a finite number >= 0, got '
-                                      f'{value!r}')
+        check_fields(self, 'LQR weight', ('position', 'velocity', 'integral', 'effort'),
+                     'a finite number >= 0', strict=False)
         if not self.effort > 0:
             raise ControllerError(f'LQR weight effort: must be > 0, got {self.effort!r}')
         if not 0 <= self.setpoint_weight <= 1:

@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .base import Controller, ControllerError
+from .base import Controller, ControllerError, check_fields
 from .sampled import check_sampled_stability
 
 __all__ = ['PidTargets', 'PidGains', 'PidController', 'siso_plants']
@@ -61,12 +61,8 @@ class PidTargets:
     tracking_ratio: float = 1.0
 
     def __post_init__(self):
-        for name in ('natural_frequency', 'damping', 'pole_ratio', 'filter_n',
-                     'tracking_ratio'):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ControllerError(f'PID target {name}: expected a positive number, got '
-                                      f'{value!r}')
+        check_fields(self, 'PID target', ('natural_frequency', 'damping', 'pole_ratio',
+                                          'filter_n', 'tracking_ratio'), 'a positive number')
         for name in ('b', 'c'):
             value = getattr(self, name)
             if not (np.isfinite(value) and 0 <= value <= 1):

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import ControllerError
+from .base import ControllerError, check_fields
 
 __all__ = ['LossLimits', 'LossDetector', 'FaultRamp']
 
@@ -63,16 +63,10 @@ class LossLimits:
     ramp_s: float = 1.0
 
     def __post_init__(self):
-        for name in ('deviation_rad', 'deviation_time_s', 'saturation_time_s'):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ControllerError(f'loss limit {name}: expected a positive number, got '
-                                      f'{value!r}')
-        for name in ('hold_s', 'ramp_s', 'settle_s'):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0):
-                raise ControllerError(f'fault reaction {name}: expected a number >= 0 (s), '
-                                      f'got {value!r}')
+        check_fields(self, 'loss limit', ('deviation_rad', 'deviation_time_s',
+                                          'saturation_time_s'), 'a positive number')
+        check_fields(self, 'fault reaction', ('hold_s', 'ramp_s', 'settle_s'),
+                     'a number >= 0 (s)', strict=False)
         if isinstance(self.branch_every, bool) or int(self.branch_every) != self.branch_every \
                 or self.branch_every < 1:
             raise ControllerError(f'loss limit branch_every: expected an integer >= 1 '

@@ -28,6 +28,7 @@ from std_msgs.msg import Float64MultiArray, String
 
 from ..bag import write_bag
 from ..resources import config_path
+from ..sim.scenario import push_wrench
 from .conversions import array_to_pose_msg
 from .qos import LATCHED, RECORD_LATCHED, RECORD_VOLATILE
 from .runner import make_executor
@@ -188,8 +189,7 @@ def sim_push_args(push, sensing):
     ``push`` is a dict like :data:`~tau_haptics_ros.sim.scenario.PUSH` (or with a
     ``wrench``); the parameters go over tau_sim's file.
     """
-    wrench = push['wrench'] if 'wrench' in push else [
-        push['force_n'] if i == push['axis'] else 0.0 for i in range(6)]
+    wrench = push_wrench(push)
     return [f'sensing:={sensing}', f"duration:={push['duration_s']}",
             f"disturbance.start_times:=[{push['start_s']},{push['stop_s']}]",
             'disturbance.wrenches:=[' + ','.join(str(float(v)) for v in [*wrench] + [0.0] * 6)

@@ -27,8 +27,8 @@ from .sensing import device_config
 
 __all__ = ['PAPER_TABLE_III', 'PUSH', 'PUSH_REALISTIC', 'SENSING', 'paper_profile',
            'paper_setup', 'run_experiment', 'record_metrics', 'realism_metrics',
-           'controller_file', 'push_of', 'step_compliance', 'table_iii', 'format_table_iii',
-           'HOME_POSE']
+           'controller_file', 'sensing_name', 'push_of', 'push_wrench', 'step_compliance',
+           'table_iii', 'format_table_iii', 'HOME_POSE']
 
 #: The paper's disturbance: 5 N along z at the TCP from 0.05 s to 0.30 s; 0.6 s simulated.
 PUSH = {'force_n': PUSH_N, 'start_s': PUSH_START, 'stop_s': PUSH_STOP, 'duration_s': PUSH_END,
@@ -42,16 +42,24 @@ HOME_POSE = np.zeros(6)
 REST_FROM = 0.1
 
 
+def sensing_name(sensing):
+    """Return ``'ideal'`` or ``'realistic'`` for a preset name or a DeviceConfig.
+
+    An ideal DeviceConfig is ``ideal``, any other ``realistic``; an unknown name is refused.
+    """
+    if not isinstance(sensing, str):
+        return 'ideal' if sensing.is_ideal else 'realistic'
+    if sensing not in SENSING:
+        raise ValueError(f'sensing: {sensing!r}, expected one of {SENSING}')
+    return sensing
+
+
 def controller_file(kind, sensing='ideal'):
     """Return the parameter file name of a controller designed for ``sensing``.
 
-    ``sensing`` is a preset name or a DeviceConfig (an ideal one is ``ideal``, any other
-    ``realistic``).
+    ``sensing`` is a preset name or a DeviceConfig (see :func:`sensing_name`).
     """
-    if not isinstance(sensing, str):
-        sensing = 'ideal' if sensing.is_ideal else 'realistic'
-    if sensing not in SENSING:
-        raise ValueError(f'sensing: {sensing!r}, expected one of {SENSING}')
+    sensing = sensing_name(sensing)
     return f'{kind}.yaml' if sensing == 'ideal' else f'{kind}_{sensing}.yaml'
 
 
@@ -61,7 +69,7 @@ def push_of(sensing='ideal', wrench=None):
     The push dict then holds ``wrench`` [fx, fy, fz, mx, my, mz] (N, N m, at the TCP, world
     axes) instead of ``force_n`` and ``axis``, acting over the same 0.25 s.
     """
-    base = PUSH if sensing == 'ideal' else PUSH_REALISTIC
+    base = PUSH if sensing_name(sensing) == 'ideal' else PUSH_REALISTIC
     if wrench is None:
         return dict(base)
     w = np.asarray(wrench, dtype=float).reshape(-1)
@@ -71,6 +79,15 @@ def push_of(sensing='ideal', wrench=None):
     push = {k: v for k, v in base.items() if k not in ('force_n', 'axis')}
     push['wrench'] = w.tolist()
     return push
+
+
+def push_wrench(push):
+    """Return the wrench [fx, fy, fz, mx, my, mz] (N, N m) a push dict applies."""
+    if 'wrench' in push:
+        return np.asarray(push['wrench'], dtype=float)
+    wrench = np.zeros(6)
+    wrench[push['axis']] = push['force_n']
+    return wrench
 
 
 #: Table III of the paper: per joint, max deviation (1e-5 rad) and max torque (N m).
@@ -85,9 +102,7 @@ PAPER_TABLE_III = {
 def paper_profile(push=None):
     """Return the WrenchProfile of the paper's push (or of another dict like PUSH)."""
     p = PUSH if push is None else push
-    if 'wrench' in p:
-        return WrenchProfile([p['start_s'], p['stop_s']], [p['wrench'], np.zeros(6)])
-    return WrenchProfile.step(p['force_n'], p['start_s'], p['stop_s'], p['axis'])
+    return WrenchProfile([p['start_s'], p['stop_s']], [push_wrench(p), np.zeros(6)])
 
 
 def paper_setup(mech, kind, params=None, model=None, push=None, substeps=SUBSTEPS,
@@ -103,8 +118,7 @@ def paper_setup(mech, kind, params=None, model=None, push=None, substeps=SUBSTEP
         loop.set_model(linearize(mech) if model is None else model)
     loop.set_target_pose(HOME_POSE)
     if push is None:
-        push = push_of('ideal' if controller_file(kind, sensing) == f'{kind}.yaml'
-                       else 'realistic')
+        push = push_of(sensing)
     return loop, VirtualDevice(mech, loop.controller.period, substeps,
                                profile=paper_profile(push), config=device_config(sensing))
 
@@ -127,8 +141,7 @@ def run_experiment(mech, kind, params=None, model=None, push=None, substeps=SUBS
         The device (``sim/sensing.py``); ideal reproduces the paper.
     """
     if push is None:
-        push = push_of('ideal' if controller_file(kind, sensing) == f'{kind}.yaml'
-                       else 'realistic')
+        push = push_of(sensing)
     loop, device = paper_setup(mech, kind, params, model, push, substeps, sensing)
     record = run_device(device, loop.command, push['duration_s'])
     record['setpoint'] = loop.setpoint.copy()
@@ -146,10 +159,7 @@ def record_metrics(record, force=PUSH['force_n'], axis=PUSH['axis'], torque_limi
     along the force's direction and, for a moment, about its axis
     (``rotational_stiffness_nm_per_rad``).
     """
-    if wrench is None:
-        wrench = np.zeros(6)
-        wrench[axis] = force
-    return disturbance_metrics(record, wrench=wrench, torque_limit=torque_limit)
+    return disturbance_metrics(record, force, axis, torque_limit, wrench)
 
 
 def realism_metrics(record, loop, torque_limit=2.0):

@@ -14,7 +14,6 @@
 #   encoder_margin         the coarsest s such that every s' <= s was stable (1 period of delay)
 """Delay and encoder margins of the wall controllers on the realistic device (``robustness``)."""
 
-import numpy as np
 
 from ..control.requirements import TABLE_II
 from ..control.sampled import spectral_radius
@@ -125,14 +124,3 @@ def robustness_report(mech, kinds=('lqr', 'pid'), delays=DELAYS, scales=ENCODER_
             'cases': cases,
         }
     return out
-
-
-def stiffness_tradeoff(report):
-    """Rows (controller, delay, stiffness N/mm, rest noise N m) of the nominal-encoder cases."""
-    rows = []
-    for kind, entry in report['controllers'].items():
-        for c in entry['cases']:
-            if c['encoder_scale'] == 1:
-                rows.append((kind, c['delay_samples'], c['stiffness_n_per_mm'],
-                             c['rest_torque_rms_nm'], c['stable']))
-    return np.array(rows, dtype=object)
