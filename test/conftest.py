@@ -19,6 +19,7 @@ import pathlib
 
 import pytest
 
+from tau_haptics_ros.linear import linearize
 from tau_haptics_ros.mechanism import Mechanism
 from tau_haptics_ros.resources import urdf_path
 from tau_haptics_ros.ros.experiment import ros_environment
@@ -58,6 +59,12 @@ def pytest_collection_modifyitems(config, items):
 def tau():
     """Load the TAU device as shipped (gravity on)."""
     return Mechanism.from_urdf(urdf_path())
+
+
+@pytest.fixture
+def model(tau):
+    """Return TAU's linear model at home (per test: mutation testing maps tests to calls)."""
+    return linearize(tau)
 
 
 @pytest.fixture(scope='session')

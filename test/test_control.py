@@ -12,15 +12,9 @@ from tau_haptics_ros.control.config import build_controller, load_params
 from tau_haptics_ros.control.loop import WallLoop
 from tau_haptics_ros.control.pid import siso_plants
 from tau_haptics_ros.control.requirements import TABLE_II, evaluate, step_metrics
-from tau_haptics_ros.linear import linearize
 from tau_haptics_ros.resources import config_path
 from tau_haptics_ros.sim.closed_loop import run_closed_loop
 from tau_haptics_ros.sim.device import WrenchProfile
-
-
-@pytest.fixture
-def model(tau):
-    return linearize(tau)
 
 
 def _controller(kind, model, **kw):

@@ -22,11 +22,6 @@ KINDS = ['lqr', 'pid']
 NAMES = list(DEFAULTS['joint_names'])
 
 
-@pytest.fixture
-def model(tau):
-    return linearize(tau)
-
-
 def _controller(kind, model):
     return build_controller(load_params(config_path(f'{kind}.yaml')), model)
 

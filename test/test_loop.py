@@ -9,6 +9,7 @@ taking over a device at rest off home.
 import numpy as np
 import pytest
 
+from loops import wall_loop
 from tau_haptics_ros import dynamics, kinematics
 from tau_haptics_ros.control.base import ControllerError
 from tau_haptics_ros.control.config import load_params
@@ -18,18 +19,9 @@ from tau_haptics_ros.resources import config_path
 
 OFF_HOME = np.array([0.01, -0.005, 0.008, 0.03, 0.0, -0.02])    # m, rad: a set-point off home
 OTHER = np.array([-0.004, 0.006, -0.01, 0.0, 0.04, 0.02])
-
-
-@pytest.fixture
-def model(tau):
-    return linearize(tau)
-
-
-def _loop(tau, model, kind, **overrides):
-    loop = WallLoop(tau, {**load_params(config_path(f'{kind}.yaml')), **overrides})
-    if kind == 'lqr':
-        assert loop.set_model(model) is True              # the LQR designs on it
-    return loop
+#: a device moving (rad/s) and pushed (the torques it reports applying, N m) when taken over
+MOVING_QD = np.array([0.02, -0.01, 0.03, 0.0, -0.02, 0.01])
+PUSHED_TAU = np.array([0.3, -0.2, 0.1, 0.05, -0.1, 0.2])
 
 
 def _at(tau, pose):
@@ -59,7 +51,7 @@ def test_status_reports_the_loop(tau, model):
 
 
 def test_counters_count_every_rejection(tau, model):
-    loop = _loop(tau, model, 'lqr', state_timeout=0.1)
+    loop = wall_loop(tau, model, 'lqr', state_timeout=0.1)
     q0 = tau.q_home[tau.actuated_idx]
     for k in range(3):
         loop.command(q0, np.zeros(6), 0.0, now=0.0)
@@ -106,7 +98,7 @@ def test_joint_limits_are_closed_intervals(tau, model):
     (No assembled TAU configuration reaches a position limit, +-3.1 rad: a state there is
     refused by the closure solve anyway.)
     """
-    loop = _loop(tau, model, 'pid')
+    loop = wall_loop(tau, model, 'pid')
     lower = tau.model.lowerPositionLimit[tau.actuated_idx]
     upper = tau.model.upperPositionLimit[tau.actuated_idx]
     vmax = tau.model.velocityLimit[tau.actuated_idx]
@@ -150,7 +142,7 @@ def test_an_approach_between_two_poses_off_home_blends_the_feedforward(tau, mode
     gravity feed-forward with it, in proportion to the way done.
     """
     speed = 0.2
-    loop = _loop(tau, model, kind, setpoint_speed=speed)
+    loop = wall_loop(tau, model, kind, setpoint_speed=speed)
     q_a, full_a = _at(tau, OFF_HOME)
     q_b, full_b = _at(tau, OTHER)
     loop.set_target_pose(OFF_HOME)
@@ -181,7 +173,7 @@ def test_taking_over_at_rest_off_home_holds_there(tau, model):
     """A device resting at the set-point off home: the loop starts holding, no approach."""
     q_a, full_a = _at(tau, OFF_HOME)
     for kind in ('lqr', 'pid'):
-        loop = _loop(tau, model, kind)
+        loop = wall_loop(tau, model, kind)
         loop.set_target_pose(OFF_HOME)
         tau_out = loop.command(q_a, np.zeros(6), 0.0)
         assert loop.mode == 'holding' and np.array_equal(loop.reference, loop.setpoint)
@@ -189,7 +181,7 @@ def test_taking_over_at_rest_off_home_holds_there(tau, model):
                                                      -2.0, 2.0), atol=1e-9)
         assert tau_out is not None and np.all(np.isfinite(tau_out))
     # a state a little away from the set-point (more than one period's step) is approached
-    loop = _loop(tau, model, 'pid')
+    loop = wall_loop(tau, model, 'pid')
     loop.set_target_pose(OFF_HOME)
     loop.command(q_a + 0.01, np.zeros(6), 0.0)
     assert loop.mode == 'approaching'
@@ -202,12 +194,12 @@ def test_reported_efforts_are_used_only_when_they_can_be(tau, model):
     for effort, continued in ((applied, True), (np.full(6, np.nan), False),
                               (applied[:5], False), (np.zeros(6), False), (None, False),
                               (np.ones(6), True)):
-        loop = _loop(tau, model, 'pid')
+        loop = wall_loop(tau, model, 'pid')
         out = loop.command(q0, np.zeros(6), 0.0, effort=effort)
         if continued:
             assert np.allclose(out, np.clip(effort, -2, 2), atol=1e-12), effort
         else:
-            fresh = _loop(tau, model, 'pid')
+            fresh = wall_loop(tau, model, 'pid')
             assert np.array_equal(out, fresh.command(q0, np.zeros(6), 0.0)), effort
 
 
@@ -231,10 +223,10 @@ def test_pids_are_designed_where_they_hold(tau, model):
 
     def same(a, b):
         return np.allclose(a.kp, b.kp, rtol=1e-9, atol=0)
-    loop = _loop(tau, model, 'pid')
+    loop = wall_loop(tau, model, 'pid')
     loop.command(q_a, np.zeros(6), 0.0)                     # found off home: held there
     assert same(loop.controller, there)
-    loop = _loop(tau, model, 'pid')
+    loop = wall_loop(tau, model, 'pid')
     loop.set_target_pose(OFF_HOME)
     assert same(loop.controller, there)
     loop.command(tau.q_home[tau.actuated_idx], np.zeros(6), 0.0)
@@ -252,7 +244,7 @@ def test_pids_are_designed_where_they_hold(tau, model):
     waiting = WallLoop(tau, load_params(config_path('lqr.yaml')))
     waiting.command(q_a, np.zeros(6), 0.0)
     assert waiting.fallback and same(waiting.controller, there)
-    switched = _loop(tau, model, 'pid')
+    switched = wall_loop(tau, model, 'pid')
     switched.set_target_pose(OFF_HOME)
     switched.command(q_a, np.zeros(6), 0.0)
     switched.update_params({'controller': 'lqr'})            # no model yet: PIDs hold
@@ -260,7 +252,7 @@ def test_pids_are_designed_where_they_hold(tau, model):
 
 
 def test_parameter_changes_report_what_they_did(tau, model):
-    lqr = _loop(tau, model, 'lqr')
+    lqr = wall_loop(tau, model, 'lqr')
     lqr.command(tau.q_home[tau.actuated_idx], np.zeros(6), 0.0)
     assert lqr.update_params({'lqr.position_weight': 2e8}) is True
     assert lqr.ready and not lqr.fallback and lqr.designed and lqr.kind == 'lqr'
@@ -274,7 +266,7 @@ def test_parameter_changes_report_what_they_did(tau, model):
 def test_a_setpoint_step_through_zero_is_approached(tau, model):
     """From a set-point to its mirror across home: the joints move twice the offset."""
     small = np.array([0.0005, 0.0, 0.0005, 0.0, 0.0, 0.0])
-    loop = _loop(tau, model, 'pid')
+    loop = wall_loop(tau, model, 'pid')
     q_a, _ = _at(tau, small)
     loop.set_target_pose(small)
     loop.command(q_a, np.zeros(6), 0.0)
@@ -285,8 +277,8 @@ def test_a_setpoint_step_through_zero_is_approached(tau, model):
 
 
 def test_workspace_parameters_bound_the_setpoints(tau, model):
-    loop = _loop(tau, model, 'pid',
-                 **{'workspace.half_angle': 0.05, 'workspace.half_side': 0.005})
+    loop = wall_loop(tau, model, 'pid',
+                     **{'workspace.half_angle': 0.05, 'workspace.half_side': 0.005})
     with pytest.raises(ValueError, match=r'alpha = 0.08 rad \(limit \+-0.05\)'):
         loop.set_target_pose([0.0, 0.0, 0.0, 0.08, 0.0, 0.0])
     with pytest.raises(ValueError, match=r'px = 0.008 m \(limit \+-0.005\)'):
@@ -296,17 +288,15 @@ def test_workspace_parameters_bound_the_setpoints(tau, model):
 
 def test_a_restarted_controller_continues_a_moving_device(tau, model):
     """Bumpless with the device moving: the first torque is the reported one, for both."""
-    q0 = tau.q_home[tau.actuated_idx]
-    qd = np.array([0.02, -0.01, 0.03, 0.0, -0.02, 0.01])
-    applied = np.array([0.3, -0.2, 0.1, 0.05, -0.1, 0.2])
+    q0, qd, applied = tau.q_home[tau.actuated_idx], MOVING_QD, PUSHED_TAU
     for kind in ('lqr', 'pid'):
-        loop = _loop(tau, model, kind)
+        loop = wall_loop(tau, model, kind)
         loop.set_target_pose(np.zeros(6))
         assert np.allclose(loop.command(q0, qd, 0.0, effort=applied), applied, atol=1e-9)
     # and a set-point change while moving continues the torque being applied: beside a twin
     # that keeps its set-point, the same states get the same torques but for one period's
     # share of the feed-forward's blend (a reset that forgot the velocity: 1.4 N m off)
-    changed, kept = _loop(tau, model, 'lqr'), _loop(tau, model, 'lqr')
+    changed, kept = wall_loop(tau, model, 'lqr'), wall_loop(tau, model, 'lqr')
     for k in range(5):
         state = (q0 + 1e-6 * k, 0.1 * qd, k * 1e-3)
         assert np.array_equal(changed.command(*state), kept.command(*state))
@@ -329,7 +319,7 @@ def test_what_the_loop_says_when_it_refuses_and_recovers(tau, model):
 
 
 def test_joint_limit_messages_list_only_the_joints_beyond(tau, model):
-    loop = _loop(tau, model, 'pid')
+    loop = wall_loop(tau, model, 'pid')
     q0 = tau.q_home[tau.actuated_idx]
     lower = tau.model.lowerPositionLimit[tau.actuated_idx]
     upper = tau.model.upperPositionLimit[tau.actuated_idx]
@@ -369,7 +359,7 @@ def test_the_safe_state_holds_what_it_can_when_the_position_does_not_assemble(ta
 
     A sensor glitch the loop cannot see: the gravity torque cannot be computed there.
     """
-    loop = _loop(tau, model, 'pid', state_timeout=0.01)
+    loop = wall_loop(tau, model, 'pid', state_timeout=0.01)
     q0 = tau.q_home[tau.actuated_idx]
     loop.command(q0, np.zeros(6), 0.0, now=0.0)
     far = q0 + np.array([1.5, 0.0, 0.0, 0.0, 0.0, 0.0])           # inside the URDF limits
@@ -380,7 +370,7 @@ def test_the_safe_state_holds_what_it_can_when_the_position_does_not_assemble(ta
 
 def test_a_law_that_fails_brings_the_safe_state(tau, model):
     """Defences the checks make unreachable, forced: no design, non-finite torques."""
-    loop = _loop(tau, model, 'pid', state_timeout=0.05)
+    loop = wall_loop(tau, model, 'pid', state_timeout=0.05)
     q0 = tau.q_home[tau.actuated_idx]
     loop.command(q0, np.zeros(6), 0.0, now=0.0)
     safe = loop.safe_torque.copy()
@@ -400,11 +390,9 @@ def test_a_law_that_fails_brings_the_safe_state(tau, model):
 
 def test_taking_over_a_moving_device_without_a_setpoint_continues_it(tau, model):
     """No set-point yet (none latched), the device moving and pushed: its torque goes on."""
-    q0 = tau.q_home[tau.actuated_idx]
-    qd = np.array([0.02, -0.01, 0.03, 0.0, -0.02, 0.01])
-    applied = np.array([0.3, -0.2, 0.1, 0.05, -0.1, 0.2])
+    q0, qd, applied = tau.q_home[tau.actuated_idx], MOVING_QD, PUSHED_TAU
     for kind in ('lqr', 'pid'):
-        loop = _loop(tau, model, kind)
+        loop = wall_loop(tau, model, kind)
         assert np.allclose(loop.command(q0, qd, 0.0, effort=applied), applied, atol=1e-9)
 
 
@@ -413,7 +401,7 @@ def test_the_lqr_takes_over_a_device_at_rest_near_the_setpoint_without_a_kick(ta
 
     The reference snaps to the set-point and the integrator takes the small error.
     """
-    loop = _loop(tau, model, 'lqr')
+    loop = wall_loop(tau, model, 'lqr')
     loop.set_target_pose(np.zeros(6))
     q = tau.q_home[tau.actuated_idx] + np.array([1e-4, -1e-4, 5e-5, 0.0, 1e-4, -5e-5])
     out = loop.command(q, np.zeros(6), 0.0)
@@ -422,7 +410,7 @@ def test_the_lqr_takes_over_a_device_at_rest_near_the_setpoint_without_a_kick(ta
 
 
 def test_a_pid_parameter_change_keeps_the_pids_ready(tau, model):
-    loop = _loop(tau, model, 'pid')
+    loop = wall_loop(tau, model, 'pid')
     loop.command(tau.q_home[tau.actuated_idx], np.zeros(6), 0.0)
     assert loop.update_params({'pid.natural_frequency': 80.0})
     assert loop.ready and not loop.fallback and loop.kind == 'pid'

@@ -13,30 +13,17 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 from sensor_msgs.msg import JointState
 
+from loops import wall_loop
 from tau_haptics_ros import dynamics, kinematics
 from tau_haptics_ros.control.base import ControllerError
 from tau_haptics_ros.control.config import load_params
 from tau_haptics_ros.control.loop import WallLoop
-from tau_haptics_ros.linear import linearize
 from tau_haptics_ros.resources import config_path
 from tau_haptics_ros.ros.conversions import joint_state_to_arrays
 from tau_haptics_ros.sim.device import VirtualDevice, WrenchProfile
 
 KINDS = ['lqr', 'pid']
 LIMIT = 2.0  # N m, config/*.yaml
-
-
-@pytest.fixture
-def model(tau):
-    """Linear model at home."""
-    return linearize(tau)
-
-
-def _loop(tau, model, kind, **overrides):
-    loop = WallLoop(tau, {**load_params(config_path(f'{kind}.yaml')), **overrides})
-    if kind == 'lqr':
-        loop.set_model(model)
-    return loop
 
 
 def _run(loop, device, steps, on_step=None):
@@ -56,7 +43,7 @@ def _run(loop, device, steps, on_step=None):
 
 @pytest.mark.parametrize('kind', KINDS)
 def test_bad_states_are_ignored_without_touching_the_loop(tau, model, kind):
-    loop, twin = _loop(tau, model, kind), _loop(tau, model, kind)
+    loop, twin = wall_loop(tau, model, kind), wall_loop(tau, model, kind)
     q0 = tau.q_home[tau.actuated_idx]
     for k in range(5):
         assert np.array_equal(loop.command(q0, np.zeros(6), k * 1e-3),
@@ -79,7 +66,7 @@ def test_bad_states_are_ignored_without_touching_the_loop(tau, model, kind):
 
 
 def test_rejections_name_the_value(tau, model):
-    loop = _loop(tau, model, 'pid')
+    loop = wall_loop(tau, model, 'pid')
     q0 = tau.q_home[tau.actuated_idx]
     loop.command(q0, np.zeros(6), 0.0)
     q = q0.copy()
@@ -92,7 +79,7 @@ def test_rejections_name_the_value(tau, model):
 
 @pytest.mark.parametrize('kind', KINDS)
 def test_watchdog_safe_state_then_bumpless_recovery(tau, model, kind):
-    loop = _loop(tau, model, kind, state_timeout=0.02)
+    loop = wall_loop(tau, model, kind, state_timeout=0.02)
     device = VirtualDevice(tau, 1e-3, 4, profile=WrenchProfile.step(5.0, 0.0, 10.0))
     _run(loop, device, 100)
     assert loop.watchdog(device.t + 0.015) is None          # not yet
@@ -116,7 +103,7 @@ def test_watchdog_safe_state_then_bumpless_recovery(tau, model, kind):
 
 def test_watchdog_fires_after_state_timeout_not_at_it(tau, model):
     """``state_timeout`` s of silence are still trusted; a moment more is not."""
-    loop = _loop(tau, model, 'pid', state_timeout=0.25)
+    loop = wall_loop(tau, model, 'pid', state_timeout=0.25)
     q0 = tau.q_home[tau.actuated_idx]
     loop.command(q0, np.zeros(6), 0.0, now=0.5)
     assert loop.watchdog(0.75) is None and loop.mode == 'holding'       # exactly 0.25 s
@@ -138,7 +125,7 @@ def test_safe_torque_saturates_where_gravity_needs_more_than_the_motors(tau, mod
     hold = dynamics.equilibrium_torque(tau, q_full)
     assert np.abs(hold).max() > 2 * LIMIT                  # asks more than the motors give
     expected = np.clip(hold, -LIMIT, LIMIT)
-    loop = _loop(tau, model, kind, state_timeout=0.01)
+    loop = wall_loop(tau, model, kind, state_timeout=0.01)
     assert loop.safe_torque is None                        # nothing measured, nothing to hold
     out = loop.command(HIGH_GRAVITY, np.zeros(6), 0.0, now=0.0)     # taking over there
     assert np.abs(out).max() <= LIMIT
@@ -151,7 +138,7 @@ def test_safe_torque_saturates_where_gravity_needs_more_than_the_motors(tau, mod
 
 
 def test_restarted_device_with_a_new_clock_is_taken_after_the_timeout(tau, model):
-    loop = _loop(tau, model, 'lqr', state_timeout=0.05)
+    loop = wall_loop(tau, model, 'lqr', state_timeout=0.05)
     q0 = tau.q_home[tau.actuated_idx]
     for k in range(300):
         loop.command(q0, np.zeros(6), 1.0 + k * 1e-3, now=k * 1e-3)
@@ -166,7 +153,7 @@ def test_restarted_device_with_a_new_clock_is_taken_after_the_timeout(tau, model
 @pytest.mark.parametrize('kind', KINDS)
 def test_far_setpoint_is_approached_at_bounded_speed(tau, model, kind):
     speed = 0.2
-    loop = _loop(tau, model, kind, setpoint_speed=speed)
+    loop = wall_loop(tau, model, kind, setpoint_speed=speed)
     device = VirtualDevice(tau, 1e-3, 4)
     _run(loop, device, 5)
     target = [0.0, 0.0, -0.02, 0.0, 0.05, 0.0]
@@ -185,7 +172,7 @@ def test_far_setpoint_is_approached_at_bounded_speed(tau, model, kind):
     assert np.abs(device.tcp_pose() - target).max() < 1e-4
     assert loop.mode == 'holding'
     # the same set-point taken as a step (no speed bound to speak of) saturates the motors
-    step = _loop(tau, model, kind, setpoint_speed=10.0)
+    step = wall_loop(tau, model, kind, setpoint_speed=10.0)
     device = VirtualDevice(tau, 1e-3, 4)
     _run(step, device, 5)
     step.set_target_pose(target)
@@ -199,7 +186,7 @@ def test_far_setpoint_is_approached_at_bounded_speed(tau, model, kind):
     ([0.0, 0.0, 0.0], '6 finite numbers'),
 ])
 def test_setpoints_outside_the_workspace_are_refused(tau, model, pose, words):
-    loop = _loop(tau, model, 'pid')
+    loop = wall_loop(tau, model, 'pid')
     loop.set_target_pose([0.0, 0.0, -0.01, 0.0, 0.0, 0.0])
     before = loop.setpoint.copy()
     with pytest.raises(ValueError, match=words):
@@ -209,7 +196,7 @@ def test_setpoints_outside_the_workspace_are_refused(tau, model, pose, words):
 
 
 def test_unreachable_setpoint_is_refused(tau, model):
-    loop = _loop(tau, model, 'pid', **{'workspace.half_side': 0.2})
+    loop = wall_loop(tau, model, 'pid', **{'workspace.half_side': 0.2})
     loop.set_target_pose([0.0, 0.0, -0.01, 0.0, 0.0, 0.0])
     before = loop.setpoint.copy()
     with pytest.raises(kinematics.KinematicsError, match='not reached'):
@@ -227,7 +214,7 @@ def _broken(model, a=None, b=None, names=None):
 
 
 def test_bad_models_are_refused_and_the_gains_stay(tau, model):
-    loop = _loop(tau, model, 'lqr')
+    loop = wall_loop(tau, model, 'lqr')
     gain = loop.controller.gain.copy()
     nan_a = model.A.copy()
     nan_a[3, 4] = np.nan
@@ -257,7 +244,7 @@ def test_bad_models_are_refused_and_the_gains_stay(tau, model):
     ({'state_timeout': 0.0}, 'state_timeout'),
 ])
 def test_bad_parameters_are_refused_and_the_old_values_stay(tau, model, change, words):
-    loop = _loop(tau, model, 'lqr')
+    loop = wall_loop(tau, model, 'lqr')
     controller, params = loop.controller, dict(loop.params)
     with pytest.raises(ControllerError, match=words):
         loop.update_params(change)
@@ -268,7 +255,7 @@ def test_bad_parameters_are_refused_and_the_old_values_stay(tau, model, change, 
 
 @pytest.mark.parametrize('kind', KINDS)
 def test_valid_parameter_change_takes_over_bumplessly(tau, model, kind):
-    loop = _loop(tau, model, kind)
+    loop = wall_loop(tau, model, kind)
     device = VirtualDevice(tau, 1e-3, 4, profile=WrenchProfile.step(5.0, 0.0, 10.0))
     before = _run(loop, device, 100)
     change = ({'lqr.position_weight': 2e8} if kind == 'lqr'
@@ -283,7 +270,7 @@ def test_valid_parameter_change_takes_over_bumplessly(tau, model, kind):
 
 
 def test_switching_to_lqr_waits_for_a_model(tau, model):
-    loop = _loop(tau, model, 'pid')
+    loop = wall_loop(tau, model, 'pid')
     q0 = tau.q_home[tau.actuated_idx]
     loop.command(q0, np.zeros(6), 0.0)
     loop.update_params({'controller': 'lqr'})
@@ -304,7 +291,7 @@ _LOOPS = {}
 
 def _shared_loop(tau, model, kind):
     if kind not in _LOOPS:
-        _LOOPS[kind] = _loop(tau, model, kind, state_timeout=0.01)
+        _LOOPS[kind] = wall_loop(tau, model, kind, state_timeout=0.01)
     return _LOOPS[kind]
 
 
@@ -358,7 +345,7 @@ def test_property_malformed_joint_states_never_reach_the_law(tau, model, names, 
 def test_restarted_lqr_without_a_model_continues_the_device_torque(tau, model):
     """A controller taking over a pushed device continues its torque; PIDs hold till the model."""
     pushed = WrenchProfile.step(5.0, 0.0, 10.0)
-    holder = _loop(tau, model, 'lqr')
+    holder = wall_loop(tau, model, 'lqr')
     device = VirtualDevice(tau, 1e-3, 4, profile=pushed)
     _run(holder, device, 300)                          # the wall held under the push
     applied = device.applied.copy()
@@ -400,7 +387,7 @@ def test_lqr_without_a_model_holds_with_pids_then_takes_over(tau, model):
 @pytest.mark.parametrize('kind', KINDS)
 def test_states_outside_the_urdf_limits_never_reach_the_law(tau, model, kind):
     """A finite but absurd state (1e300 rad, 50 rad/s) is rejected, the law untouched."""
-    loop, twin = _loop(tau, model, kind), _loop(tau, model, kind)
+    loop, twin = wall_loop(tau, model, kind), wall_loop(tau, model, kind)
     q0 = tau.q_home[tau.actuated_idx]
     for k in range(5):
         assert np.array_equal(loop.command(q0, np.zeros(6), k * 1e-3),
