@@ -34,7 +34,7 @@ from .qos import LATCHED, RECORD_LATCHED, RECORD_VOLATILE
 from .runner import make_executor
 
 __all__ = ['TOPICS', 'PER_STATE', 'ros_environment', 'run_ros_experiment', 'sim_push_args',
-           'Recorder', 'start_node', 'stop_nodes', 'spin_until', 'graph_node']
+           'NodeStatuses', 'Recorder', 'start_node', 'stop_nodes', 'spin_until', 'graph_node']
 
 #: Every topic of the experiment: (message class, rosbag2 type name, transient local: the
 #: publisher keeps a history that a late subscriber asks for, see :mod:`.qos`).
@@ -181,6 +181,42 @@ def stop_nodes(procs):
             proc.kill()
             proc.wait()
         log.close()
+
+
+class NodeStatuses:
+    """The latest status of ``wall_controller`` and ``tau_sim``, and whose it is.
+
+    Statuses are latched, so a restarted node's subscribers first hear what its dead
+    predecessor said last: each status names its process (``pid``), and only the status of
+    the process started last (``pids``) counts (:meth:`current`). Subclasses hear each
+    status in :meth:`_noted`. Creating one also publishes the wall set-point at home,
+    latched, as a set-point should be: a controller that (re)starts later gets it.
+    """
+
+    NODES = ('wall_controller', 'tau_sim')
+
+    def __init__(self, node):
+        self.status = {}          # node name -> its latest status, whichever process sent it
+        self.pids = {}            # node name -> pid of the process started last
+        for name in self.NODES:
+            node.create_subscription(String, f'/{name}/status',
+                                     lambda m, n=name: self._on_status(n, m), LATCHED)
+        home = PoseStamped(pose=array_to_pose_msg([0.0] * 6))
+        home.header.frame_id = 'world'
+        self.setpoint_pub = node.create_publisher(PoseStamped, '/wall_setpoint', LATCHED)
+        self.setpoint_pub.publish(home)
+
+    def current(self, name):
+        """Return the latest status of the ``name`` process started last ({} if none yet)."""
+        status = self.status.get(name, {})
+        return status if status.get('pid') == self.pids.get(name) else {}
+
+    def _on_status(self, name, msg):
+        self.status[name] = json.loads(msg.data)
+        self._noted(name)
+
+    def _noted(self, name):
+        """Hear that ``name``'s status (``self.status[name]``) just came."""
 
 
 def sim_push_args(push, sensing):

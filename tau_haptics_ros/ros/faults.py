@@ -27,7 +27,6 @@ Everything on the graph is recorded to a rosbag2 per scenario
 (``<out>/faults/<scenario>_bag``).
 """
 
-import json
 import os
 import pathlib
 import shutil
@@ -35,19 +34,18 @@ import signal
 import time
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped, WrenchStamped
+from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Float64MultiArray
 
 from .. import kinematics
 from ..bag import write_bag
 from ..control.config import load_params
 from ..mechanism import Mechanism
 from ..resources import config_path, urdf_path
-from .conversions import array_to_pose_msg
-from .experiment import Recorder, graph_node, ros_environment, start_node, stop_nodes
+from .experiment import (NodeStatuses, Recorder, graph_node, ros_environment, start_node,
+                         stop_nodes)
 from .experiment import spin_until as spin
-from .qos import LATCHED
 
 __all__ = ['SCENARIOS', 'run_fault', 'run_faults', 'HOLD_TOL', 'HOLD_STATES']
 
@@ -64,12 +62,10 @@ SIM_ARGS = ('duration:=0.0', 'command_timeout:=0.02', 'wait_for_subscribers:=3',
             'disturbance.wrenches:=[0.0,0.0,0.0,0.0,0.0,0.0]')
 
 
-class _User:
+class _User(NodeStatuses):
     """The test's side of the graph: set-point, push, and what the device and controller do.
 
-    Statuses are latched, so a restarted node's subscribers first hear what its dead
-    predecessor said last: each status names its process (``pid``), and only the status of
-    the process running now (``pids``) counts (:meth:`current`).
+    Only the statuses of the processes running now count (see NodeStatuses).
     """
 
     def __init__(self, node, mech):
@@ -82,17 +78,10 @@ class _User:
         self.states = []
         self.commands = []        # (wall s, torques)
         self.sim_statuses = []    # (wall s, status) of the running tau_sim
-        self.status = {}          # node name -> its latest status, whichever process sent it
-        self.pids = {}            # node name -> pid of the process running now
         node.create_subscription(JointState, '/joint_states', self._on_state, 1000)
         node.create_subscription(Float64MultiArray, '/effort_controller/commands',
                                  self._on_command, 1000)
-        for name in ('wall_controller', 'tau_sim'):
-            node.create_subscription(String, f'/{name}/status',
-                                     lambda m, n=name: self._on_status(n, m), LATCHED)
-        setpoint = PoseStamped(pose=array_to_pose_msg(np.zeros(6)))
-        setpoint.header.frame_id = 'world'
-        node.create_publisher(PoseStamped, '/wall_setpoint', LATCHED).publish(setpoint)
+        super().__init__(node)
         self.wrench_pub = node.create_publisher(WrenchStamped, '/tcp_wrench', 10)
         self.push = WrenchStamped()
         self.push.header.frame_id = 'world'
@@ -100,13 +89,7 @@ class _User:
         f.x, f.y, f.z, m.x, m.y, m.z = PUSH
         self.last_push = 0.0
 
-    def current(self, name):
-        """Return the latest status of the ``name`` process running now ({} if none came yet)."""
-        status = self.status.get(name, {})
-        return status if status.get('pid') == self.pids.get(name) else {}
-
-    def _on_status(self, name, msg):
-        self.status[name] = json.loads(msg.data)
+    def _noted(self, name):
         if name == 'tau_sim' and self.current(name):
             self.sim_statuses.append((time.monotonic(), self.status[name]))
 

@@ -23,7 +23,6 @@ tau_sim reports that the device left its assembly branch, at any time. Statuses 
 from the processes this run started (their ``pid``): a latched status can outlive its node.
 """
 
-import json
 import os
 import pathlib
 import subprocess
@@ -35,13 +34,13 @@ import pinocchio as pin
 from geometry_msgs.msg import PoseStamped
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
 
 from ..control.requirements import TABLE_II
 from ..resources import config_path
-from .conversions import array_to_pose_msg, pose_msg_to_array
-from .experiment import graph_node, ros_environment, spin_until, start_node, stop_nodes
-from .qos import LATCHED, RECORD_LATCHED
+from .conversions import pose_msg_to_array
+from .experiment import (NodeStatuses, graph_node, ros_environment, spin_until, start_node,
+                         stop_nodes)
+from .qos import RECORD_LATCHED
 
 __all__ = ['KINDS', 'PUSH_DIRECTIONS', 'PUSH_DURATION', 'FIRST_PUSH', 'SETTLE_S',
            'push_profile', 'TcpWatch', 'run_soak', 'run_soaks']
@@ -144,7 +143,7 @@ class TcpWatch:
             self.lost_at, self.lost_reason = float(t), reason
 
 
-class _Monitor:
+class _Monitor(NodeStatuses):
     """This process's side of the graph: the set-point, the TCP poses and the statuses.
 
     The poses are kept as received (serialized) and measured at the end, so that the
@@ -156,22 +155,13 @@ class _Monitor:
     def __init__(self, node):
         self.poses = []           # serialized geometry_msgs/PoseStamped, in arrival order
         self.states = 0
-        self.status = {}          # node name -> its latest status, whichever process sent it
-        self.pids = {}            # node name -> pid of the process this run started
         self.mode_counts = {}     # the running controller's statuses, per mode
+        super().__init__(node)
         node.create_subscription(PoseStamped, '/tcp_pose', self.poses.append, RECORD_LATCHED,
                                  raw=True)
         self.node = node
         self.state_sub = node.create_subscription(JointState, '/joint_states', self._on_state,
                                                   RECORD_LATCHED, raw=True)
-        for name in ('wall_controller', 'tau_sim'):
-            node.create_subscription(String, f'/{name}/status',
-                                     lambda m, n=name: self._on_status(n, m), LATCHED)
-        home = PoseStamped(pose=array_to_pose_msg(np.zeros(6)))
-        home.header.frame_id = 'world'
-        # latched, as a wall set-point should be: a controller that starts later gets it
-        self.setpoint_pub = node.create_publisher(PoseStamped, '/wall_setpoint', LATCHED)
-        self.setpoint_pub.publish(home)
 
     def _on_state(self, data):
         self.states += 1
@@ -182,17 +172,10 @@ class _Monitor:
             self.node.destroy_subscription(self.state_sub)
             self.state_sub = None
 
-    def _on_status(self, name, msg):
-        status = json.loads(msg.data)
-        self.status[name] = status
-        if name == 'wall_controller' and status.get('pid') == self.pids.get(name):
-            mode = status.get('mode')
+    def _noted(self, name):
+        if name == 'wall_controller' and self.current(name):
+            mode = self.status[name].get('mode')
             self.mode_counts[mode] = self.mode_counts.get(mode, 0) + 1
-
-    def current(self, name):
-        """Return the latest status of the ``name`` process this run started ({} if none)."""
-        status = self.status.get(name, {})
-        return status if status.get('pid') == self.pids.get(name) else {}
 
     def measure(self, settle=SETTLE_S):
         """Measure every pose received, in stamp order.
