@@ -83,10 +83,11 @@ def record_from_bag(path, mech):
     header), torques from ``/effort_controller/commands`` (the k-th command answers the k-th
     state, which lockstep guarantees), the TCP from ``/tcp_pose``, the set-point from the
     last ``/wall_setpoint`` before the run (through inverse kinematics), the run's summary
-    from the last ``/tau_sim/status``.
+    from the last ``/tau_sim/status`` (and its ``assembly_changed``), the lost walls
+    (``faults``) from the last ``/wall_controller/status``.
     """
     import json
-    states, commands, poses, setpoints, status = [], [], [], [], None
+    states, commands, poses, setpoints, status, controller = [], [], [], [], None, {}
     for topic, _, msg in read_messages(path):
         if topic == '/joint_states':
             index = {n: i for i, n in enumerate(msg.name)}
@@ -101,6 +102,8 @@ def record_from_bag(path, mech):
             setpoints.append(pose_to_array(msg.pose))
         elif topic == '/tau_sim/status':
             status = json.loads(msg.data)
+        elif topic == '/wall_controller/status':
+            controller = json.loads(msg.data)
     k = min(len(states), len(commands), len(poses))
     if k == 0:
         raise ValueError(f'{path}: no joint_states/commands/tcp_pose to rebuild a run from')
@@ -112,6 +115,9 @@ def record_from_bag(path, mech):
         'tcp': np.array(poses[:k]),
         'joint_names': list(mech.actuated_joints),
         'status': status,
+        # what the run reported of itself: the controller's lost walls, the device's branch
+        'faults': list(controller.get('faults_seen', [])),
+        'assembly_changed': (status or {}).get('assembly_changed_s'),
         'counts': {'joint_states': len(states), 'commands': len(commands),
                    'tcp_pose': len(poses)},
     }

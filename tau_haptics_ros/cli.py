@@ -208,7 +208,7 @@ def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=Non
             entry['offline_agreement'] = _agreement(
                 metrics['max_dev_rad'],
                 scenario.record_metrics(measured, wrench=w)['max_dev_rad'])
-            realism = scenario.realism_metrics({**record, 'faults': offline['faults']}, None)
+            realism = scenario.realism_metrics(record, None)     # faults: from the bag
         else:
             record = offline
             metrics = scenario.record_metrics(record, wrench=w)
