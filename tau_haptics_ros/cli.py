@@ -425,17 +425,21 @@ def _cmd_robustness(args):
 
 
 def _cmd_soak(args):
-    from .ros.soak import run_soaks
+    from .ros.soak import DEFAULT_NICENESS, run_soaks
     kinds = ['lqr', 'pid'] if args.controller == 'all' else [args.controller]
     progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
     report = run_soaks(kinds, args.seconds, args.load, args.out, progress,
-                       load_nice=args.load_nice)
+                       load_nice=args.load_nice,
+                       niceness=DEFAULT_NICENESS if args.niceness is None else args.niceness,
+                       realtime_priority=args.realtime_priority)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         print(f"Soak: {report['seconds']:g} s in free (real-time) mode on the realistic "
               f"device, {report['load']} busy processes beside the nodes (nice "
-              f"{report['load_nice']}), a 5 N push every 3 s in changing directions")
+              f"{report['load_nice']}; the nodes at nice {report['niceness']}, SCHED_FIFO "
+              f"{report['realtime_priority'] or 'none'}), a 5 N push every 3 s in changing "
+              f"directions")
         print(f"  {'':5} {'lost':>5} {'max TCP dev mm':>14} {'max rot mrad':>12} "
               f"{'late commands':>13} {'faults':>6} {'RTF':>5}")
         for kind, r in report['controllers'].items():
@@ -532,6 +536,12 @@ def build_parser():
     soak.add_argument('--load-nice', type=int, default=0, choices=range(0, 20),
                       metavar='0..19', help="the busy processes' niceness (default 0, the "
                                             "nodes' priority; 19: below the control loop)")
+    soak.add_argument('--niceness', type=int, default=None, choices=range(-20, 20),
+                      metavar='-20..19', help="niceness of tau_sim and wall_controller, as a "
+                                              "real device's loop runs first (default -20)")
+    soak.add_argument('--realtime-priority', type=int, default=0, choices=range(100),
+                      metavar='0..99', help='SCHED_FIFO priority of tau_sim and '
+                                            'wall_controller (default 0: none)')
     soak.add_argument('--controller', choices=('lqr', 'pid', 'all'), default='all')
     soak.add_argument('--out', default='out', help='folder for the node logs (out/soak/)')
     soak.add_argument('--json', action='store_true', help='print one JSON object')

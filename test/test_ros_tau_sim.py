@@ -168,3 +168,62 @@ def test_a_breakthrough_is_reported_stops_and_assembly(ros_node, tmp_path):
     assert status['stop_events'] >= 1            # offline: chain1_ball_x at 0.16 s
     assert status['assembly_changed_s'] is not None and status['assembly_changed_s'] <= 0.55
     assert 'left its assembly branch' in log.read_text()
+
+
+def _sim_node(context, mode):
+    # a tau_sim node in this process on the realistic device, started by hand: its ticks and
+    # its command callback are called in order, so the timing is exact and the machine's
+    # load plays no part
+    from rclpy.parameter import Parameter
+    from tau_haptics_ros.ros.tau_sim import TauSimNode
+    node = TauSimNode(context=context, namespace=mode, parameter_overrides=[
+        Parameter('mode', value=mode), Parameter('sensing', value='realistic'),
+        Parameter('duration', value=0.0)])
+    node._ready_to_start = lambda: True
+    return node
+
+
+def _answer(node, stamp, torque):
+    # the controller's stamped answer to the state of ``stamp``
+    from builtin_interfaces.msg import Time
+    msg = JointState(name=list(node.command_reader.names), effort=list(torque))
+    msg.header.stamp = Time(sec=stamp[0], nanosec=stamp[1])
+    node._on_stamped_command(msg)
+
+
+def test_free_mode_on_time_is_lockstep_and_a_late_command_is_one_more_period(ros_node):
+    """Free mode on time gives the lockstep device's states; a late answer costs one period.
+
+    Free mode publishes each state at its tick and lets the command in hand act over the
+    next period: that period is the realistic preset's one sample of delay, so answers on
+    time give the lockstep device's states exactly; a late answer holds the last command
+    one period more, and is counted.
+    """
+    rng = np.random.default_rng(7)
+    torques = [np.zeros(6)] + [rng.uniform(-0.3, 0.3, 6) for _ in range(30)]
+    free, lock = _sim_node(ros_node.context, 'free'), _sim_node(ros_node.context, 'lockstep')
+    try:
+        assert free.device.config.delay_samples == 0   # the tick's timing is the delay
+        assert lock.device.config.delay_samples == 1
+        free._free_tick()                 # state 0 out, then the first period computed
+        lock._watch()                     # state 0 out, waiting for its answer
+        for k, tau in enumerate(torques):
+            assert free.awaited_stamp == lock.awaited_stamp      # state k, both
+            _answer(free, free.awaited_stamp, tau)
+            free._free_tick()             # state k+1 out (answer k on time), k+2 computed
+            _answer(lock, lock.awaited_stamp, tau)   # state k+1 computed and out
+            assert free.device.steps == lock.device.steps + 1 == k + 2
+            # the state out at this tick is the same on both: the lockstep device's is its
+            # current one, the free device's the one before the period it computed ahead
+            assert np.array_equal(free._state_msg.position, lock._state_msg.position), k
+            assert np.array_equal(free._state_msg.velocity, lock._state_msg.velocity), k
+        assert free.late_commands == 0 and lock.late_commands == 0
+        q_on_time = free.device.q.copy()
+        free._free_tick()                 # no answer to the last state: late
+        assert free.late_commands == 1 and free.late_run_max == 1
+        # the last command acted one period more: the period after it is computed with it
+        assert np.array_equal(free.device.applied, free.device._dac(torques[-1]))
+        assert not np.array_equal(free.device.q, q_on_time)
+    finally:
+        free.destroy_node()
+        lock.destroy_node()

@@ -1,9 +1,9 @@
-"""The soak's own measures, offline: its push profile and its test of a lost wall.
+"""The soak: its push profile and its test of a lost wall offline, and a short one over ROS.
 
-The soak itself (``python -m tau_haptics_ros soak``, :mod:`tau_haptics_ros.ros.soak`: the
-three nodes in free, real-time mode on the realistic device beside busy processes, pushed
-in changing directions) does not hold the wall on the 2-core machine yet (README), so no
-test runs it over ROS: a test of it would fail.
+The soak (``python -m tau_haptics_ros soak``, :mod:`tau_haptics_ros.ros.soak`) runs the
+three nodes in free, real-time mode on the realistic device beside busy processes, pushed in
+changing directions. Its minute-long figures are the command's (README); the test here is
+a few seconds of it, under the same load.
 """
 
 import numpy as np
@@ -39,3 +39,27 @@ def test_the_wall_is_lost_outside_table_ii_after_the_settling_time():
     assert watch.lost_at == 0.7 and 'rotated' in watch.lost_reason
     watch.add(0.8, [0.002, 0, 0, 0, 0, 0])           # lost once: the first loss stays
     assert watch.lost_at == 0.7 and watch.max_dev_m[0] == pytest.approx(0.002)
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(300)
+def test_a_short_soak_under_load_holds_the_wall(tmp_path):
+    """The LQR over ROS in real time beside two busy processes: the wall holds each push."""
+    from tau_haptics_ros.ros.soak import run_soak
+    result = run_soak('lqr', seconds=5.0, load=2, out_dir=tmp_path, push_every=1.5)
+    scheduling = result['scheduling']
+    if not all(s and s['granted'] for s in scheduling.values()):
+        pytest.skip(f"this machine refuses the nodes' niceness -20: {scheduling}")
+    assert result['done'] and not result['exited'], result
+    assert result['pushes'] == 3                         # +z, +x, -y
+    assert result['poses'] == result['steps'] + 1 == 5001  # every TCP pose measured
+    assert not result['lost'], (result['lost_reason'], result)
+    assert result['fault_count'] == 0, result['faults']
+    assert 0.005 < result['max_tcp_dev_mm'] < 1.0        # the pushes moved it, within Table II
+    # real time: most commands answer the state of the tick before (75 % did not, before
+    # the device published its state at the tick and computed the next period after it)
+    assert result['late_commands'] < 0.5 * result['steps'], result
+    assert result['real_time_factor'] > 0.8, result
+    # the controller's copies on effort_controller/commands are not sent to nobody
+    assert result['matched']['tau_sim']['effort_controller/commands'] == 0
+    assert result['matched']['wall_controller']['effort_controller/commands'] == 0

@@ -4,17 +4,36 @@ The executor: rclpy's C++ ``EventsExecutor`` by default, which serves a 1 kHz
 subscription-to-publication loop with about half the latency of the Python
 ``SingleThreadedExecutor`` (measured by ``python -m tau_haptics_ros bench``); the
 environment variable ``TAU_HAPTICS_EXECUTOR=single`` selects the latter. Objects built at
-start are frozen out of the garbage collector before spinning (``gc.freeze``).
+start are frozen out of the garbage collector before spinning (``gc.freeze``), and a node
+freezes again what a later phase builds (:func:`freeze_garbage`: the wall controller after
+a design, the device at its start): a full collection over python-control's and scipy's
+objects of one LQR design stalled the 1 kHz loop for 130-140 ms (measured).
+
+Scheduling: a node that declares the scheduling parameters (:func:`declare_scheduling`)
+runs every thread of its process, its DDS threads included, at the priority they ask for once
+its executor exists, as a real device's control loop runs above the other work of its
+computer: ``niceness`` (-20..19, Linux per-thread nice; 0, the default, leaves it) and
+``realtime_priority`` (1..99: ``SCHED_FIFO`` at that priority, as ros2_control's controller
+manager asks for 50; 0, the default, none). FIFO suits a loop that leaves the CPU idle most
+of each period: a FIFO thread that keeps a CPU busy for most of a second is throttled by the
+kernel (``sched_rt_runtime_us``: 50 ms of every second go to normal tasks), which stalls the
+loop for 50 ms; niceness has no such stall. Where the process may not (no
+``CAP_SYS_NICE``, an ``ulimit -r`` / ``-e`` too low), the node runs on at normal priority
+and says why: the outcome is the node's ``scheduling`` attribute (see
+:func:`set_scheduling`), which its status reports.
 """
 
 import gc
 import os
 import sys
+import threading
 
 import rclpy
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-__all__ = ['run_node', 'make_executor', 'EXECUTORS']
+__all__ = ['run_node', 'make_executor', 'EXECUTORS', 'SCHEDULING_PARAMETERS',
+           'declare_scheduling', 'set_scheduling', 'node_scheduling', 'freeze_garbage']
 
 #: Executors a node can spin in, by the name ``TAU_HAPTICS_EXECUTOR`` gives.
 EXECUTORS = ('events', 'single')
@@ -29,6 +48,105 @@ def make_executor(kind=None, context=None):
         from rclpy.experimental import EventsExecutor
         return EventsExecutor(context=context)
     return SingleThreadedExecutor(context=context)
+
+
+#: The parameters a node declares to ask for a scheduling priority (0: none).
+SCHEDULING_PARAMETERS = ('realtime_priority', 'niceness')
+
+
+def declare_scheduling(node):
+    """Declare ``realtime_priority`` (0..99) and ``niceness`` (-20..19) on ``node``, read-only.
+
+    Both default to 0: normal scheduling.
+    """
+    node.declare_parameter('realtime_priority', 0, ParameterDescriptor(
+        description='SCHED_FIFO priority of every thread of the process, 1..99 (Linux); '
+                    '0: none', read_only=True,
+        integer_range=[IntegerRange(from_value=0, to_value=99, step=1)]))
+    node.declare_parameter('niceness', 0, ParameterDescriptor(
+        description='nice value of every thread of the process, -20 (first) .. 19 (Linux); '
+                    '0: as started', read_only=True,
+        integer_range=[IntegerRange(from_value=-20, to_value=19, step=1)]))
+
+
+def set_scheduling(realtime_priority=0, niceness=0):
+    """Run every thread of this process at a niceness and/or ``SCHED_FIFO`` priority (Linux).
+
+    Threads already there are skipped, so calling it again catches only threads started
+    since. Zero for both asks for nothing.
+
+    Returns
+    -------
+    dict
+        ``realtime_priority``, ``niceness`` (as asked); ``granted`` (bool: every thread runs
+        so); ``threads`` (how many); ``reason`` (why not, or None).
+    """
+    priority, nice = int(realtime_priority), int(niceness)
+    out = {'realtime_priority': priority, 'niceness': nice, 'granted': False, 'threads': 0,
+           'reason': None}
+    if not (priority or nice):
+        out['reason'] = 'not asked for (realtime_priority 0, niceness 0)'
+        return out
+    if not (hasattr(os, 'sched_setscheduler') and hasattr(os, 'setpriority')):
+        out['reason'] = 'this OS sets no per-thread priority here (Linux only)'
+        return out
+    try:
+        threads = [int(tid) for tid in os.listdir('/proc/self/task')]
+    except OSError:
+        threads = [threading.get_native_id()]     # the calling thread only
+    wanted = os.sched_param(priority)
+    for tid in threads:
+        try:
+            if nice and os.getpriority(os.PRIO_PROCESS, tid) != nice:
+                os.setpriority(os.PRIO_PROCESS, tid, nice)      # a thread's own nice value
+            if priority and (os.sched_getscheduler(tid) != os.SCHED_FIFO
+                             or os.sched_getparam(tid).sched_priority != priority):
+                os.sched_setscheduler(tid, os.SCHED_FIFO, wanted)
+        except ProcessLookupError:
+            continue                            # a thread that has ended since the listing
+        except PermissionError as err:
+            asked = ' and '.join(([f'SCHED_FIFO at priority {priority}'] if priority else [])
+                                 + ([f'niceness {nice}'] if nice else []))
+            out['reason'] = (f'{asked} refused ({err.strerror}): it needs CAP_SYS_NICE or '
+                             f'rtprio / nice limits (ulimit -r, -e) that allow it; running at '
+                             f'normal priority')
+            return out
+        out['threads'] += 1
+    out['granted'] = True
+    return out
+
+
+def node_scheduling(node):
+    """Apply ``node``'s scheduling parameters (:func:`set_scheduling`); None if none asked."""
+    if not node.has_parameter('realtime_priority'):
+        return None
+    asked = {name: node.get_parameter(name).value for name in SCHEDULING_PARAMETERS}
+    return set_scheduling(**asked) if any(asked.values()) else None
+
+
+def _apply_scheduling(node):
+    node.scheduling = node_scheduling(node)
+    outcome = node.scheduling
+    if outcome is None:
+        return
+    if outcome['granted']:
+        node.get_logger().info(f"realtime_priority {outcome['realtime_priority']}, niceness "
+                               f"{outcome['niceness']} on {outcome['threads']} threads")
+    else:
+        node.get_logger().warning(outcome['reason'])
+    report = getattr(node, 'on_scheduling', None)
+    if report is not None:
+        report()
+
+
+def freeze_garbage():
+    """Move every object alive now out of the cyclic collector's reach (``gc.freeze``).
+
+    For what a node keeps from a phase of its life (a design, a start): a full collection
+    then scans only what the loop itself allocates since. Nothing is collected here, so it
+    costs no pause; garbage frozen with it stays (a design's temporaries: kilobytes).
+    """
+    gc.freeze()
 
 
 def run_node(node_factory, doc, args=None):
@@ -63,6 +181,7 @@ def run_node(node_factory, doc, args=None):
         gc.freeze()
         executor = make_executor()
         executor.add_node(node)
+        _apply_scheduling(node)      # after the executor: its threads too
         if isinstance(executor, SingleThreadedExecutor):
             executor.spin()
         else:

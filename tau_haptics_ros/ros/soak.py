@@ -43,6 +43,7 @@ from .experiment import (NodeStatuses, graph_node, ros_environment, spin_until, 
 from .qos import RECORD_LATCHED
 
 __all__ = ['KINDS', 'PUSH_DIRECTIONS', 'PUSH_DURATION', 'FIRST_PUSH', 'SETTLE_S',
+           'DEFAULT_NICENESS',
            'push_profile', 'TcpWatch', 'run_soak', 'run_soaks']
 
 #: Controllers a soak runs.
@@ -56,6 +57,8 @@ READY_TIMEOUT = 120.0  # s for the controller to be ready (the LQR waits for its
 DRAIN_TIMEOUT = 15.0   # s for the last TCP poses to come in after tau_sim is done
 PROGRESS_EVERY = 5.0   # s of simulated time between progress lines
 LOAD_CODE = 'while True: pass'
+#: The nodes' niceness by default: first among the machine's normal work.
+DEFAULT_NICENESS = -20
 
 
 def push_profile(seconds, push_every=3.0, force=5.0):
@@ -230,7 +233,7 @@ def _list_param(name, values):
 
 
 def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_every=3.0,
-             force=5.0, load_nice=0):
+             force=5.0, load_nice=0, niceness=DEFAULT_NICENESS, realtime_priority=0):
     """Soak one controller over ROS 2 in free mode under load (see the module text).
 
     Parameters
@@ -241,8 +244,13 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
     load : int
         Busy processes beside the nodes.
     load_nice : int
-        Their niceness (0: the nodes' priority; 19: below it, as a real-time control
-        computer runs its loop above other work).
+        Their niceness (0: the nodes' priority; 19: below it).
+    niceness, realtime_priority : int
+        The scheduling of ``tau_sim`` and ``wall_controller`` (their parameters of the same
+        names, see :mod:`.runner`): a real device's control computer runs its loop above
+        its other work. Default niceness -20, no SCHED_FIFO (``tau_sim`` keeps most of a CPU
+        busy, which FIFO throttling stalls for 50 ms a second). Where it is refused the nodes
+        run at normal priority and ``scheduling`` says why.
     out_dir : path
         Node logs go to ``out_dir/soak/logs_<kind>/``.
     progress : callable, optional
@@ -264,6 +272,8 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
         last), ``assembly_changed_s``, ``done``, ``poses`` (TCP poses received),
         ``pushes``, ``exited`` (nodes that ended on their own, with their exit codes),
         ``cpu_s`` (CPU seconds each node process and this monitor used, start to end),
+        ``scheduling`` (per node: the outcome of its scheduling parameters, None if none),
+        ``matched`` (per node: the peers its last status reported on each topic),
         ``trace`` (the TCP poses received: ``t`` (K,) s and ``pose`` (K, 6) m, rad, in an
         .npz) and ``logs``.
 
@@ -280,13 +290,19 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
         raise ValueError(f'soak: controller {kind!r}, expected one of {KINDS}')
     if int(load) != load or load < 0:
         raise ValueError(f'soak: load {load} must be a whole number of processes >= 0')
+    if int(realtime_priority) != realtime_priority or not 0 <= realtime_priority <= 99:
+        raise ValueError(f'soak: realtime_priority {realtime_priority} must be a whole number '
+                         f'in 0..99')
+    if int(niceness) != niceness or not -20 <= niceness <= 19:
+        raise ValueError(f'soak: niceness {niceness} must be a whole number in -20..19')
+    realtime = [f'realtime_priority:={int(realtime_priority)}', f'niceness:={int(niceness)}']
     seconds = float(seconds)
     times, wrenches = push_profile(seconds, push_every, force)
     say = progress or (lambda line: None)
     log_dir = pathlib.Path(out_dir) / 'soak' / f'logs_{kind}'
     log_dir.mkdir(parents=True, exist_ok=True)
     env = ros_environment()
-    sim_args = [config_path('tau_sim.yaml'), 'sensing:=realistic', 'mode:=free',
+    sim_args = [config_path('tau_sim.yaml'), *realtime, 'sensing:=realistic', 'mode:=free',
                 f'duration:={seconds!r}', 'wait_for_subscribers:=2',
                 _list_param('disturbance.start_times', times),
                 _list_param('disturbance.wrenches', wrenches)]
@@ -319,7 +335,7 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
 
             if kind == 'lqr':
                 start('linearizer', [])
-            start('wall_controller', [config_path(f'{kind}_realistic.yaml')])
+            start('wall_controller', [config_path(f'{kind}_realistic.yaml'), *realtime])
             wait_for(lambda: monitor.current('wall_controller').get('ready'), READY_TIMEOUT,
                      'the wall controller was not ready')
             say(f'{kind}: wall_controller ready (holding the TCP at home); starting tau_sim '
@@ -351,6 +367,10 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
             controller = monitor.current('wall_controller')
             status = monitor.current('tau_sim')
             ended = exited()
+            scheduling = {'tau_sim': status.get('scheduling'),
+                          'wall_controller': controller.get('scheduling')}
+            matched = {'tau_sim': status.get('matched'),
+                       'wall_controller': controller.get('matched')}
             mode_counts = dict(monitor.mode_counts)
             cpu = {name: _cpu_seconds(proc.pid) for name, (proc, _) in procs.items()}
             cpu['monitor'] = time.process_time() - cpu_start
@@ -370,6 +390,8 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
         'max_tcp_dev_mm': float(watch.max_dev_m.max() * 1e3),
         'max_tcp_rot_rad': float(watch.max_rot_rad.max()),
         'late_commands': status.get('late_commands'),
+        'late_run_max': status.get('late_run_max'),
+        'late_run_max_at_s': status.get('late_run_max_at_s'),
         'faults': controller.get('faults_seen', []), 'fault_count': controller.get('faults'),
         'steps': status.get('steps', 0), 'sim_time_s': sim_time, 'wall_time_s': wall_time,
         'real_time_factor': sim_time / wall_time if wall_time else None,
@@ -377,6 +399,8 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
         'assembly_changed_s': status.get('assembly_changed_s'),
         'done': bool(status.get('done')), 'poses': watch.samples,
         'pushes': len(times) // 2, 'exited': ended, 'cpu_s': cpu,
+        'niceness': int(niceness), 'realtime_priority': int(realtime_priority),
+        'scheduling': scheduling, 'matched': matched,
         'trace': str(trace_path), 'logs': str(log_dir)}
     say(f"{kind}: {'LOST' if result['lost'] else 'held'}: TCP within "
         f"{result['max_tcp_dev_mm']:.3f} mm / {result['max_tcp_rot_rad']:.2e} rad, "
@@ -385,13 +409,16 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
     return result
 
 
-def run_soaks(kinds=KINDS, seconds=60.0, load=2, out_dir='out', progress=None, load_nice=0):
+def run_soaks(kinds=KINDS, seconds=60.0, load=2, out_dir='out', progress=None, load_nice=0,
+              niceness=DEFAULT_NICENESS, realtime_priority=0):
     """Soak several controllers one after the other (:func:`run_soak`).
 
-    Returns ``{'seconds', 'load', 'controllers': {kind: result}}``.
+    Returns ``{'seconds', 'load', 'load_nice', 'niceness', 'realtime_priority',
+    'controllers': {kind: result}}``.
     """
-    return {'seconds': float(seconds), 'load': int(load),
-            'load_nice': int(load_nice),
+    return {'seconds': float(seconds), 'load': int(load), 'load_nice': int(load_nice),
+            'niceness': int(niceness), 'realtime_priority': int(realtime_priority),
             'controllers': {kind: run_soak(kind, seconds, load, out_dir, progress,
-                                           load_nice=load_nice)
+                                           load_nice=load_nice, niceness=niceness,
+                                           realtime_priority=realtime_priority)
                             for kind in kinds}}

@@ -5,9 +5,10 @@ N m; saturated at the torque limit), ``joint_commands`` (sensor_msgs/JointState:
 joint name, stamped with the state they answer) and ``tcp_wrench``
 (geometry_msgs/WrenchStamped, world frame, at the TCP; added to the scripted disturbance).
 Publishes ``joint_states`` (sensor_msgs/JointState, every joint; effort = applied torque),
-``tcp_pose``
-(geometry_msgs/PoseStamped), ``/clock`` (rosgraph_msgs/Clock, simulated time) every control
-period, and a latched ``tau_sim/status`` (std_msgs/String, JSON: steps, missed_steps, done,
+``tcp_pose`` (geometry_msgs/PoseStamped), ``/clock`` (rosgraph_msgs/Clock, simulated time)
+every control period (in free mode ``tcp_pose`` and ``/clock`` only while they have
+subscribers: each publication costs the real-time loop about 0.1 ms of CPU here), and a
+latched ``tau_sim/status`` (std_msgs/String, JSON: steps, missed_steps, done,
 ``matched``: the subscribers and publishers this node's side of discovery has matched on
 each topic, republished when they change, and the process id ``pid``).
 
@@ -22,13 +23,22 @@ by stamp instead, which is exact: only the command stamped with the awaited stat
 advances the device, any other is held as the latest command (``stale_commands``); the
 Float64MultiArray commands are then only held. Pairing stays one state, one answer, even
 when the controller sends safe torques of its own after a fault.
-``free`` advances at wall-clock rate with the latest command. A period at whose tick the
-latest command does not answer the state published at the previous tick (its
+``free`` advances at wall-clock rate with the latest command. Each state goes out at its
+tick; with a delay in the preset (``realistic``: one period) the device then computes the
+next period at once with the command in hand, which acts from this tick on: that tick is the
+first period of the delay (the device delays by the rest), so a command answering the state
+of tick k acts from tick k+1, as in lockstep, and the controller has the whole period to
+answer. Without a delay (``ideal``) the period is computed at the next tick, with the
+command that came during it. Once a controller answers on ``joint_commands``, free mode
+drops its ``effort_controller/commands`` subscription (the copies would only be held; the
+wall controller then stops sending them unless another node listens). A period at whose
+tick the latest command does not answer the state published at the previous tick (its
 ``joint_commands`` stamp is an earlier state's, or a safe torque's, or the controller
 answers only on ``effort_controller/commands``) is counted in ``late_commands`` (always 0
 in lockstep, which waits for the answer); ``wall_time_s`` is the wall time from the first
 state to the last (steady clock; null in lockstep), so ``sim_time_s / wall_time_s`` is the
-real-time factor.
+real-time factor; ``late_run_max`` is the most periods in a row whose command was late, and
+``late_run_max_at_s`` the simulated time that run ended.
 
 Sensing and actuation: ``sensing`` names a preset of ``sim/sensing.py``, ``realistic`` by
 default (encoder counts at the motors, the driver's backward-difference velocity, one period
@@ -43,10 +53,13 @@ branch it started on, or null).
 Parameters: ``urdf``, ``sensing``, ``period`` (s), ``substeps``, ``mode``, ``command_timeout`` (s),
 ``duration`` (s of simulated time, 0 = forever), ``wait_for_subscribers`` (start once
 ``joint_states`` has this many subscribers and a commands publisher exists), ``start_timeout``
-(s), and the scripted disturbance ``disturbance.start_times`` (s) with
-``disturbance.wrenches`` (6 values per start time: fx fy fz mx my mz, N and N m).
+(s), the scripted disturbance ``disturbance.start_times`` (s) with
+``disturbance.wrenches`` (6 values per start time: fx fy fz mx my mz, N and N m), and the
+process's scheduling ``niceness`` and ``realtime_priority`` (see :mod:`.runner`; the status's
+``scheduling`` says whether they were granted).
 """
 
+from dataclasses import replace
 import json
 import os
 import sys
@@ -66,12 +79,17 @@ from ..sim.device import SUBSTEPS, VirtualDevice, WrenchProfile
 from ..sim.sensing import PRESETS, device_config
 from .conversions import JointStateReader, array_to_pose_msg
 from .qos import LATCHED, STATE
-from .runner import run_node
+from .runner import declare_scheduling, freeze_garbage, node_scheduling, run_node
 
 __all__ = ['TauSimNode', 'main']
 
 START_SETTLE = 0.5  # s between seeing the subscribers and publishing the first state
 MATCH_CHECK = 0.02  # s between looks at this node's side of discovery (status on a change)
+
+
+def _stamp_clock(msg, t):
+    _stamp(msg.clock, t)
+    return msg
 
 
 def _stamp(msg, t):
@@ -117,6 +135,7 @@ class TauSimNode(Node):
         d('disturbance.wrenches', [0.0] * 6, ParameterDescriptor(
             description='6 values per start time: fx fy fz (N) mx my mz (N m)',
             read_only=True))
+        declare_scheduling(self)
         p = {name: self.get_parameter(name).value for name in (
             'urdf', 'sensing', 'period', 'substeps', 'mode', 'command_timeout', 'duration',
             'wait_for_subscribers', 'start_timeout', 'disturbance.start_times',
@@ -126,8 +145,14 @@ class TauSimNode(Node):
         self.p = p
         mech = Mechanism.from_urdf(p['urdf'] or urdf_path())
         profile = WrenchProfile(p['disturbance.start_times'], p['disturbance.wrenches'])
+        config = device_config(p['sensing'])
+        # free mode with a delay: the state goes out at its tick and the command in hand
+        # then acts over the next period, which is one period of delay already
+        self._ahead = p['mode'] == 'free' and config.delay_samples >= 1
+        if self._ahead:
+            config = replace(config, delay_samples=config.delay_samples - 1)
         self.device = VirtualDevice(mech, p['period'], p['substeps'], profile=profile,
-                                    config=device_config(p['sensing']))
+                                    config=config)
         self._ideal = self.device.config.is_ideal
         self._act = mech.actuated_idx
         self._assembly_reported = False
@@ -138,6 +163,9 @@ class TauSimNode(Node):
         self.bad_commands = 0
         self.stale_commands = 0
         self.late_commands = 0        # free mode: periods whose command answered no state
+        self._late_run = 0            # ... in a row now,
+        self.late_run_max = 0         # ... the most in a row,
+        self.late_run_max_at = None   # ... and the simulated time (s) that run ended
         self.answered_stamp = None    # the stamp of the state the latest command answers
         self.started_at = None        # free mode: steady clock s at the first state ...
         self.stopped_at = None        # ... and at the last
@@ -148,11 +176,19 @@ class TauSimNode(Node):
         self.done = False
         self.created = time.monotonic()
         self.pid = os.getpid()        # which process a status comes from
+        self.scheduling = None        # run_node's outcome of the scheduling asked for, if any
+        self.on_scheduling = self._publish_status
         self.matched_at = None
 
         # transient local, 1 s of history: a recorder whose side of discovery completes
         # late still gets every state (see ros.qos)
         self.js_pub = self.create_publisher(JointState, 'joint_states', STATE)
+        # the messages of every period, built once (publish() serialises them at once)
+        self._state_msg = JointState(name=list(mech.joint_names))
+        self._pose_msg = PoseStamped()
+        self._pose_msg.header.frame_id = 'world'
+        self._clock_msg = Clock()
+        self._free = p['mode'] == 'free'
         self.pose_pub = self.create_publisher(PoseStamped, 'tcp_pose', STATE)
         self.clock_pub = self.create_publisher(Clock, '/clock', STATE)
         self.status_pub = self.create_publisher(String, 'tau_sim/status', LATCHED)
@@ -243,7 +279,7 @@ class TauSimNode(Node):
         # the first state and its answer are not lost.
         wanted = int(self.p['wait_for_subscribers'])
         ok = (self.js_pub.get_subscription_count() >= wanted
-              and self.cmd_sub.get_publisher_count() >= 1)
+              and self._command_publishers() >= 1)
         now = time.monotonic()
         if not ok:
             self.matched_at = None
@@ -265,6 +301,7 @@ class TauSimNode(Node):
             if not self._ready_to_start():
                 return
             self.started = True
+            self._scheduling_again()
             self._publish_state()
             return
         if self.awaiting and time.monotonic() - self.sent_at > self.p['command_timeout']:
@@ -272,6 +309,13 @@ class TauSimNode(Node):
             self.awaiting = False
             self._advance()
             self._publish_status()     # a miss is news: do not wait for the next 100 steps
+
+    def _scheduling_again(self):
+        # at the start: the threads DDS started since run_node set the priority (matching
+        # the peers), and the objects discovery built, out of the loop's collections
+        freeze_garbage()
+        if self.scheduling and self.scheduling['granted']:
+            self.scheduling = node_scheduling(self)
 
     def _advance(self):
         self.device.advance(self.command, self.external)
@@ -291,40 +335,52 @@ class TauSimNode(Node):
             if not self.started:
                 return
             self.started_at = time.monotonic()
+            self._scheduling_again()
         else:
             if self.answered_stamp != self.awaited_stamp:
                 # the latest command answers an earlier state (or none): it missed its period
                 self.late_commands += 1
-            self.device.advance(self.command, self.external)
+                self._late_run += 1
+                if self._late_run > self.late_run_max:
+                    self.late_run_max, self.late_run_max_at = self._late_run, self.device.t
+            else:
+                self._late_run = 0
+            if not self._ahead:
+                self.device.advance(self.command, self.external)
         self._publish_state()
         if self._finished():
             self.done = True
             self.stopped_at = time.monotonic()
             self._publish_status()
+        elif self._ahead:
+            # the state of the next tick, computed now: the command in hand acts from this
+            # tick on (the preset's first period of delay is this tick's timing itself)
+            self.device.advance(self.command, self.external)
 
     def _publish_state(self, final=False):
         dev = self.device
         t = dev.t
+        js = self._state_msg
         if self._ideal:
-            position, velocity = dev.q.tolist(), dev.v.tolist()
+            js.position, js.velocity = dev.q.tolist(), dev.v.tolist()
         else:       # the motors as their encoders and drivers report them
             q_meas, qd_meas = dev.measured_state()
             position, velocity = dev.q.copy(), dev.v.copy()
             position[self._act], velocity[self._act] = q_meas, qd_meas
-            position, velocity = position.tolist(), velocity.tolist()
-        js = JointState(name=list(dev.mech.joint_names), position=position,
-                        velocity=velocity,
-                        effort=dev.mech.full_from_actuated(dev.applied).tolist())
+            js.position, js.velocity = position.tolist(), velocity.tolist()
+        js.effort = dev.mech.full_from_actuated(dev.applied).tolist()
         _stamp(js.header.stamp, t)
-        pose = PoseStamped(pose=array_to_pose_msg(dev.tcp_pose()))
-        pose.header.frame_id = 'world'
-        _stamp(pose.header.stamp, t)
-        clock = Clock()
-        _stamp(clock.clock, t)
-        self.clock_pub.publish(clock)
-        self.pose_pub.publish(pose)
+        # free mode publishes the pose and the clock only to subscribers (each publication
+        # costs the real-time loop ~0.1 ms of CPU); lockstep always, for the recorders
+        if not self._free or self.clock_pub.get_subscription_count():
+            self.clock_pub.publish(_stamp_clock(self._clock_msg, t))
+        if not self._free or self.pose_pub.get_subscription_count():
+            pose = self._pose_msg
+            pose.pose = array_to_pose_msg(dev.tcp_pose())
+            _stamp(pose.header.stamp, t)
+            self.pose_pub.publish(pose)
         if not final:
-            self.awaiting = self.p['mode'] == 'lockstep'
+            self.awaiting = not self._free
             self.sent_at = time.monotonic()
             self.sent_at_ns = time.time_ns()   # the clock of DDS source timestamps
             self.awaited_stamp = (js.header.stamp.sec, js.header.stamp.nanosec)
@@ -337,15 +393,27 @@ class TauSimNode(Node):
         elif dev.steps % 100 == 0:
             self._publish_status()
 
+    def _command_publishers(self):
+        float_cmd = 0 if self.cmd_sub is None else self.cmd_sub.get_publisher_count()
+        return max(float_cmd, self.stamped_sub.get_publisher_count())
+
     def _matched(self):
         # this node's side of discovery: the subscribers of its states, the publishers of
         # the commands and wrenches it takes
         return {'joint_states': self.js_pub.get_subscription_count(),
-                'effort_controller/commands': self.cmd_sub.get_publisher_count(),
+                'effort_controller/commands': (0 if self.cmd_sub is None
+                                               else self.cmd_sub.get_publisher_count()),
                 'joint_commands': self.stamped_sub.get_publisher_count(),
                 'tcp_wrench': self.wrench_sub.get_publisher_count()}
 
     def _watch_matching(self):
+        if self._free and self.stamped and self.cmd_sub is not None:
+            # free mode, and the controller answers on joint_commands: its copies on
+            # effort_controller/commands would only be held, and receiving each costs the
+            # real-time loop as much CPU as the device's step (the wall controller stops
+            # sending them once nobody else listens)
+            self.destroy_subscription(self.cmd_sub)
+            self.cmd_sub = None
         if self._matched() != self._matched_seen:
             self._publish_status()
 
@@ -354,11 +422,12 @@ class TauSimNode(Node):
         self.status_pub.publish(String(data=json.dumps({
             'steps': self.device.steps, 'sim_time_s': self.device.t, 'missed_steps': self.missed,
             'bad_commands': self.bad_commands, 'stale_commands': self.stale_commands,
-            'late_commands': self.late_commands,
+            'late_commands': self.late_commands, 'late_run_max': self.late_run_max,
+            'late_run_max_at_s': self.late_run_max_at,
             'wall_time_s': (None if self.started_at is None
                             else (self.stopped_at or time.monotonic()) - self.started_at),
             'started': self.started, 'done': self.done, 'matched': self._matched_seen,
-            'pid': self.pid, 'sensing': self.p['sensing'],
+            'pid': self.pid, 'sensing': self.p['sensing'], 'scheduling': self.scheduling,
             'at_stops': list(self.device.at_stops), 'stop_events': self.device.stop_events,
             'assembly_changed_s': self.device.assembly_changed_at})))
 

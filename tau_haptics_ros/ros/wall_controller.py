@@ -9,8 +9,9 @@ std_msgs/Float64MultiArray on ``effort_controller/commands`` per trusted JointSt
 in N m in ``joint_names`` order (ros2_control's JointGroupEffortController convention),
 always within ``torque_limit``, and the same torques on ``joint_commands``
 (sensor_msgs/JointState, efforts by name, stamped with the stamp of the state answered, or
-with the node's clock for a safe torque sent on its own), which a lockstep simulator pairs
-with its states exactly.
+with the node's clock for a safe torque sent on its own), which a simulator pairs with its
+states exactly; each only while it has subscribers (a publication costs the 1 kHz loop about
+0.1 ms of CPU here).
 
 Nothing it receives is trusted blindly (see :mod:`tau_haptics_ros.control.loop`): a JointState
 with non-finite values, missing, unknown or repeated joint names, arrays of the wrong length
@@ -30,7 +31,9 @@ Parameters (see config/lqr.yaml, config/pid.yaml): ``controller`` ('lqr' | 'pid'
 (read-only), ``joint_names`` (must be the URDF's actuated joints), ``period`` (s),
 ``torque_limit`` (N m), ``world_frame``, ``state_timeout`` (s), ``setpoint_speed`` (rad/s),
 ``workspace.half_side`` (m), ``workspace.half_angle`` (rad), ``lqr.*`` weights, ``pid.*``
-design targets. An invalid value is refused with the reason: at start-up the node exits
+design targets, and the process's scheduling ``niceness`` and ``realtime_priority`` (see
+:mod:`.runner`; the status's ``scheduling`` says whether they were granted). An invalid
+value is refused with the reason: at start-up the node exits
 with it; at run time (``ros2 param set``) the node keeps running with the old values. A
 valid change re-designs the controller, which takes over bumplessly.
 """
@@ -58,7 +61,7 @@ from ..mechanism import Mechanism
 from ..resources import urdf_path
 from .conversions import JointStateReader, msg_to_matrix, pose_msg_to_array
 from .qos import LATCHED
-from .runner import run_node
+from .runner import declare_scheduling, freeze_garbage, node_scheduling, run_node
 
 __all__ = ['WallControllerNode', 'main']
 
@@ -92,6 +95,10 @@ class WallControllerNode(Node):
                     desc.floating_point_range = [FloatingPointRange(from_value=lo,
                                                                     to_value=hi)]
             self.declare_parameter(name, default, desc)
+        declare_scheduling(self)
+        self.scheduling = None        # run_node's outcome of the scheduling asked for, if any
+        self.on_scheduling = self._publish_status
+        self._states_seen = False
         params = {name: self.get_parameter(name).value for name in DEFAULTS}
         mech = Mechanism.from_urdf(params['urdf'] or urdf_path())
         self.loop = WallLoop(mech, params)    # raises, with the reason, on a bad parameter
@@ -131,6 +138,7 @@ class WallControllerNode(Node):
             self.get_logger().warning(str(err))
             self._publish_status()
             return SetParametersResult(successful=False, reason=str(err))
+        freeze_garbage()         # a re-design's objects: out of the loop's collections
         self.get_logger().info(f'parameters changed: {changes}')
         if 'state_timeout' in changes:
             self._start_watchdog()
@@ -161,6 +169,7 @@ class WallControllerNode(Node):
             self._publish_status()
             return
         if designed:
+            freeze_garbage()     # the design's objects: out of the 1 kHz loop's collections
             self.get_logger().info('LQR designed on the linear model at q0 = '
                                    f'{[round(v, 6) for v in model.q0]}')
         self._publish_status()
@@ -184,6 +193,11 @@ class WallControllerNode(Node):
 
     def _on_joint_state(self, msg):
         now = time.monotonic()
+        if not self._states_seen:
+            self._states_seen = True
+            if self.scheduling and self.scheduling['granted']:
+                # the threads DDS started since run_node set the priority (matching peers)
+                self.scheduling = node_scheduling(self)
         try:
             q, qd = self.reader.read(msg)
         except ValueError as err:
@@ -212,10 +226,12 @@ class WallControllerNode(Node):
             self._publish_status()
 
     def _publish(self, tau, stamp):
+        # to the topics someone listens to (each publication costs ~0.1 ms of CPU here)
         values = tau.tolist()
-        self._command.data = values
-        self.pub.publish(self._command)
-        if self.stamped_pub.get_subscription_count():    # a lockstep simulator listens
+        if self.pub.get_subscription_count():
+            self._command.data = values
+            self.pub.publish(self._command)
+        if self.stamped_pub.get_subscription_count():    # a simulator pairs by stamp
             self._stamped.header.stamp = stamp
             self._stamped.effort = values
             self.stamped_pub.publish(self._stamped)
@@ -257,7 +273,8 @@ class WallControllerNode(Node):
     def _publish_status(self):
         self._status = self._status_key()
         self._matched_seen = self._matched()
-        status = {**self.loop.status(), 'matched': self._matched_seen, 'pid': self._pid}
+        status = {**self.loop.status(), 'matched': self._matched_seen, 'pid': self._pid,
+                  'scheduling': self.scheduling}
         self.status_pub.publish(String(data=json.dumps(status)))
 
 
