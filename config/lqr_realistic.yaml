@@ -41,10 +41,10 @@ wall_controller:
       process_noise: 0.26         # N m: std of the white input-disturbance torque per period
       disturbance_noise: 0.015    # N m: std of the per-period change of the constant disturbance
     pid:                          # the PIDs that hold until the first linear model comes:
-      natural_frequency: 110.0    # config/pid_realistic.yaml's
+      natural_frequency: 125.0    # config/pid_realistic.yaml's
       damping: 0.77
       pole_ratio: 0.7
       setpoint_weight_b: 0.0
       setpoint_weight_c: 0.0
-      derivative_filter_n: 32.0
+      derivative_filter_n: 12.0
       tracking_ratio: 1.0

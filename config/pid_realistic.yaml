@@ -3,11 +3,14 @@
 # the design checked on the sampled loop with one control period of delay:
 #   ros2 run tau_haptics_ros wall_controller --ros-args --params-file config/pid_realistic.yaml
 # Offline: `python -m tau_haptics_ros design --controller pid --params config/pid_realistic.yaml`.
-# Tuned on the linear sampled loop with the encoder's quantizer (control/sampled.py,
-# design_figures), at home, T = 1 ms, delay 1: delay margin 3 samples, stable with an
-# encoder 4x coarser, 118 N/mm along z (72 x, 160 y), rest torque noise <= 0.179 N m RMS.
-# Table II is NOT met along z: the orientation deviation is 1.16 mrad (limit 1 mrad); no PID
-# with a delay margin of 3 met it in the search (best 1.007 mrad).
+# Tuned on the realistic virtual device (encoder counts, the driver's velocity, one period of
+# delay, Coulomb friction, the DAC, the hand), at home, T = 1 ms: the natural frequency up to
+# where the derivative's filter N still keeps the loop stable with an encoder 4x coarser
+# (N = 12 passes the count noise on 2.7x less than N = 32; at 130 rad/s or N = 20 it does
+# not). 5 N along +-x, +-y, +-z: 103, 228, 167 N/mm, the TCP within 0.82 mrad and 0.006 mm,
+# Table II met on every axis; rest torque noise 0.088 N m RMS; delay margin 3 periods (4
+# unstable), encoder margin 4x (8x unstable). The first design (110 rad/s, N = 32), tuned on
+# the frictionless linear loop, missed the orientation limit along z (1.11 mrad).
 wall_controller:
   ros__parameters:
     controller: pid
@@ -25,10 +28,10 @@ wall_controller:
       half_side: 0.025            # m, per axis
       half_angle: 0.17453292519943295  # rad (10 deg), per roll-pitch-yaw angle
     pid:
-      natural_frequency: 110.0    # rad/s, closed loop
+      natural_frequency: 125.0    # rad/s, closed loop
       damping: 0.77               # closed loop
       pole_ratio: 0.7             # third closed-loop pole at -0.7 * natural_frequency
       setpoint_weight_b: 0.0      # proportional set-point weight
       setpoint_weight_c: 0.0      # derivative set-point weight
-      derivative_filter_n: 32.0   # N: derivative gain limited to N Kp
+      derivative_filter_n: 12.0   # N: derivative gain limited to N Kp
       tracking_ratio: 1.0         # anti-windup tracking time Tt = ratio * sqrt(Ti Td)

@@ -492,8 +492,8 @@ def test_the_realistic_files_reach_the_designs():
     assert lqr_weights(load_params(config_path('lqr_realistic.yaml'))) == LqrWeights(
         8e6, 1.2e3, 7.5e10, 1.0, 0.0, True)
     pid = build_controller(load_params(config_path('pid_realistic.yaml')))
-    assert pid.delay_samples == 1 and pid.targets == PidTargets(110.0, 0.77, 0.7, 0.0, 0.0,
-                                                                32.0, 1.0)
+    assert pid.delay_samples == 1 and pid.targets == PidTargets(125.0, 0.77, 0.7, 0.0, 0.0,
+                                                                12.0, 1.0)
     # the PIDs that hold before the LQR's first model are the realistic ones too
     fallback = {**load_params(config_path('lqr_realistic.yaml')), 'controller': 'pid'}
     assert pid_targets(fallback) == pid.targets

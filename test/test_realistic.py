@@ -10,7 +10,6 @@ linear loop does not know). Each run is under 1 s of simulated time.
 import numpy as np
 import pytest
 
-from tau_haptics_ros.control.requirements import TABLE_II
 from tau_haptics_ros.sim import scenario
 from tau_haptics_ros.studies.robustness import robustness_case
 
@@ -33,13 +32,21 @@ def test_lqr_meets_table_ii_under_realistic_sensing_along_each_axis(tau, axis):
     assert 0 < diff.max() <= 0.5 * 2 * np.pi / (4096 * 80) * (1 + 1e-9)
 
 
-def test_pids_are_stable_under_realistic_sensing_and_report_what_they_reach(tau):
-    record, loop = scenario.run_experiment(tau, 'pid', sensing='realistic')
-    metrics = scenario.record_metrics(record)
+@pytest.mark.parametrize('axis', [0, 1, 2])
+def test_pids_meet_table_ii_under_realistic_sensing(tau, axis):
+    """The PIDs designed for the realistic device hold the TCP within Table II on each axis."""
+    wrench = np.zeros(6)
+    wrench[axis] = 5.0
+    record, loop = scenario.run_experiment(tau, 'pid', sensing='realistic',
+                                           push=scenario.push_of('realistic', wrench))
+    metrics = scenario.record_metrics(record, wrench=wrench)
     realism = scenario.realism_metrics(record, loop)
     assert realism['stable'] and realism['faults'] == []
-    assert max(metrics['max_dev_rad']) < TABLE_II['joint_deviation_rad']
-    assert metrics['tcp_max_dev_mm'][2] < 1.0
+    assert all(metrics['disturbance_checks'].values()), metrics
+    assert max(metrics['tcp_max_rot_rad']) < 0.9e-3      # 0.82 mrad along z, the worst
+    assert realism['rest_torque_rms_nm'] <= 0.15
+    if axis == 2:
+        assert metrics['stiffness_n_per_mm'] >= 150.0
 
 
 @pytest.mark.parametrize('axis', [3, 4, 5])
@@ -61,14 +68,25 @@ def test_the_paper_push_metrics_are_unchanged_by_the_wrench_form(tau):
     assert by_axis == by_wrench
 
 
-@pytest.mark.parametrize('kind', ['lqr', 'pid'])
-def test_the_spectral_radius_predicts_the_simulation_across_the_delay_margin(tau, kind):
-    """Without friction: stable at 3 periods of delay (rho < 1), unstable at 4 (rho > 1)."""
-    at3 = robustness_case(tau, kind, 3, 1, friction=False)
-    at4 = robustness_case(tau, kind, 4, 1, friction=False)
-    assert at3['spectral_radius'] < 1 and at3['stable'], at3
-    assert at4['spectral_radius'] > 1 and not at4['stable'], at4
-    assert at4['faults'] and at4['faults'][0]['reason'].startswith('wall lost')
+@pytest.mark.parametrize('kind, stable, unstable', [('lqr', 3, 4), ('pid', 2, 3)])
+def test_the_spectral_radius_predicts_the_simulation_across_the_delay_margin(
+        tau, kind, stable, unstable):
+    """Without friction, on both sides of the linear margin: rho < 1 stable, rho > 1 not.
+
+    (With the URDF's friction the PIDs are stable at 3 periods too: stiction stops the
+    slow oscillation the linear loop lets grow, see the next test.)
+    """
+    below = robustness_case(tau, kind, stable, 1, friction=False)
+    above = robustness_case(tau, kind, unstable, 1, friction=False)
+    assert below['spectral_radius'] < 1 and below['stable'], below
+    assert above['spectral_radius'] > 1 and not above['stable'], above
+    assert above['faults'] and above['faults'][0]['reason'].startswith('wall lost')
+
+
+def test_with_friction_the_pids_hold_three_periods_of_delay(tau):
+    """The margin ``robustness`` reports: the realistic device, friction and all."""
+    assert robustness_case(tau, 'pid', 3, 1)['stable']
+    assert not robustness_case(tau, 'pid', 4, 1)['stable']
 
 
 def test_a_breakthrough_on_the_realistic_device_is_a_fault_within_50_ms(tau):

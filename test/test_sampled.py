@@ -88,7 +88,7 @@ def _growth_rate(loop, steps=2500, window=100):
     ('lqr.yaml', 'backward_difference', 0, 1),
     ('pid.yaml', 'exact', 2, 3),
     ('lqr_realistic.yaml', 'exact', 3, 4),
-    ('pid_realistic.yaml', 'exact', 3, 4),
+    ('pid_realistic.yaml', 'exact', 2, 3),
 ])
 def test_spectral_radius_predicts_the_linear_loop_on_both_sides(
         model, name, velocity, stable, unstable):
@@ -230,18 +230,18 @@ def test_delay_augmented_plant_shifts_the_torques_in_flight(model):
 def test_realistic_designs_reach_their_margins(model, jacobian, name):
     """On the linear loop at home with one period of delay: issue 12's margins.
 
-    Delay margin >= 3 samples, stable with an encoder 4x coarser (no saturation at rest),
-    rest torque noise <= 0.25 N m RMS with the quantizer. The LQR also meets Table II for
-    5 N along x, y and z and renders >= 130 N/mm along z; the PIDs do not meet Table II
-    (orientation), as the issue found: they render less.
+    Stable with an encoder 4x coarser (no saturation at rest), rest torque noise <= 0.25
+    N m RMS with the quantizer, Table II met for 5 N along x, y and z. The LQR's delay
+    margin is 3 samples and it renders >= 130 N/mm along z; the PIDs' is 2 on this
+    frictionless loop (3 on the device with the URDF's friction, test_realistic.py), the
+    price of meeting Table II.
     """
     c = _controller(name, model)
     assert c.delay_samples == 1
     f = sampled.design_figures(model, c, jacobian, encoder_scales=(1, 4), offsets=8)
-    assert f['delay_margin_samples'] >= 3 and f['encoder_margin'] == 4
+    assert f['encoder_margin'] == 4 and f['meets_table_ii']
     assert max(f['rest_torque_rms_nm']) <= 0.25
     if c.kind == 'lqr':
-        assert f['meets_table_ii'] and f['stiffness_n_per_mm'][2] >= 130
+        assert f['delay_margin_samples'] >= 3 and f['stiffness_n_per_mm'][2] >= 130
     else:
-        assert not f['meets_table_ii'] and f['stiffness_n_per_mm'][2] >= 100
-        assert not f['push']['z']['checks']['tcp_orientation']
+        assert f['delay_margin_samples'] == 2 and 100 <= f['stiffness_n_per_mm'][2] < 170
