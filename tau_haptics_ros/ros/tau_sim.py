@@ -407,6 +407,8 @@ class TauSimNode(Node):
                 'tcp_wrench': self.wrench_sub.get_publisher_count()}
 
     def _watch_matching(self):
+        if not self.context.ok():
+            return          # shutting down (a signal): the graph is gone
         if self._free and self.stamped and self.cmd_sub is not None:
             # free mode, and the controller answers on joint_commands: its copies on
             # effort_controller/commands would only be held, and receiving each costs the

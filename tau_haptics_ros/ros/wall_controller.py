@@ -218,6 +218,8 @@ class WallControllerNode(Node):
         self._report_fault()
 
     def _on_watchdog(self):
+        if not self.context.ok():
+            return          # shutting down (a signal): nothing to publish to any more
         tau = self.loop.watchdog(time.monotonic())
         if tau is not None:
             self._publish(tau, self.get_clock().now().to_msg())
