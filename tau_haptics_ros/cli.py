@@ -425,13 +425,15 @@ def _cmd_robustness(args):
 
 
 def _cmd_soak(args):
-    from .ros.soak import DEFAULT_NICENESS, run_soaks
+    from .ros.soak import DEFAULT_REALTIME_PRIORITY, run_soaks
     kinds = ['lqr', 'pid'] if args.controller == 'all' else [args.controller]
     progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
     report = run_soaks(kinds, args.seconds, args.load, args.out, progress,
                        load_nice=args.load_nice,
-                       niceness=DEFAULT_NICENESS if args.niceness is None else args.niceness,
-                       realtime_priority=args.realtime_priority)
+                       niceness=args.niceness,
+                       realtime_priority=(DEFAULT_REALTIME_PRIORITY
+                                          if args.realtime_priority is None
+                                          else args.realtime_priority))
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -536,12 +538,13 @@ def build_parser():
     soak.add_argument('--load-nice', type=int, default=0, choices=range(0, 20),
                       metavar='0..19', help="the busy processes' niceness (default 0, the "
                                             "nodes' priority; 19: below the control loop)")
-    soak.add_argument('--niceness', type=int, default=None, choices=range(-20, 20),
-                      metavar='-20..19', help="niceness of tau_sim and wall_controller, as a "
-                                              "real device's loop runs first (default -20)")
-    soak.add_argument('--realtime-priority', type=int, default=0, choices=range(100),
-                      metavar='0..99', help='SCHED_FIFO priority of tau_sim and '
-                                            'wall_controller (default 0: none)')
+    soak.add_argument('--realtime-priority', type=int, default=None, choices=range(100),
+                      metavar='0..99', help="SCHED_FIFO priority of tau_sim and "
+                                            "wall_controller, as a real device's loop runs "
+                                            "(default 50; 0: none)")
+    soak.add_argument('--niceness', type=int, default=0, choices=range(-20, 20),
+                      metavar='-20..19', help='niceness of tau_sim and wall_controller '
+                                              '(default 0: as started)')
     soak.add_argument('--controller', choices=('lqr', 'pid', 'all'), default='all')
     soak.add_argument('--out', default='out', help='folder for the node logs (out/soak/)')
     soak.add_argument('--json', action='store_true', help='print one JSON object')

@@ -49,7 +49,7 @@ def test_a_short_soak_under_load_holds_the_wall(tmp_path):
     result = run_soak('lqr', seconds=5.0, load=2, out_dir=tmp_path, push_every=1.5)
     scheduling = result['scheduling']
     if not all(s and s['granted'] for s in scheduling.values()):
-        pytest.skip(f"this machine refuses the nodes' niceness -20: {scheduling}")
+        pytest.skip(f"this machine refuses the nodes' SCHED_FIFO 50: {scheduling}")
     assert result['done'] and not result['exited'], result
     assert result['pushes'] == 3                         # +z, +x, -y
     assert result['poses'] == result['steps'] + 1 == 5001  # every TCP pose measured

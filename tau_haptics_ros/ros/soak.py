@@ -43,7 +43,7 @@ from .experiment import (NodeStatuses, graph_node, ros_environment, spin_until, 
 from .qos import RECORD_LATCHED
 
 __all__ = ['KINDS', 'PUSH_DIRECTIONS', 'PUSH_DURATION', 'FIRST_PUSH', 'SETTLE_S',
-           'DEFAULT_NICENESS',
+           'DEFAULT_REALTIME_PRIORITY',
            'push_profile', 'TcpWatch', 'run_soak', 'run_soaks']
 
 #: Controllers a soak runs.
@@ -57,8 +57,9 @@ READY_TIMEOUT = 120.0  # s for the controller to be ready (the LQR waits for its
 DRAIN_TIMEOUT = 15.0   # s for the last TCP poses to come in after tau_sim is done
 PROGRESS_EVERY = 5.0   # s of simulated time between progress lines
 LOAD_CODE = 'while True: pass'
-#: The nodes' niceness by default: first among the machine's normal work.
-DEFAULT_NICENESS = -20
+#: The nodes' SCHED_FIFO priority by default (ros2_control's controller manager asks for 50):
+#: on the 2-core machine it held the wall in 4 of 4 minute-long runs (niceness -20: 4 of 5).
+DEFAULT_REALTIME_PRIORITY = 50
 
 
 def push_profile(seconds, push_every=3.0, force=5.0):
@@ -233,7 +234,8 @@ def _list_param(name, values):
 
 
 def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_every=3.0,
-             force=5.0, load_nice=0, niceness=DEFAULT_NICENESS, realtime_priority=0):
+             force=5.0, load_nice=0, niceness=0,
+             realtime_priority=DEFAULT_REALTIME_PRIORITY):
     """Soak one controller over ROS 2 in free mode under load (see the module text).
 
     Parameters
@@ -248,9 +250,8 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
     niceness, realtime_priority : int
         The scheduling of ``tau_sim`` and ``wall_controller`` (their parameters of the same
         names, see :mod:`.runner`): a real device's control computer runs its loop above
-        its other work. Default niceness -20, no SCHED_FIFO (``tau_sim`` keeps most of a CPU
-        busy, which FIFO throttling stalls for 50 ms a second). Where it is refused the nodes
-        run at normal priority and ``scheduling`` says why.
+        its other work. Default SCHED_FIFO 50, niceness left as it is. Where it is refused
+        the nodes run at normal priority and ``scheduling`` says why.
     out_dir : path
         Node logs go to ``out_dir/soak/logs_<kind>/``.
     progress : callable, optional
@@ -410,7 +411,7 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
 
 
 def run_soaks(kinds=KINDS, seconds=60.0, load=2, out_dir='out', progress=None, load_nice=0,
-              niceness=DEFAULT_NICENESS, realtime_priority=0):
+              niceness=0, realtime_priority=DEFAULT_REALTIME_PRIORITY):
     """Soak several controllers one after the other (:func:`run_soak`).
 
     Returns ``{'seconds', 'load', 'load_nice', 'niceness', 'realtime_priority',
