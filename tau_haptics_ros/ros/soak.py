@@ -58,7 +58,8 @@ DRAIN_TIMEOUT = 15.0   # s for the last TCP poses to come in after tau_sim is do
 PROGRESS_EVERY = 5.0   # s of simulated time between progress lines
 LOAD_CODE = 'while True: pass'
 #: The nodes' SCHED_FIFO priority by default (ros2_control's controller manager asks for 50):
-#: on the 2-core machine it held the wall in 4 of 4 minute-long runs (niceness -20: 4 of 5).
+#: on the 2-core machine it held the wall in every minute-long run measured, niceness -20 not
+#: in all (README, "Real time").
 DEFAULT_REALTIME_PRIORITY = 50
 
 
