@@ -33,7 +33,8 @@ from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 __all__ = ['run_node', 'make_executor', 'EXECUTORS', 'SCHEDULING_PARAMETERS',
-           'declare_scheduling', 'set_scheduling', 'node_scheduling', 'freeze_garbage']
+           'REALTIME_PRIORITY_RANGE', 'NICENESS_RANGE', 'declare_scheduling',
+           'set_scheduling', 'node_scheduling', 'reapply_scheduling', 'freeze_garbage']
 
 #: Executors a node can spin in, by the name ``TAU_HAPTICS_EXECUTOR`` gives.
 EXECUTORS = ('events', 'single')
@@ -52,6 +53,9 @@ def make_executor(kind=None, context=None):
 
 #: The parameters a node declares to ask for a scheduling priority (0: none).
 SCHEDULING_PARAMETERS = ('realtime_priority', 'niceness')
+#: The values each takes, both ends included.
+REALTIME_PRIORITY_RANGE = (0, 99)
+NICENESS_RANGE = (-20, 19)
 
 
 def declare_scheduling(node):
@@ -62,11 +66,13 @@ def declare_scheduling(node):
     node.declare_parameter('realtime_priority', 0, ParameterDescriptor(
         description='SCHED_FIFO priority of every thread of the process, 1..99 (Linux); '
                     '0: none', read_only=True,
-        integer_range=[IntegerRange(from_value=0, to_value=99, step=1)]))
+        integer_range=[IntegerRange(from_value=REALTIME_PRIORITY_RANGE[0],
+                                    to_value=REALTIME_PRIORITY_RANGE[1], step=1)]))
     node.declare_parameter('niceness', 0, ParameterDescriptor(
         description='nice value of every thread of the process, -20 (first) .. 19 (Linux); '
                     '0: as started', read_only=True,
-        integer_range=[IntegerRange(from_value=-20, to_value=19, step=1)]))
+        integer_range=[IntegerRange(from_value=NICENESS_RANGE[0], to_value=NICENESS_RANGE[1],
+                                    step=1)]))
 
 
 def set_scheduling(realtime_priority=0, niceness=0):
@@ -122,6 +128,16 @@ def node_scheduling(node):
         return None
     asked = {name: node.get_parameter(name).value for name in SCHEDULING_PARAMETERS}
     return set_scheduling(**asked) if any(asked.values()) else None
+
+
+def reapply_scheduling(node):
+    """Bring the threads started since ``node``'s scheduling was granted under it too.
+
+    DDS starts threads as it matches peers; a node calls this once they have matched (the
+    device at its start, the controller at its first state). Nothing if nothing was granted.
+    """
+    if node.scheduling and node.scheduling['granted']:
+        node.scheduling = node_scheduling(node)
 
 
 def _apply_scheduling(node):

@@ -41,6 +41,7 @@ from .conversions import pose_msg_to_array
 from .experiment import (NodeStatuses, graph_node, ros_environment, spin_until, start_node,
                          stop_nodes)
 from .qos import RECORD_LATCHED
+from .runner import NICENESS_RANGE, REALTIME_PRIORITY_RANGE
 
 __all__ = ['KINDS', 'PUSH_DIRECTIONS', 'PUSH_DURATION', 'FIRST_PUSH', 'SETTLE_S',
            'DEFAULT_REALTIME_PRIORITY',
@@ -292,11 +293,11 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
         raise ValueError(f'soak: controller {kind!r}, expected one of {KINDS}')
     if int(load) != load or load < 0:
         raise ValueError(f'soak: load {load} must be a whole number of processes >= 0')
-    if int(realtime_priority) != realtime_priority or not 0 <= realtime_priority <= 99:
-        raise ValueError(f'soak: realtime_priority {realtime_priority} must be a whole number '
-                         f'in 0..99')
-    if int(niceness) != niceness or not -20 <= niceness <= 19:
-        raise ValueError(f'soak: niceness {niceness} must be a whole number in -20..19')
+    for name, value, (low, high) in (('realtime_priority', realtime_priority,
+                                      REALTIME_PRIORITY_RANGE),
+                                     ('niceness', niceness, NICENESS_RANGE)):
+        if int(value) != value or not low <= value <= high:
+            raise ValueError(f'soak: {name} {value} must be a whole number in {low}..{high}')
     realtime = [f'realtime_priority:={int(realtime_priority)}', f'niceness:={int(niceness)}']
     seconds = float(seconds)
     times, wrenches = push_profile(seconds, push_every, force)

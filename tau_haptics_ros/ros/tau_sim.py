@@ -79,17 +79,12 @@ from ..sim.device import SUBSTEPS, VirtualDevice, WrenchProfile
 from ..sim.sensing import PRESETS, device_config
 from .conversions import JointStateReader, array_to_pose_msg
 from .qos import LATCHED, STATE
-from .runner import declare_scheduling, freeze_garbage, node_scheduling, run_node
+from .runner import declare_scheduling, freeze_garbage, reapply_scheduling, run_node
 
 __all__ = ['TauSimNode', 'main']
 
 START_SETTLE = 0.5  # s between seeing the subscribers and publishing the first state
 MATCH_CHECK = 0.02  # s between looks at this node's side of discovery (status on a change)
-
-
-def _stamp_clock(msg, t):
-    _stamp(msg.clock, t)
-    return msg
 
 
 def _stamp(msg, t):
@@ -148,7 +143,8 @@ class TauSimNode(Node):
         config = device_config(p['sensing'])
         # free mode with a delay: the state goes out at its tick and the command in hand
         # then acts over the next period, which is one period of delay already
-        self._ahead = p['mode'] == 'free' and config.delay_samples >= 1
+        self._free = p['mode'] == 'free'
+        self._ahead = self._free and config.delay_samples >= 1
         if self._ahead:
             config = replace(config, delay_samples=config.delay_samples - 1)
         self.device = VirtualDevice(mech, p['period'], p['substeps'], profile=profile,
@@ -188,7 +184,6 @@ class TauSimNode(Node):
         self._pose_msg = PoseStamped()
         self._pose_msg.header.frame_id = 'world'
         self._clock_msg = Clock()
-        self._free = p['mode'] == 'free'
         self.pose_pub = self.create_publisher(PoseStamped, 'tcp_pose', STATE)
         self.clock_pub = self.create_publisher(Clock, '/clock', STATE)
         self.status_pub = self.create_publisher(String, 'tau_sim/status', LATCHED)
@@ -314,8 +309,7 @@ class TauSimNode(Node):
         # at the start: the threads DDS started since run_node set the priority (matching
         # the peers), and the objects discovery built, out of the loop's collections
         freeze_garbage()
-        if self.scheduling and self.scheduling['granted']:
-            self.scheduling = node_scheduling(self)
+        reapply_scheduling(self)
 
     def _advance(self):
         self.device.advance(self.command, self.external)
@@ -373,7 +367,8 @@ class TauSimNode(Node):
         # free mode publishes the pose and the clock only to subscribers (each publication
         # costs the real-time loop ~0.1 ms of CPU); lockstep always, for the recorders
         if not self._free or self.clock_pub.get_subscription_count():
-            self.clock_pub.publish(_stamp_clock(self._clock_msg, t))
+            _stamp(self._clock_msg.clock, t)
+            self.clock_pub.publish(self._clock_msg)
         if not self._free or self.pose_pub.get_subscription_count():
             pose = self._pose_msg
             pose.pose = array_to_pose_msg(dev.tcp_pose())
@@ -393,16 +388,18 @@ class TauSimNode(Node):
         elif dev.steps % 100 == 0:
             self._publish_status()
 
+    def _float_command_publishers(self):
+        # effort_controller/commands' publishers (0 once free mode has dropped it)
+        return 0 if self.cmd_sub is None else self.cmd_sub.get_publisher_count()
+
     def _command_publishers(self):
-        float_cmd = 0 if self.cmd_sub is None else self.cmd_sub.get_publisher_count()
-        return max(float_cmd, self.stamped_sub.get_publisher_count())
+        return max(self._float_command_publishers(), self.stamped_sub.get_publisher_count())
 
     def _matched(self):
         # this node's side of discovery: the subscribers of its states, the publishers of
         # the commands and wrenches it takes
         return {'joint_states': self.js_pub.get_subscription_count(),
-                'effort_controller/commands': (0 if self.cmd_sub is None
-                                               else self.cmd_sub.get_publisher_count()),
+                'effort_controller/commands': self._float_command_publishers(),
                 'joint_commands': self.stamped_sub.get_publisher_count(),
                 'tcp_wrench': self.wrench_sub.get_publisher_count()}
 

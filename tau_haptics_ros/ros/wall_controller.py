@@ -61,7 +61,7 @@ from ..mechanism import Mechanism
 from ..resources import urdf_path
 from .conversions import JointStateReader, msg_to_matrix, pose_msg_to_array
 from .qos import LATCHED
-from .runner import declare_scheduling, freeze_garbage, node_scheduling, run_node
+from .runner import declare_scheduling, freeze_garbage, reapply_scheduling, run_node
 
 __all__ = ['WallControllerNode', 'main']
 
@@ -195,9 +195,7 @@ class WallControllerNode(Node):
         now = time.monotonic()
         if not self._states_seen:
             self._states_seen = True
-            if self.scheduling and self.scheduling['granted']:
-                # the threads DDS started since run_node set the priority (matching peers)
-                self.scheduling = node_scheduling(self)
+            reapply_scheduling(self)    # the threads DDS started matching the device
         try:
             q, qd = self.reader.read(msg)
         except ValueError as err:
