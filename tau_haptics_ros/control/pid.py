@@ -11,10 +11,16 @@
 # The 2-DOF law with set-point weights b, c, derivative filter N and back-calculation
 # anti-windup (tracking time Tt), discretised at period T (Astrom & Wittenmark, 8.3):
 #
-#     P   = Kp (b r - y)
+#     P   = Kp (b (r - o) - (y - o))
 #     D_k = Td/(Td + N T) D_{k-1} + Kp Td N/(Td + N T) ((c r - y)_k - (c r - y)_{k-1})
 #     v   = tau0 + P + I + D,   u = sat(v)
 #     I  += Ki T (r - y) + T/Tt (u - v)
+#
+# in the coordinates of the operating point o, the set-point the PIDs were last reset at:
+# no term depends on the absolute joint angles (the textbook's P = Kp (b r - y) differs by
+# the constant Kp (1 - b) o, a kick of up to the torque limit when the loop takes over a
+# device resting away from the zero angles with a zero integral). The D term's differences
+# and the integral's r - y are shift-free already.
 #
 # y is the measured position only: the derivative comes from positions through the filter
 # N, never from the velocity the device reports. The design is checked on the sampled loop
@@ -142,6 +148,7 @@ class PidController(Controller):
         self.integral = np.zeros(self.n)
         self.deriv = np.zeros(self.n)
         self.prev_dy = None
+        self.origin = None              # the operating point o (rad), set by reset()
         self._weighted_for = None
         if model is not None:
             self.design(model)
@@ -217,14 +224,18 @@ class PidController(Controller):
     def reset(self, setpoint, q=None, qd=None, tau=None):
         """Hold ``setpoint`` (rad).
 
-        With ``q``: no derivative kick (the filter starts from the current error). With the
-        torque ``tau`` being applied too: bumpless, the integral is set so that the next
-        output continues ``tau``. Otherwise the integral starts at zero. ``qd`` is checked
-        like the other inputs but not needed: the filtered derivative starts at zero.
+        ``setpoint`` becomes the operating point o of the set-point weighting (module
+        header). With ``q``: no derivative kick (the filter starts from the current error).
+        With the torque ``tau`` being applied too: bumpless, the integral is set so that the
+        next output continues ``tau``. Otherwise the integral starts at zero, so the next
+        output is the feed-forward plus -Kp (q - setpoint): exactly the feed-forward for a
+        device measured at the set-point. ``qd`` is checked like the other inputs but not
+        needed: the filtered derivative starts at zero.
         """
         if self.pids is None:
             raise ControllerError('PID has no gains yet: design(model) first')
         self.setpoint = self.check('setpoint', setpoint).copy()
+        self.origin = self.setpoint
         self._weighted_for = None
         self.deriv = np.zeros(self.n)
         self.integral = np.zeros(self.n)
@@ -234,16 +245,21 @@ class PidController(Controller):
         y = self.check('q', q)
         if qd is not None:
             self.check('qd', qd)
-        self.prev_dy = self.c * self.setpoint - y
+        cr, br = self._weighted_setpoints()
+        self.prev_dy = cr - y
         if tau is not None:
-            p = self.kp * (self.b * self.setpoint - y)
+            p = self.kp * (br - y)
             self.integral = self.check('tau', tau) - self.feedforward - p
 
     def _weighted_setpoints(self):
-        # c r and b r, recomputed when reset() (or an assignment) replaces the set-point
-        r = self.setpoint
+        # o + c (r - o) and o + b (r - o), recomputed when reset() or track() (or an
+        # assignment) replaces the set-point: P = Kp (b (r - o) - (y - o)) = Kp (br - y)
+        r, o = self.setpoint, self.origin
         if self._weighted_for is not r:
-            self._cr, self._br, self._weighted_for = self.c * r, self.b * r, r
+            if o is None:
+                o = self.origin = r
+            d = r - o
+            self._cr, self._br, self._weighted_for = o + self.c * d, o + self.b * d, r
         return self._cr, self._br
 
     def _law(self, q, qd, t):
