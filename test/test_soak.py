@@ -13,7 +13,8 @@ command's figure, not this test's; the test asserts what the loop guarantees und
 import numpy as np
 import pytest
 
-from tau_haptics_ros.ros.soak import FIRST_PUSH, PUSH_DURATION, TcpWatch, push_profile
+from tau_haptics_ros.ros.soak import (FIRST_PUSH, PUSH_DURATION, REAL_TIME_BUDGET_US, TcpWatch,
+                                      offline_period_us, push_profile)
 
 
 def test_the_pushes_change_direction_and_stop():
@@ -48,8 +49,18 @@ def test_the_wall_is_lost_outside_table_ii_after_the_settling_time():
 @pytest.mark.ros
 @pytest.mark.timeout(300)
 def test_a_short_soak_under_load_runs_in_real_time(tmp_path):
-    """The LQR over ROS in real time beside two busy processes: no fault, within 1 mm."""
+    """The LQR over ROS in real time beside two busy processes: no fault, within 1 mm.
+
+    On a machine that can run the loop at 1 kHz at all: where one period computed offline
+    takes more than REAL_TIME_BUDGET_US (the nodes compute as much, plus rclpy's cost per
+    message), tau_sim falls behind and the test says so instead of timing the machine.
+    """
     from tau_haptics_ros.ros.soak import run_soak
+    cost = offline_period_us('lqr')
+    if cost > REAL_TIME_BUDGET_US:
+        pytest.skip(f'this machine computes one realistic period offline in {cost:.0f} us, '
+                    f'more than the {REAL_TIME_BUDGET_US:.0f} us a 1 kHz loop in Python nodes '
+                    f'needs: too slow to run the soak in real time')
     result = run_soak('lqr', seconds=5.0, load=2, out_dir=tmp_path, push_every=1.5)
     scheduling = result['scheduling']
     if not all(s and s['granted'] for s in scheduling.values()):
@@ -63,6 +74,7 @@ def test_a_short_soak_under_load_runs_in_real_time(tmp_path):
     # the device published its state at the tick and computed the next period after it)
     assert result['late_commands'] < 0.5 * result['steps'], result
     assert result['real_time_factor'] > 0.8, result
+    assert 0 < result['offline_period_us'] < 2 * REAL_TIME_BUDGET_US   # measured again
     # the controller's copies on effort_controller/commands are not sent to nobody
     assert result['matched']['tau_sim']['effort_controller/commands'] == 0
     assert result['matched']['wall_controller']['effort_controller/commands'] == 0

@@ -16,7 +16,7 @@
 #     v   = tau0 + P + I + D,   u = sat(v)
 #     I  += Ki T (r - y) + T/Tt (u - v)
 #
-# in the coordinates of the operating point o, the set-point the PIDs were last reset at:
+# in the coordinates of the operating point o, the position the PIDs were last reset at:
 # no term depends on the absolute joint angles (the textbook's P = Kp (b r - y) differs by
 # the constant Kp (1 - b) o, a kick of up to the torque limit when the loop takes over a
 # device resting away from the zero angles with a zero integral). The D term's differences
@@ -224,13 +224,16 @@ class PidController(Controller):
     def reset(self, setpoint, q=None, qd=None, tau=None):
         """Hold ``setpoint`` (rad).
 
-        ``setpoint`` becomes the operating point o of the set-point weighting (module
-        header). With ``q``: no derivative kick (the filter starts from the current error).
-        With the torque ``tau`` being applied too: bumpless, the integral is set so that the
-        next output continues ``tau``. Otherwise the integral starts at zero, so the next
-        output is the feed-forward plus -Kp (q - setpoint): exactly the feed-forward for a
-        device measured at the set-point. ``qd`` is checked like the other inputs but not
-        needed: the filtered derivative starts at zero.
+        The operating point o of the set-point weighting (module header) becomes ``q``, the
+        measured position the PIDs start from (``setpoint`` without it): a step of the
+        set-point from there is weighted by b, as the 2-DOF structure means, whatever the
+        absolute angles. With ``q``: no derivative kick (the filter starts from the current
+        error). With the torque ``tau`` being applied too: bumpless, the integral is set so
+        that the next output continues ``tau``. Otherwise the integral starts at zero, so
+        the next output is the feed-forward plus b Kp (setpoint - q): exactly the
+        feed-forward for a reference at the measured position (the wall loop's take-over).
+        ``qd`` is checked like the other inputs but not needed: the filtered derivative
+        starts at zero.
         """
         if self.pids is None:
             raise ControllerError('PID has no gains yet: design(model) first')
@@ -243,6 +246,7 @@ class PidController(Controller):
         if q is None:
             return
         y = self.check('q', q)
+        self.origin = y.copy()
         if qd is not None:
             self.check('qd', qd)
         cr, br = self._weighted_setpoints()

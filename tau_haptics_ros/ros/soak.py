@@ -44,8 +44,8 @@ from .qos import RECORD_LATCHED
 from .runner import NICENESS_RANGE, REALTIME_PRIORITY_RANGE
 
 __all__ = ['KINDS', 'PUSH_DIRECTIONS', 'PUSH_DURATION', 'FIRST_PUSH', 'SETTLE_S',
-           'DEFAULT_REALTIME_PRIORITY',
-           'push_profile', 'TcpWatch', 'run_soak', 'run_soaks']
+           'DEFAULT_REALTIME_PRIORITY', 'REAL_TIME_BUDGET_US',
+           'push_profile', 'TcpWatch', 'offline_period_us', 'run_soak', 'run_soaks']
 
 #: Controllers a soak runs.
 KINDS = ('lqr', 'pid')
@@ -62,6 +62,13 @@ LOAD_CODE = 'while True: pass'
 #: on the 2-core machine it held the wall in every minute-long run measured, niceness -20 not
 #: in all (README, "Real time").
 DEFAULT_REALTIME_PRIORITY = 50
+#: us: the largest :func:`offline_period_us` of a machine that can run the loop at 1 kHz in
+#: these Python nodes. The nodes compute what it times each period, and rclpy and Fast DDS
+#: add some 0.1 ms of CPU per message on top (three to five messages a period). Measured on
+#: 2-core VMs: about 130 us (the bench's sim_rtf_realistic 7.9) where the soaks held
+#: (README), 560-580 us where the nodes fell behind (68-77 % late commands, RTF 0.74) and
+#: the LQR lost the wall.
+REAL_TIME_BUDGET_US = 250.0
 
 
 def push_profile(seconds, push_every=3.0, force=5.0):
@@ -206,6 +213,29 @@ class _Monitor(NodeStatuses):
         return watch, np.array([t for t, _ in poses]), trace
 
 
+def offline_period_us(kind, seconds=0.2, repeat=2):
+    """Return what one control period of the soak's loop costs on this machine now (us).
+
+    The paper's experiment offline under the ``realistic`` preset with
+    ``config/<kind>_realistic.yaml`` (the realistic device's step and the wall loop's command:
+    what tau_sim and wall_controller each compute per period), timed over ``seconds`` of
+    simulated time, best of ``repeat``: beside :data:`REAL_TIME_BUDGET_US`, whether this
+    machine can run the loop in real time at all.
+    """
+    from ..mechanism import Mechanism
+    from ..resources import urdf_path
+    from ..sim.closed_loop import run_device
+    from ..sim.scenario import paper_setup
+    mech = Mechanism.from_urdf(urdf_path())
+    best = np.inf
+    for _ in range(int(repeat)):
+        loop, device = paper_setup(mech, kind, sensing='realistic')
+        start = time.perf_counter()
+        run_device(device, loop.command, seconds)
+        best = min(best, time.perf_counter() - start)
+    return 1e6 * best / round(seconds / loop.period)
+
+
 def _start_load(count, niceness=0):
     def lower():
         os.nice(niceness)
@@ -275,6 +305,8 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
         last), ``assembly_changed_s``, ``done``, ``poses`` (TCP poses received),
         ``pushes``, ``exited`` (nodes that ended on their own, with their exit codes),
         ``cpu_s`` (CPU seconds each node process and this monitor used, start to end),
+        ``offline_period_us`` (:func:`offline_period_us`, measured before the load
+        starts: this machine's speed beside :data:`REAL_TIME_BUDGET_US`),
         ``scheduling`` (per node: the outcome of its scheduling parameters, None if none),
         ``matched`` (per node: the peers its last status reported on each topic),
         ``trace`` (the TCP poses received: ``t`` (K,) s and ``pose`` (K, 6) m, rad, in an
@@ -309,6 +341,9 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
                 f'duration:={seconds!r}', 'wait_for_subscribers:=2',
                 _list_param('disturbance.start_times', times),
                 _list_param('disturbance.wrenches', wrenches)]
+    period_us = offline_period_us(kind)
+    say(f'{kind}: one realistic period offline costs {period_us:.0f} us here (a 1 kHz loop '
+        f'in these nodes needs at most {REAL_TIME_BUDGET_US:.0f})')
     busy = []
     procs = {}
     try:
@@ -402,6 +437,7 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
         'assembly_changed_s': status.get('assembly_changed_s'),
         'done': bool(status.get('done')), 'poses': watch.samples,
         'pushes': len(times) // 2, 'exited': ended, 'cpu_s': cpu,
+        'offline_period_us': period_us,
         'niceness': int(niceness), 'realtime_priority': int(realtime_priority),
         'scheduling': scheduling, 'matched': matched,
         'trace': str(trace_path), 'logs': str(log_dir)}
