@@ -8,5 +8,5 @@ linearizer:
     # initial operating point, TCP pose [px, py, pz, alpha, beta, gamma] (m, rad): home
     operating_point: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     workspace:                    # set-points served: as wall_controller accepts them
-      half_side: 0.025            # m, per axis around home
-      half_angle: 0.17453292519943295  # rad (10 deg), per roll-pitch-yaw angle
+      half_side: 0.0              # m per axis; 0: the URDF's <workspace> (TAU: 0.025)
+      half_angle: 0.0             # rad per angle; 0: the URDF's (TAU: 10 deg); may only narrow it

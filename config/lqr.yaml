@@ -14,8 +14,8 @@ wall_controller:
     state_timeout: 0.05           # s without a trusted joint state before the safe state
     setpoint_speed: 0.2           # rad/s: a new set-point is approached this fast (fastest joint)
     workspace:                    # set-points accepted: TCP within this box around home
-      half_side: 0.025            # m, per axis
-      half_angle: 0.17453292519943295  # rad (10 deg), per roll-pitch-yaw angle
+      half_side: 0.0              # m per axis; 0: the URDF's <workspace> (TAU: 0.025)
+      half_angle: 0.0             # rad per angle; 0: the URDF's (TAU: 10 deg); may only narrow it
     lqr:
       # Q = diag(position I, velocity I, integral I), R = effort I on x = [q - r; qd; int(r - q)]
       position_weight: 1.0e8      # 1/rad^2

@@ -62,6 +62,10 @@ def _cmd_model(args):
     print(f"Actuated      {', '.join(summary['actuated_joints'])}")
     print(f"Closure error {summary['closure_residual']:.2e} m at home")
     print(f"TCP at home   {np.round(summary['tcp_home'], 9).tolist()} (m, rad)")
+    ws = summary['workspace']
+    print(f"Workspace     +-{np.round(np.array(ws['half_sides_m']) * 1e3, 3).tolist()} mm, "
+          f"+-{np.round(np.rad2deg(ws['half_angles_rad']), 3).tolist()} deg around the "
+          f"TCP's home")
     worst = summary['cond_worst']
     worst = 'n/a (no grid pose reached)' if worst is None else f'{worst:.2f}'
     print(f"Jacobian cond {summary['cond_home']:.2f} at home, {worst} worst "

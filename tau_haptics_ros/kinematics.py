@@ -1,7 +1,10 @@
 # Kinematics of a closed-loop mechanism on its constraint manifold c(q) = 0.
 #
 #   closure solve      : given q_a (actuated), find q_p with c(q_a, q_p) = 0 by Gauss-Newton,
-#                        dq_p = -pinv(dc/dq_p) c
+#                        dq_p = -pinv(dc/dq_p) c; where that fails, from the guess again by
+#                        Levenberg-Marquardt, dq_p = -(J'J + lambda I)^-1 J'c with lambda
+#                        adapted so |c| falls at every step (a far guess, such as a <home>
+#                        that gives only the actuated joints, converges too)
 #   velocity map       : dc/dq . qdot = 0  =>  qdot = S qdot_a,
 #                        S = [I ; -pinv(dc/dq_p) dc/dq_a]   (rows reordered to joint order)
 #   TCP Jacobian       : twist [v; w] (world axes, at the TCP) = J_tcp(q) S qdot_a
@@ -14,6 +17,8 @@
 # world x, y, z axes: R = Rz(gamma) Ry(beta) Rx(alpha).
 """Closure solve, TCP forward/inverse kinematics, velocity maps and conditioning."""
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -23,8 +28,17 @@ __all__ = [
     'KinematicsError', 'closure_residual', 'closure_jacobian', 'solve_closure',
     'tcp_pose', 'pose_to_se3', 'se3_to_pose', 'forward_kinematics', 'inverse_kinematics',
     'tangent_basis', 'tcp_jacobian_full', 'tcp_jacobian', 'condition_number',
-    'workspace_grid', 'assembly_branch',
+    'workspace_grid', 'check_workspace', 'Workspace', 'assembly_branch',
+    'WORKSPACE_TOL', 'DEFAULT_HALF_SIDE', 'DEFAULT_HALF_ANGLE',
 ]
+
+#: m, rad: how far a pose may lie past the workspace box's boundary and still be inside (a
+#: grid pose computed around a TCP home 1e-13 off the origin lies on the boundary)
+WORKSPACE_TOL = 1e-9
+#: The box of a URDF without ``<workspace>``: +-25 mm per axis and +-10 deg per
+#: roll-pitch-yaw angle around the TCP's home (TAU's, where its conditioning is verified).
+DEFAULT_HALF_SIDE = 0.025
+DEFAULT_HALF_ANGLE = float(np.deg2rad(10.0))
 
 
 def _skew(v):
@@ -99,7 +113,7 @@ def closure_jacobian(mech, q):
     return _closure_terms(mech, np.asarray(q, float), True)[1]
 
 
-def solve_closure(mech, q_act, q_guess=None, tol=1e-12, max_iter=50):
+def solve_closure(mech, q_act, q_guess=None, tol=1e-12, max_iter=50, globalise=False):
     """Solve the passive joints for given actuated joint positions.
 
     Parameters
@@ -111,6 +125,12 @@ def solve_closure(mech, q_act, q_guess=None, tol=1e-12, max_iter=50):
         Initial guess of every joint (default: home, or zeros while home is being built).
     tol : float
         Largest closure error accepted (m / rad).
+    globalise : bool
+        Where Gauss-Newton does not converge, solve again from the guess by
+        Levenberg-Marquardt (``4 max_iter`` iterations): for a guess far from the solution
+        (the home configuration from a ``<home>`` that lists only the actuated joints). Off
+        by default: the control loop's solves start at the last solution, and a state that
+        does not assemble must be refused at once.
 
     Returns
     -------
@@ -131,21 +151,86 @@ def solve_closure(mech, q_act, q_guess=None, tol=1e-12, max_iter=50):
     q[mech.actuated_idx] = q_act
     if mech.nc == 0:
         return q
-    err = np.inf
-    for _ in range(max_iter):
-        r, jac = _closure_terms(mech, q, True)
-        err = np.abs(r).max()
-        if err < tol:
-            return q
-        step = np.linalg.lstsq(jac[:, mech.passive_idx], -r, rcond=None)[0]
-        q[mech.passive_idx] += step
-    r = closure_residual(mech, q)
-    if np.abs(r).max() < tol:
+    start = q.copy() if globalise else None
+    q, r = _gauss_newton(mech, q, tol, max_iter)
+    if np.abs(r).max() < tol and (not globalise or _within_limits(mech, q)):
         return q
+    how = f'{max_iter} iterations'
+    if globalise:
+        # undamped Gauss-Newton diverged, or wandered off by turns (a far guess): again from
+        # the guess, damped, and the passive revolute joints brought back by whole turns
+        q, r = _levenberg_marquardt(mech, start, tol, 4 * max_iter)
+        if np.abs(r).max() < tol:
+            return _wrapped(mech, q)
+        how += f' of Gauss-Newton and {4 * max_iter} of Levenberg-Marquardt'
     raise KinematicsError(
         f'closure solve did not converge for actuated joints '
         f'{dict(zip(mech.actuated_joints, q_act.tolist()))}: residual '
-        f'{np.abs(r).max():.3g} > {tol:g} after {max_iter} iterations')
+        f'{np.abs(r).max():.3g} > {tol:g} after {how}')
+
+
+def _within_limits(mech, q):
+    lower, upper = mech.model.lowerPositionLimit, mech.model.upperPositionLimit
+    return bool(np.all((q >= lower - 1e-9) & (q <= upper + 1e-9)))
+
+
+def _wrapped(mech, q):
+    # each passive revolute joint by whole turns into (-pi, pi], then into its URDF limits
+    # where that takes a turn more (a closure does not see whole turns of a revolute joint)
+    q = q.copy()
+    lower, upper = mech.model.lowerPositionLimit, mech.model.upperPositionLimit
+    passive = set(mech.passive_idx.tolist())
+    for joint in mech.model.joints[1:]:
+        i = joint.idx_q
+        if i not in passive or not joint.shortname().startswith('JointModelR'):
+            continue
+        value = math.remainder(q[i], 2.0 * math.pi)
+        for candidate in (value, value + 2.0 * math.pi, value - 2.0 * math.pi):
+            if lower[i] - 1e-9 <= candidate <= upper[i] + 1e-9:
+                value = candidate
+                break
+        q[i] = value
+    return q
+
+
+def _gauss_newton(mech, q, tol, max_iter):
+    # the closure solve's undamped iterations, in place; returns (q, c(q))
+    for _ in range(max_iter):
+        r, jac = _closure_terms(mech, q, True)
+        if np.abs(r).max() < tol:
+            return q, r
+        step = np.linalg.lstsq(jac[:, mech.passive_idx], -r, rcond=None)[0]
+        q[mech.passive_idx] += step
+    return q, closure_residual(mech, q)
+
+
+def _levenberg_marquardt(mech, q, tol, max_iter):
+    # damped least squares on |c(q)|^2 over the passive joints: a step is taken only where it
+    # lowers |c|; lambda shrinks after a success and grows after a failure (Nielsen's rule)
+    passive = mech.passive_idx
+    r, jac = _closure_terms(mech, q, True)
+    cost = float(r @ r)
+    lam, grow = None, 2.0
+    for _ in range(max_iter):
+        if np.abs(r).max() < tol:
+            break
+        jp = jac[:, passive]
+        jtj, g = jp.T @ jp, jp.T @ r
+        if lam is None:
+            lam = 1e-3 * max(float(np.diag(jtj).max()), 1e-12)
+        step = np.linalg.solve(jtj + lam * np.eye(len(passive)), -g)
+        trial = q.copy()
+        trial[passive] += step
+        r_new, jac_new = _closure_terms(mech, trial, True)
+        cost_new = float(r_new @ r_new)
+        if cost_new < cost:
+            q, r, jac, cost = trial, r_new, jac_new, cost_new
+            lam, grow = lam / 3.0, 2.0
+        else:
+            lam, grow = lam * grow, grow * 2.0
+            if not np.isfinite(lam) or lam > 1e30:
+                break
+    return q, r
 
 
 def se3_to_pose(placement):
@@ -259,27 +344,42 @@ def condition_number(jacobian, length_scale):
     return float(sv[0] / sv[-1]) if sv[-1] > 0 else float('inf')
 
 
-def workspace_grid(half_side=0.025, half_angle=np.deg2rad(10.0), levels=3, centre=None):
+def _box_limits(half_side, half_angle):
+    """Return the six half-widths [3 x m, 3 x rad] of scalars or 3-vectors, checked."""
+    limits = np.concatenate([np.broadcast_to(np.asarray(half_side, float), 3),
+                             np.broadcast_to(np.asarray(half_angle, float), 3)])
+    if not (np.all(np.isfinite(limits)) and np.all(limits > 0)):
+        raise ValueError(f'workspace box: half-sides (m) and half-angles (rad) must be '
+                         f'positive and finite, got {limits.tolist()}')
+    return limits
+
+
+def workspace_grid(half_side=DEFAULT_HALF_SIDE, half_angle=DEFAULT_HALF_ANGLE, levels=3,
+                   centre=None):
     """Grid of TCP poses: ``levels`` positions per axis x ``levels`` angles per axis.
 
     Returns a (levels**6, 6) array of [px, py, pz, alpha, beta, gamma] (m, rad) around
     ``centre`` (default the origin): with the defaults, -25/0/+25 mm times -10/0/+10 deg.
+    ``half_side`` (m) and ``half_angle`` (rad) are one number or one per axis.
     """
-    lin = np.linspace(-half_side, half_side, levels)
-    ang = np.linspace(-half_angle, half_angle, levels)
-    grids = np.meshgrid(lin, lin, lin, ang, ang, ang, indexing='ij')
+    limits = _box_limits(half_side, half_angle)
+    axes = [np.linspace(-h, h, levels) for h in limits]
+    grids = np.meshgrid(*axes, indexing='ij')
     poses = np.stack([g.ravel() for g in grids], axis=1)
     if centre is not None:
         poses = poses + np.asarray(centre, float)
     return poses
 
 
-def check_workspace(pose, half_side=0.025, half_angle=np.deg2rad(10.0), centre=None):
+def check_workspace(pose, half_side=DEFAULT_HALF_SIDE, half_angle=DEFAULT_HALF_ANGLE,
+                    centre=None, tol=WORKSPACE_TOL):
     """Return ``pose`` as 6 floats if it lies in the box :func:`workspace_grid` spans.
 
     The box is ``|p - p_c| <= half_side`` (m) per axis and ``|angle - angle_c| <=
-    half_angle`` (rad) per roll-pitch-yaw angle, around ``centre`` (default the origin):
-    the region where inverse kinematics and the conditioning are verified.
+    half_angle`` (rad) per roll-pitch-yaw angle, around ``centre`` (default the origin),
+    up to ``tol`` (m, rad) past its boundary: the region where inverse kinematics and the
+    conditioning are verified. ``half_side`` and ``half_angle`` are one number or one per
+    axis.
 
     Raises
     ------
@@ -291,15 +391,99 @@ def check_workspace(pose, half_side=0.025, half_angle=np.deg2rad(10.0), centre=N
     if pose.shape != (6,) or not np.all(np.isfinite(pose)):
         raise ValueError(f'TCP pose: expected 6 finite numbers [px, py, pz, alpha, beta, '
                          f'gamma] (m, rad), got {pose.tolist()}')
-    rel = pose - (np.zeros(6) if centre is None else np.asarray(centre, float))
-    limits = np.array([half_side] * 3 + [half_angle] * 3)
-    outside = np.flatnonzero(np.abs(rel) > limits)
+    centre = np.zeros(6) if centre is None else np.asarray(centre, float)
+    rel = pose - centre
+    limits = _box_limits(half_side, half_angle)
+    outside = np.flatnonzero(np.abs(rel) > limits + tol)
     if outside.size:
         axes = ('px', 'py', 'pz', 'alpha', 'beta', 'gamma')
+        around = ['' if abs(c) <= tol else f'{c:.6g} ' for c in centre]
         parts = [f'{axes[i]} = {pose[i]:.6g} {"m" if i < 3 else "rad"} '
-                 f'(limit +-{limits[i]:.6g})' for i in outside]
+                 f'(limit {around[i]}+-{limits[i]:.6g})' for i in outside]
         raise ValueError('TCP pose outside the workspace: ' + ', '.join(parts))
     return pose
+
+
+class Workspace:
+    """The box of TCP poses a mechanism accepts as set-points, around its TCP's home.
+
+    Parameters
+    ----------
+    centre : array_like
+        The TCP's home pose [px, py, pz, alpha, beta, gamma] (m, rad).
+    half_sides : float or array_like
+        Half-side of the box per world axis (m): one number or three.
+    half_angles : float or array_like
+        Half-width per roll-pitch-yaw angle (rad): one number or three.
+
+    Raises
+    ------
+    ValueError
+        A half-width not positive and finite, or a centre that is not 6 finite numbers.
+    """
+
+    def __init__(self, centre, half_sides=DEFAULT_HALF_SIDE, half_angles=DEFAULT_HALF_ANGLE):
+        limits = _box_limits(half_sides, half_angles)
+        centre = np.array(centre, dtype=float)
+        if centre.shape != (6,) or not np.all(np.isfinite(centre)):
+            raise ValueError(f'workspace centre: expected 6 finite numbers (m, rad), got '
+                             f'{centre.tolist()}')
+        self.centre = centre
+        self.half_sides, self.half_angles = limits[:3], limits[3:]
+
+    @property
+    def limits(self):
+        """Return the six half-widths [3 x m, 3 x rad]."""
+        return np.concatenate([self.half_sides, self.half_angles])
+
+    def check(self, pose):
+        """Return ``pose`` as 6 floats if inside the box (see :func:`check_workspace`)."""
+        return check_workspace(pose, self.half_sides, self.half_angles, self.centre)
+
+    def contains(self, pose):
+        """Tell whether ``pose`` lies in the box (up to ``WORKSPACE_TOL``)."""
+        try:
+            self.check(pose)
+        except ValueError:
+            return False
+        return True
+
+    def grid(self, levels=3):
+        """Return the (levels**6, 6) grid of poses spanning the box (:func:`workspace_grid`)."""
+        return workspace_grid(self.half_sides, self.half_angles, levels, self.centre)
+
+    def narrowed(self, half_side=0.0, half_angle=0.0):
+        """Return this box narrowed to ``half_side`` (m) and ``half_angle`` (rad) per axis.
+
+        0 keeps this box's value. A value wider than this box is refused: the box belongs
+        to the mechanism (its URDF's ``<workspace>``), a parameter may only narrow it.
+
+        Raises
+        ------
+        ValueError
+            A negative or non-finite value, or one wider than this box on some axis.
+        """
+        out = []
+        for name, value, own, unit in (('half_side', half_side, self.half_sides, 'm'),
+                                       ('half_angle', half_angle, self.half_angles, 'rad')):
+            value = float(value)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f'workspace.{name}: {value!r} {unit}, expected >= 0 (0: the '
+                                 f"URDF's <workspace>)")
+            if value == 0.0:
+                out.append(own)
+                continue
+            if np.any(value > own + WORKSPACE_TOL):
+                raise ValueError(f"workspace.{name}: {value:g} {unit} is wider than the "
+                                 f"mechanism's <workspace> ({own.tolist()} {unit}); a "
+                                 f'parameter may only narrow it (0: the URDF\'s)')
+            out.append(np.full(3, value))
+        return Workspace(self.centre, *out)
+
+    def describe(self):
+        """JSON-ready: centre, half_sides_m, half_angles_rad."""
+        return {'centre': self.centre.tolist(), 'half_sides_m': self.half_sides.tolist(),
+                'half_angles_rad': self.half_angles.tolist()}
 
 
 def _branch_groups(mech):

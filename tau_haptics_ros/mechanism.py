@@ -34,7 +34,15 @@ and Coulomb friction (N m) their ``<dynamics friction=...>`` (Pinocchio's parser
 An optional ``<tool_center_point link=... length_scale=.../>`` names the TCP link and the length
 (m) that scales angular velocities in the conditioning of the TCP Jacobian (TAU: Rp).
 An optional ``<home>`` element lists ``<joint name=... position=.../>`` (rad) as the initial
-guess of the home configuration; by default every joint is at 0.
+guess of the home configuration; by default every joint is at 0. It may list only the
+actuated joints: the closure solve (Gauss-Newton with backtracking) finds the passive ones,
+on the assembly branch nearest the guess.
+
+An optional ``<workspace half_side="..." half_angle="..."/>`` gives the box of TCP poses the
+package accepts as set-points and spans with its grids: half-sides (m, one number or one
+per world axis) and half-angles (rad, one or one per roll-pitch-yaw angle) around the TCP's
+home (its pose at the home configuration, :attr:`Mechanism.tcp_home`). Without it, +-25 mm
+and +-10 deg (``kinematics.DEFAULT_HALF_SIDE``, ``DEFAULT_HALF_ANGLE``).
 """
 
 from dataclasses import dataclass
@@ -48,7 +56,7 @@ from . import kinematics
 from .errors import MechanismError
 
 __all__ = ['MechanismError', 'ClosureSpec', 'Mechanism', 'parse_closures',
-           'parse_transmissions', 'parse_reductions']
+           'parse_transmissions', 'parse_reductions', 'parse_workspace']
 
 #: Baumgarte stabilisation of the closures used in simulation (1/s^2 and 1/s).
 DEFAULT_BAUMGARTE = (400.0, 40.0)
@@ -156,6 +164,39 @@ def parse_transmissions(root):
     return actuated
 
 
+def parse_workspace(root, source='<urdf>'):
+    """Return ``(half_sides, half_angles)`` of the URDF's ``<workspace>``, or None without one.
+
+    Each attribute holds one number or three (m; rad); an absent attribute takes the
+    default (``kinematics.DEFAULT_HALF_SIDE`` / ``DEFAULT_HALF_ANGLE``).
+
+    Raises
+    ------
+    MechanismError
+        A value that is not a number, not positive, or a count other than 1 or 3.
+    """
+    element = root.find('workspace')
+    if element is None:
+        return None
+    out = []
+    for name, default, unit in (('half_side', kinematics.DEFAULT_HALF_SIDE, 'm'),
+                                ('half_angle', kinematics.DEFAULT_HALF_ANGLE, 'rad')):
+        text = element.get(name)
+        if text is None:
+            out.append(np.full(3, default))
+            continue
+        try:
+            values = np.array([float(v) for v in text.split()])
+        except ValueError:
+            values = np.array([])
+        if values.size not in (1, 3) or not np.all(np.isfinite(values)) or \
+                not np.all(values > 0):
+            raise MechanismError(f'{source}: <workspace {name}="{text}">: expected 1 or 3 '
+                                 f'positive numbers ({unit})')
+        out.append(np.broadcast_to(values, 3).copy())
+    return tuple(out)
+
+
 def parse_reductions(root):
     """Read each transmission's ``<mechanicalReduction>`` (motor turns per joint turn).
 
@@ -232,10 +273,14 @@ class Mechanism:
         Pinocchio frame id of the tool centre point.
     q_home : numpy.ndarray
         Home configuration (rad), closures solved.
+    tcp_home : numpy.ndarray
+        The TCP's pose at home [px, py, pz, alpha, beta, gamma] (m, rad).
+    workspace : kinematics.Workspace
+        The box of set-points around ``tcp_home`` (the URDF's ``<workspace>``).
     """
 
     def __init__(self, model, closures, actuated, tcp_link, source='<model>', q_guess=None,
-                 reductions=None):
+                 reductions=None, workspace=None):
         self.source = source
         self.length_scale = 1.0
         self.model = model
@@ -307,7 +352,12 @@ class Mechanism:
                                    self.constraint_datas)
 
         guess = np.zeros(self.nv) if q_guess is None else np.asarray(q_guess, float)
-        self.q_home = kinematics.solve_closure(self, guess[self.actuated_idx], guess)
+        try:
+            self.q_home = kinematics.solve_closure(self, guess[self.actuated_idx], guess,
+                                                   globalise=True)
+        except kinematics.KinematicsError as err:
+            raise MechanismError(f'{source}: the home configuration does not assemble from '
+                                 f'<home>: {err}') from err
         self.mobility = self.nv - self.constraint_rank(self.q_home)
         if self.mobility != len(names):
             raise MechanismError(
@@ -326,6 +376,13 @@ class Mechanism:
                 f'{source}: the actuated joints {names} do not determine the passive joints '
                 f'at home (passive constraint Jacobian rank {np.linalg.matrix_rank(jp)} < '
                 f'{len(self.passive_idx)})')
+        self.tcp_home = kinematics.tcp_pose(self, self.q_home)
+        half_sides, half_angles = (kinematics.DEFAULT_HALF_SIDE, kinematics.DEFAULT_HALF_ANGLE) \
+            if workspace is None else workspace
+        try:
+            self.workspace = kinematics.Workspace(self.tcp_home, half_sides, half_angles)
+        except ValueError as err:
+            raise MechanismError(f'{source}: <workspace>: {err}') from err
 
     def _link_names(self):
         return sorted({f.name for f in self.model.frames if f.type == pin.FrameType.BODY})
@@ -392,7 +449,8 @@ class Mechanism:
         if tcp is not None and tcp.get('length_scale') is not None:
             length_scale = float(tcp.get('length_scale'))
         mech = cls(model, parse_closures(root), transmissions, tcp_link, source=path,
-                   q_guess=q_guess, reductions=parse_reductions(root))
+                   q_guess=q_guess, reductions=parse_reductions(root),
+                   workspace=parse_workspace(root, path))
         mech.length_scale = length_scale
         return mech
 

@@ -27,6 +27,8 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from . import kinematics
+
 __all__ = ['TableI', 'TauGeometry', 'TAU_GEOMETRY', 'home_points', 'tau_urdf',
            'bounding_box', 'column_clearance', 'link_clearance', 'search_cost', 'search']
 
@@ -335,6 +337,11 @@ def tau_urdf(geo=None):
                 '    </actuator>\n  </transmission>\n')
     out.append('  <tool_center_point link="tcp" length_scale="'
                f'{t.platform_radius:g}"/>\n')
+    out.append("  <!-- set-points accepted around the TCP's home: +-25 mm per axis, +-10 deg "
+               'per\n       roll-pitch-yaw angle (where inverse kinematics and the conditioning '
+               'are verified) -->\n'
+               f'  <workspace half_side="{kinematics.DEFAULT_HALF_SIDE!r}" '
+               f'half_angle="{kinematics.DEFAULT_HALF_ANGLE!r}"/>\n')
     out.append('</robot>\n')
     return ''.join(out)
 

@@ -105,12 +105,13 @@ def model_summary(mech, poses=None):
     Parameters
     ----------
     poses : array_like, optional
-        Workspace grid (default: -25/0/+25 mm times -10/0/+10 deg about each axis around the
-        TCP's home pose, 729 poses; for TAU the home pose is the origin).
+        Workspace grid (default: the mechanism's box, ``mech.workspace``, at three levels
+        per axis around the TCP's home pose, 729 poses; TAU's: -25/0/+25 mm times
+        -10/0/+10 deg, around a home pose within 1e-12 of the origin).
     """
     home = mech.q_home
     if poses is None:
-        poses = kinematics.workspace_grid(centre=kinematics.tcp_pose(mech, home))
+        poses = mech.workspace.grid()
     poses = np.asarray(poses, float)
     grid = grid_analysis(mech, poses)
     cond_home = kinematics.condition_number(kinematics.tcp_jacobian(mech, home),
@@ -132,6 +133,7 @@ def model_summary(mech, poses=None):
         'cond_worst': float(grid['cond'][worst_i]) if worst_i is not None else None,
         'cond_worst_pose': poses[worst_i].tolist() if worst_i is not None else None,
         'workspace_poses': int(len(poses)),
+        'workspace': mech.workspace.describe(),
         'ik_success': float(grid['solved'].mean()),
         'bbox_mm': (visual_bounding_box(mech) * 1000.0).round(1).tolist(),
     }

@@ -195,7 +195,7 @@ def test_check_workspace_box_is_around_its_centre_and_closed():
     assert np.array_equal(K.check_workspace(inside, centre=centre), inside)
     with pytest.raises(ValueError, match='px = 0.04 m'):
         K.check_workspace(inside)                           # around the origin: outside
-    with pytest.raises(ValueError, match=r'px = -0.01 m \(limit \+-0.025\)'):
+    with pytest.raises(ValueError, match=r'px = -0.01 m \(limit 0.02 \+-0.025\)'):
         K.check_workspace([-0.01, 0.0, 0.0, 0.0, 0.0, 0.1], centre=centre)
     # the box is closed: its faces are inside
     face = [0.025, -0.025, 0.025, 0.5, -0.5, 0.5]

@@ -7,6 +7,7 @@ or a bounded-speed approach; and that every torque is finite and within the limi
 """
 
 import math
+import pathlib
 
 import numpy as np
 import pytest
@@ -195,8 +196,16 @@ def test_setpoints_outside_the_workspace_are_refused(tau, model, pose, words):
     assert loop.counts['rejected_setpoints'] == 1 and 'set-point stays' in loop.rejected
 
 
-def test_unreachable_setpoint_is_refused(tau, model):
-    loop = wall_loop(tau, model, 'pid', **{'workspace.half_side': 0.2})
+def test_unreachable_setpoint_is_refused(tmp_path, model):
+    """A pose inside the URDF's box that the mechanism cannot reach is refused, named."""
+    from tau_haptics_ros.mechanism import Mechanism
+    from tau_haptics_ros.resources import urdf_path
+    text = pathlib.Path(urdf_path()).read_text()
+    wide = tmp_path / 'tau_wide.urdf'
+    wide.write_text(text.replace('<workspace half_side="0.025"', '<workspace half_side="0.2"'))
+    tau = Mechanism.from_urdf(wide)
+    assert tau.workspace.half_sides.tolist() == [0.2] * 3
+    loop = wall_loop(tau, model, 'pid')
     loop.set_target_pose([0.0, 0.0, -0.01, 0.0, 0.0, 0.0])
     before = loop.setpoint.copy()
     with pytest.raises(kinematics.KinematicsError, match='not reached'):

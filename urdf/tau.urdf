@@ -291,4 +291,7 @@
     </actuator>
   </transmission>
   <tool_center_point link="tcp" length_scale="0.055"/>
+  <!-- set-points accepted around the TCP's home: +-25 mm per axis, +-10 deg per
+       roll-pitch-yaw angle (where inverse kinematics and the conditioning are verified) -->
+  <workspace half_side="0.025" half_angle="0.17453292519943295"/>
 </robot>

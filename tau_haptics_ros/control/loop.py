@@ -3,7 +3,9 @@
 This is everything the ``wall_controller`` node does, without ROS, so that it runs the same
 offline and in the node. A haptic device holds a person's hand, so the loop trusts no input:
 
-- a wall set-point is a TCP pose inside the workspace box, turned into actuated-joint
+- a wall set-point is a TCP pose inside the workspace box (the mechanism's, the URDF's
+  ``<workspace>`` around the TCP's home, narrowed by ``workspace.*`` where they are not 0),
+  turned into actuated-joint
   set-points by inverse kinematics (warm-started at the last solution, so it stays on the
   same assembly branch); an unreachable, non-finite or out-of-workspace pose is refused and
   the previous set-point stays;
@@ -89,6 +91,7 @@ class WallLoop:
     def __init__(self, mech, params):
         self.mech = mech
         self.params = self._checked(params)
+        self.workspace = self._workspace(self.params)
         self.controller = build_controller(self.params)
         self.kind = self.controller.kind
         self.model = None                    # last accepted linear model (LQR design)
@@ -131,6 +134,13 @@ class WallLoop:
                                   f'{self.mech.source} in order: {self.mech.actuated_joints}'
                                   + (f' (unknown: {missing})' if missing else ''))
         return params
+
+    def _workspace(self, params):
+        try:
+            return self.mech.workspace.narrowed(params['workspace.half_side'],
+                                                params['workspace.half_angle'])
+        except ValueError as err:
+            raise ControllerError(str(err)) from err
 
     @property
     def ready(self):
@@ -200,14 +210,13 @@ class WallLoop:
         Raises
         ------
         ValueError
-            The pose is not finite or outside the workspace box
-            (``workspace.half_side``, ``workspace.half_angle``).
+            The pose is not finite or outside the workspace box (:attr:`workspace`: the
+            mechanism's, narrowed by ``workspace.half_side`` and ``workspace.half_angle``).
         KinematicsError
             The pose is unreachable. In every case the previous set-point stays.
         """
         try:
-            pose = kinematics.check_workspace(pose, self.params['workspace.half_side'],
-                                              self.params['workspace.half_angle'])
+            pose = self.workspace.check(pose)
             if self.setpoint_pose is not None and np.array_equal(pose, self.setpoint_pose):
                 return self._rearm()
             q_full = kinematics.inverse_kinematics(self.mech, pose, q_guess=self.q_full)
@@ -236,6 +245,7 @@ class WallLoop:
         """
         try:
             params = self._checked({**self.params, **changes})
+            workspace = self._workspace(params)
             candidate = build_controller(params)
             if candidate.kind == 'lqr' and self.model is not None:
                 candidate.design(self.model)
@@ -247,6 +257,7 @@ class WallLoop:
             self.rejected = f'parameters refused, the old values stay: {err}'
             raise ControllerError(self.rejected) from err
         self.params = params
+        self.workspace = workspace
         self.kind = candidate.kind
         if self.kind == 'pid':
             designed = self.setpoint is not None

@@ -5,7 +5,8 @@ Publishes, transient-local (latched) so that late subscribers get the current mo
 ``linear_model/operating_point`` (sensor_msgs/JointState: actuated joints, position q0 in rad,
 effort tau0 in N m) and ``linear_model/pose`` (geometry_msgs/PoseStamped, the TCP pose).
 Subscribes ``wall_setpoint`` (geometry_msgs/PoseStamped): a reachable pose inside the
-workspace box (``workspace.half_side``, ``workspace.half_angle``, the wall controller's) is
+workspace box (the URDF's ``<workspace>`` around the TCP's home, narrowed by
+``workspace.half_side``, ``workspace.half_angle`` where not 0, as the wall controller's) is
 linearised and served; an unreachable, outside or malformed one is logged with the reason,
 and the last model stays.
 
@@ -23,7 +24,6 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from .. import kinematics
 from ..linear import LinearizationError, linearize
 from ..mechanism import Mechanism
 from ..resources import urdf_path
@@ -52,17 +52,18 @@ class LinearizerNode(Node):
             description='initial TCP pose [px, py, pz, alpha, beta, gamma] (m, rad), '
                         f'|p| <= {POSE_LIMIT} m, |angle| <= pi',
             floating_point_range=[FloatingPointRange(from_value=-np.pi, to_value=np.pi)]))
-        self.declare_parameter('workspace.half_side', 0.025, ParameterDescriptor(
-            description='m: set-points accepted within this box around home, per axis '
-                        '(as wall_controller)',
-            floating_point_range=[FloatingPointRange(from_value=1e-4, to_value=POSE_LIMIT)]))
-        self.declare_parameter('workspace.half_angle', float(np.deg2rad(10.0)),
-                               ParameterDescriptor(
-            description='rad: and within this angle per roll-pitch-yaw angle',
-            floating_point_range=[FloatingPointRange(from_value=1e-4, to_value=np.pi / 2)]))
+        self.declare_parameter('workspace.half_side', 0.0, ParameterDescriptor(
+            description="m: set-points served within this box around the TCP's home, per "
+                        "axis (as wall_controller); 0: the URDF's <workspace>, which a "
+                        'value may only narrow',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=POSE_LIMIT)]))
+        self.declare_parameter('workspace.half_angle', 0.0, ParameterDescriptor(
+            description="rad: and within this angle per roll-pitch-yaw angle; 0: the URDF's",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=np.pi / 2)]))
         self.add_on_set_parameters_callback(self._validate)
         path = self.get_parameter('urdf').value or urdf_path()
         self.mechanism = Mechanism.from_urdf(path)
+        self._box()      # a start-up value wider than the URDF's box is refused, named
         self.pubs = {name: self.create_publisher(Float64MultiArray, f'linear_model/{name}',
                                                  LATCHED) for name in 'ABCD'}
         self.op_pub = self.create_publisher(JointState, 'linear_model/operating_point',
@@ -88,7 +89,20 @@ class LinearizerNode(Node):
                         successful=False,
                         reason=f'operating_point: {value}, expected 6 numbers [px, py, pz, '
                                f'alpha, beta, gamma] with |p| <= {POSE_LIMIT} m')
+        changes = {p.name: p.value for p in params if p.name.startswith('workspace.')}
+        if changes and hasattr(self, 'mechanism'):
+            try:
+                self._box(changes)
+            except ValueError as err:
+                return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
+
+    def _box(self, changes=None):
+        """Return the workspace the set-points are checked in (ValueError if too wide)."""
+        changes = changes or {}
+        values = [changes.get(name, self.get_parameter(name).value)
+                  for name in ('workspace.half_side', 'workspace.half_angle')]
+        return self.mechanism.workspace.narrowed(*values)
 
     def serve(self, pose):
         """Linearise at ``pose`` and publish the model; keep the last one if that fails."""
@@ -128,9 +142,7 @@ class LinearizerNode(Node):
                                       f'ignored, expected {frame!r}')
             return
         try:
-            pose = kinematics.check_workspace(
-                pose_msg_to_array(msg.pose), self.get_parameter('workspace.half_side').value,
-                self.get_parameter('workspace.half_angle').value)
+            pose = self._box().check(pose_msg_to_array(msg.pose))
         except ValueError as err:
             # the wall controller refuses it too: serving it would re-design the LQR at a
             # pose it does not hold

@@ -30,7 +30,8 @@ controller's status is told from the latched one its predecessor left).
 Parameters (see config/lqr.yaml, config/pid.yaml): ``controller`` ('lqr' | 'pid'), ``urdf``
 (read-only), ``joint_names`` (must be the URDF's actuated joints), ``period`` (s),
 ``torque_limit`` (N m), ``world_frame``, ``state_timeout`` (s), ``setpoint_speed`` (rad/s),
-``workspace.half_side`` (m), ``workspace.half_angle`` (rad), ``lqr.*`` weights, ``pid.*``
+``workspace.half_side`` (m), ``workspace.half_angle`` (rad) (0: the URDF's ``<workspace>``
+around the TCP's home; a value may only narrow it), ``lqr.*`` weights, ``pid.*``
 design targets, and the process's scheduling ``niceness`` and ``realtime_priority`` (see
 :mod:`.runner`; the status's ``scheduling`` says whether they were granted). An invalid
 value is refused with the reason: at start-up the node exits
