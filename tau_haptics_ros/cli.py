@@ -115,23 +115,38 @@ def _complex_list(values):
     return [[float(v.real), float(v.imag)] for v in values]
 
 
-def design_report(kind, params_path=None, mech=None):
-    """Design one controller and measure Table II; the JSON the ``design`` verb prints."""
+def design_report(kind, params_path=None, mech=None, pose=None):
+    """Design one controller and measure Table II; the JSON the ``design`` verb prints.
+
+    ``mech`` defaults to the parameter file's ``urdf`` (else TAU); without ``params_path``
+    the installed ``config/<kind>.yaml`` with the mechanism's joints and torque limit
+    (:func:`~tau_haptics_ros.sim.scenario.params_for`). ``pose``: the operating point, a
+    TCP pose in the mechanism's workspace (default the TCP's home): the model, the step
+    tests and the push are there.
+    """
     from .control.config import build_controller, load_params
     from .control.requirements import TABLE_II, evaluate
     from .linear import linearize
     from .mechanism import Mechanism
-    from .resources import config_path, urdf_path
-    params = load_params(params_path or config_path(f'{kind}.yaml'))
-    if params['controller'] != kind:
-        raise ValueError(f"{params_path}: sets controller {params['controller']!r}, "
-                         f"not {kind!r}")
-    if mech is None:
-        mech = Mechanism.from_urdf(params['urdf'] or urdf_path())
-    controller = build_controller(params, linearize(mech))
-    result = evaluate(mech, controller)
+    from .resources import urdf_path
+    from .sim.scenario import params_for, wall_configuration
+    if params_path is not None:
+        params = load_params(params_path)
+        if params['controller'] != kind:
+            raise ValueError(f"{params_path}: sets controller {params['controller']!r}, "
+                             f"not {kind!r}")
+        if mech is None:
+            mech = Mechanism.from_urdf(params['urdf'] or urdf_path())
+    else:
+        mech = Mechanism.from_urdf(urdf_path()) if mech is None else mech
+        params = params_for(mech, kind)
+    pose, q_full = wall_configuration(mech, pose)
+    controller = build_controller(params, linearize(mech, q_full))
+    result = evaluate(mech, controller, q_full=q_full)
     return {
         'controller': kind,
+        'urdf': str(mech.source),
+        'pose': pose.tolist(),
         'joint_names': controller.joint_names,
         'period_s': controller.period,
         'gains': controller.gains(),
@@ -145,10 +160,12 @@ def design_report(kind, params_path=None, mech=None):
 
 
 def _cmd_design(args):
-    report = design_report(args.controller, args.params)
+    mech = _load(args) if args.urdf else None
+    report = design_report(args.controller, args.params, mech, args.pose)
+    status = 0 if report['meets_table_ii'] else 1       # the JSON is printed either way
     if args.json:
         print(json.dumps(report, indent=2))
-        return 0
+        return status
     print(f"{args.controller.upper()} at {1 / report['period_s']:.0f} Hz; Table II "
           f"{'met' if report['meets_table_ii'] else 'NOT met'} "
           f"({', '.join(k for k, ok in report['checks'].items() if not ok) or 'all checks'})")
@@ -161,7 +178,7 @@ def _cmd_design(args):
     print(f"  TCP under the 5 N push: position {np.round(dist['tcp_max_dev_mm'], 4).tolist()} "
           f"mm, orientation {np.round(dist['tcp_max_rot_rad'], 6).tolist()} rad, stiffness "
           f"{dist['stiffness_n_per_mm']:.1f} N/mm")
-    return 0
+    return status
 
 
 def _agreement(ros, offline):
@@ -172,11 +189,15 @@ def _agreement(ros, offline):
 
 
 def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=None,
-                      sensing='ideal', wrench=None):
+                      sensing='ideal', wrench=None, urdf=None, params=None, pose=None):
     """Run the paper's experiment for each controller; the JSON ``experiment`` prints.
 
     ``sensing`` is the device preset (``ideal``: the paper's; ``realistic``: with the
     controllers designed for it) and ``wrench`` (6 values, N and N m) replaces the push.
+    ``urdf`` (default TAU), ``params`` (one parameter file, for one controller; default
+    :func:`~tau_haptics_ros.sim.scenario.params_for`) and ``pose`` (the wall's TCP pose in
+    the mechanism's workspace, the device at rest there; default the TCP's home) are for the
+    offline run; over ROS the experiment is TAU's at home with the installed files.
     """
     import pathlib
     from .figure import plot_figure3
@@ -186,16 +207,25 @@ def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=Non
     say = progress or (lambda line: None)
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    mech = Mechanism.from_urdf(urdf_path())
+    if ros and (urdf is not None or params is not None or pose is not None):
+        raise ValueError('experiment --ros runs TAU at home with the installed parameter '
+                         'files: --urdf, --params and --pose are for the offline run')
+    if params is not None and len(kinds) != 1:
+        raise ValueError(f'--params is one controller\'s file: choose --controller lqr or '
+                         f'pid, not {kinds}')
+    mech = Mechanism.from_urdf(urdf or urdf_path())
+    wall_pose, _ = scenario.wall_configuration(mech, pose)
     push = scenario.push_of(sensing, wrench)
     w = scenario.push_wrench(push)
     report = {'mode': 'ros' if ros else 'offline', 'sensing': sensing, 'push': push,
-              'controllers': {}}
+              'urdf': str(mech.source), 'pose': wall_pose.tolist(), 'controllers': {}}
     records = {}
     for kind in kinds:
-        offline, loop = scenario.run_experiment(mech, kind, push=push, sensing=sensing)
+        kind_params = scenario.params_for(mech, kind, sensing, params)
+        offline, loop = scenario.run_experiment(mech, kind, params=kind_params, push=push,
+                                                sensing=sensing, pose=pose)
         steps, step_checks = scenario.step_compliance(mech, loop)
-        entry = {'params': scenario.controller_file(kind, sensing)}
+        entry = {'params': str(params) if params else scenario.controller_file(kind, sensing)}
         if ros:
             from .bag import bag_summary, record_from_bag
             from .ros.experiment import run_ros_experiment, sim_push_args
@@ -320,7 +350,8 @@ def _cmd_experiment(args):
     if args.sensing == 'both':
         reports = {sensing: experiment_report(kinds, ros=args.ros, out_dir=args.out,
                                               progress=progress, sensing=sensing,
-                                              wrench=args.wrench)
+                                              wrench=args.wrench, urdf=args.urdf,
+                                              params=args.params, pose=args.pose)
                    for sensing in ('ideal', 'realistic')}
         if args.json:
             print(json.dumps(reports, indent=2))
@@ -333,7 +364,8 @@ def _cmd_experiment(args):
         ideal = reports['ideal']['controllers'].values()
         return 0 if args.wrench is not None or all(e['meets_table_ii'] for e in ideal) else 1
     report = experiment_report(kinds, ros=args.ros, out_dir=args.out, progress=progress,
-                               figure=args.figure, sensing=args.sensing, wrench=args.wrench)
+                               figure=args.figure, sensing=args.sensing, wrench=args.wrench,
+                               urdf=args.urdf, params=args.params, pose=args.pose)
     report['wall_time_s'] = time.monotonic() - start
     if args.json:
         print(json.dumps(report, indent=2))
@@ -493,6 +525,12 @@ def build_parser():
     lin.set_defaults(func=_cmd_linearize)
     des = verbs.add_parser('design', help='design a wall controller and check Table II')
     des.add_argument('--controller', choices=('lqr', 'pid'), required=True)
+    des.add_argument('--urdf', help='URDF with loop closures (default: the parameter '
+                                    "file's, else installed TAU)")
+    des.add_argument('--pose', type=float, nargs=6, metavar=('X', 'Y', 'Z', 'ALPHA', 'BETA',
+                                                             'GAMMA'),
+                     help="operating point: TCP pose (m, rad) in the mechanism's workspace "
+                          "(default the TCP's home)")
     des.add_argument('--params', help='ROS parameter file (default: installed config/'
                                       '<controller>.yaml)')
     des.add_argument('--json', action='store_true', help='print one JSON object')
@@ -511,6 +549,15 @@ def build_parser():
                                                                'MZ'),
                      help='the push instead of the paper\'s (N, N m, at the TCP, world '
                           'axes), for the same 0.25 s')
+    exp.add_argument('--urdf', help='URDF with loop closures (default: installed TAU; '
+                                    'offline)')
+    exp.add_argument('--params', help="one controller's parameter file (default: installed "
+                                      "config/<controller>[_realistic].yaml, the joints and "
+                                      "torque limit of --urdf's; offline)")
+    exp.add_argument('--pose', type=float, nargs=6, metavar=('X', 'Y', 'Z', 'ALPHA', 'BETA',
+                                                             'GAMMA'),
+                     help="the wall's TCP pose (m, rad) in the mechanism's workspace, the "
+                          "device at rest there (default the TCP's home; offline)")
     exp.add_argument('--json', action='store_true', help='print one JSON object')
     exp.set_defaults(func=_cmd_experiment)
     bench = verbs.add_parser('bench', help='benchmarks, as ratios measured in one run')

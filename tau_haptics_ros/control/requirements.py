@@ -53,22 +53,31 @@ def step_metrics(t, y, y0, y1, band=0.02):
     return {'overshoot_pct': overshoot, 'rise_s': rise, 'settling_s': settling}
 
 
-def _hold(mech, controller, q_act):
-    """Set the feed-forward for holding ``q_act``; reset there from rest at home."""
-    q = kinematics.solve_closure(mech, q_act, mech.q_home)
+def _hold(mech, controller, q_act, start=None):
+    """Set the feed-forward for holding ``q_act``; reset there from rest at ``start``.
+
+    ``start``: the configuration (every joint, rad) the device rests at; default home.
+    """
+    start = mech.q_home if start is None else start
+    q = kinematics.solve_closure(mech, q_act, start)
     controller.set_feedforward(dynamics.equilibrium_torque(mech, q))
-    controller.reset(q_act, q=mech.q_home[mech.actuated_idx])
+    controller.reset(q_act, q=start[mech.actuated_idx])
 
 
-def step_tests(mech, controller, step=STEP_RAD, duration=STEP_DURATION, substeps=SUBSTEPS):
-    """Step of each joint's set-point alone by ``step`` rad from home, on the nonlinear plant."""
-    q0 = mech.q_home[mech.actuated_idx]
+def step_tests(mech, controller, step=STEP_RAD, duration=STEP_DURATION, substeps=SUBSTEPS,
+               q_full=None):
+    """Step of each joint's set-point alone by ``step`` rad, on the nonlinear plant.
+
+    From rest at ``q_full`` (every joint, rad; default home), the operating point.
+    """
+    q_full = mech.q_home if q_full is None else np.asarray(q_full, float)
+    q0 = q_full[mech.actuated_idx]
     tau0 = controller.feedforward.copy()
     results = []
     for i, name in enumerate(controller.joint_names):
         target = q0 + step * np.eye(controller.n)[i]
-        _hold(mech, controller, target)
-        run = run_closed_loop(mech, controller, duration, substeps=substeps)
+        _hold(mech, controller, target, q_full)
+        run = run_closed_loop(mech, controller, duration, q0=q_full, substeps=substeps)
         metrics = step_metrics(run['t'], run['q'][:, i], q0[i], target[i])
         metrics['joint'] = name
         metrics['max_torque_nm'] = float(np.abs(run['tau']).max())
@@ -135,25 +144,27 @@ def step_checks(steps):
 
 
 def disturbance_test(mech, controller, force=PUSH_N, start=PUSH_START, stop=PUSH_STOP,
-                     end=PUSH_END, axis=2, substeps=SUBSTEPS):
-    """Run the paper's push: ``force`` N along z at the TCP from ``start`` to ``stop``, at home.
+                     end=PUSH_END, axis=2, substeps=SUBSTEPS, q_full=None):
+    """Run the paper's push: ``force`` N along z at the TCP from ``start`` to ``stop``.
 
-    Returns the run and its :func:`disturbance_metrics` (plus the largest closure residual).
+    The wall and the device at rest at ``q_full`` (every joint, rad; default home). Returns
+    the run and its :func:`disturbance_metrics` (plus the largest closure residual).
     """
-    q0 = mech.q_home[mech.actuated_idx]
-    _hold(mech, controller, q0)
+    q_full = mech.q_home if q_full is None else np.asarray(q_full, float)
+    q0 = q_full[mech.actuated_idx]
+    _hold(mech, controller, q0, q_full)
     push = WrenchProfile.step(force, start, stop, axis)
-    run = run_closed_loop(mech, controller, end, wrench=push, substeps=substeps)
+    run = run_closed_loop(mech, controller, end, q0=q_full, wrench=push, substeps=substeps)
     run['setpoint'] = q0
     metrics = disturbance_metrics(run, force, axis, float(controller.torque_limits.min()))
     metrics['closure_residual'] = run['closure_residual']
     return run, metrics
 
 
-def evaluate(mech, controller, substeps=SUBSTEPS):
-    """Both Table II tests; ``meets_table_ii`` is computed from the measurements."""
-    steps = step_tests(mech, controller, substeps=substeps)
-    _, dist = disturbance_test(mech, controller, substeps=substeps)
+def evaluate(mech, controller, substeps=SUBSTEPS, q_full=None):
+    """Both Table II tests at ``q_full`` (default home); ``meets_table_ii`` as measured."""
+    steps = step_tests(mech, controller, substeps=substeps, q_full=q_full)
+    _, dist = disturbance_test(mech, controller, substeps=substeps, q_full=q_full)
     checks = {**step_checks(steps), **dist['disturbance_checks']}
     return {'step': steps, 'disturbance': dist, 'checks': checks,
             'meets_table_ii': all(checks.values())}

@@ -1,6 +1,7 @@
 """The paper's experiment (Section V): a stiff wall at the TCP's home, pushed with 5 N.
 
-The TCP starts at the origin, at rest, in contact with the wall; a force along z steps from 0
+The TCP starts at its home (TAU's: the origin), or at another pose of the mechanism's
+workspace, at rest, in contact with the wall; a force along z steps from 0
 to 5 N at 0.05 s, stays 0.25 s and returns to 0; 0.6 s are simulated. That is the ``ideal``
 sensing (the paper's world). Under ``realistic`` sensing (``sim/sensing.py``'s preset:
 encoder counts, the driver's velocity, one period of delay, friction, a torque DAC, the
@@ -15,6 +16,7 @@ record (arrays of samples), however it was obtained: offline here, or read from 
 
 import numpy as np
 
+from .. import kinematics
 from ..control.config import load_params
 from ..control.loop import WallLoop
 from ..control.requirements import (PUSH_END, PUSH_N, PUSH_START, PUSH_STOP,
@@ -28,7 +30,7 @@ from .sensing import device_config
 __all__ = ['PAPER_TABLE_III', 'PUSH', 'PUSH_REALISTIC', 'SENSING', 'paper_profile',
            'paper_setup', 'run_experiment', 'record_metrics', 'realism_metrics',
            'controller_file', 'sensing_name', 'push_of', 'push_wrench', 'step_compliance',
-           'table_iii', 'format_table_iii', 'HOME_POSE']
+           'table_iii', 'format_table_iii', 'HOME_POSE', 'wall_configuration', 'params_for']
 
 #: The paper's disturbance: 5 N along z at the TCP from 0.05 s to 0.30 s; 0.6 s simulated.
 PUSH = {'force_n': PUSH_N, 'start_s': PUSH_START, 'stop_s': PUSH_STOP, 'duration_s': PUSH_END,
@@ -105,26 +107,66 @@ def paper_profile(push=None):
     return WrenchProfile([p['start_s'], p['stop_s']], [push_wrench(p), np.zeros(6)])
 
 
-def paper_setup(mech, kind, params=None, model=None, push=None, substeps=SUBSTEPS,
-                sensing='ideal'):
-    """Return the experiment's wall loop, holding home, and its device with the push.
+def wall_configuration(mech, pose=None):
+    """Return ``(pose, q_full)``: the wall's TCP pose (default the TCP's home) and its joints.
 
-    Arguments as :func:`run_experiment`; nothing has run yet.
+    Raises
+    ------
+    ValueError
+        The pose lies outside the mechanism's workspace box.
+    KinematicsError
+        It is not reachable.
+    """
+    if pose is None:
+        return mech.tcp_home.copy(), mech.q_home.copy()
+    pose = mech.workspace.check(pose)
+    return pose, kinematics.inverse_kinematics(mech, pose)
+
+
+def paper_setup(mech, kind, params=None, model=None, push=None, substeps=SUBSTEPS,
+                sensing='ideal', pose=None):
+    """Return the experiment's wall loop, holding the wall, and its device with the push.
+
+    Arguments as :func:`run_experiment`; nothing has run yet. The device rests at the
+    wall's pose (``pose``, default the TCP's home), where the LQR's default model is
+    linearised.
     """
     if params is None:
-        params = load_params(config_path(controller_file(kind, sensing)))
+        params = params_for(mech, kind, sensing)
+    pose, q_full = wall_configuration(mech, pose)
     loop = WallLoop(mech, params)
     if kind == 'lqr':
-        loop.set_model(linearize(mech) if model is None else model)
-    loop.set_target_pose(HOME_POSE)
+        loop.set_model(linearize(mech, q_full) if model is None else model)
+    loop.set_target_pose(pose)
     if push is None:
         push = push_of(sensing)
-    return loop, VirtualDevice(mech, loop.controller.period, substeps,
+    return loop, VirtualDevice(mech, loop.controller.period, substeps, q0=q_full,
                                profile=paper_profile(push), config=device_config(sensing))
 
 
+def params_for(mech, kind, sensing='ideal', path=None):
+    """Return a controller's flat parameters for ``mech``.
+
+    From ``path``, else the installed ``config/<kind>[_realistic].yaml`` with what belongs
+    to the mechanism taken from its URDF (a parameter file is written for one device): the
+    actuated joints' names, the smallest of their torque limits where the URDF gives one,
+    and the URDF's path. TAU's own file is returned as it is.
+    """
+    if path is not None:
+        return load_params(path)
+    params = load_params(config_path(controller_file(kind, sensing)))
+    if list(params['joint_names']) == list(mech.actuated_joints):
+        return params
+    limits = mech.torque_limits[np.isfinite(mech.torque_limits)]
+    params['joint_names'] = list(mech.actuated_joints)
+    if limits.size:
+        params['torque_limit'] = float(limits.min())
+    params['urdf'] = str(mech.source)
+    return params
+
+
 def run_experiment(mech, kind, params=None, model=None, push=None, substeps=SUBSTEPS,
-                   sensing='ideal'):
+                   sensing='ideal', pose=None):
     """Run the paper's experiment offline for one controller; return its record.
 
     Parameters
@@ -139,10 +181,13 @@ def run_experiment(mech, kind, params=None, model=None, push=None, substeps=SUBS
         Like PUSH (or :func:`push_of`'s, with a ``wrench``); default the sensing's push.
     sensing : {'ideal', 'realistic'} or DeviceConfig
         The device (``sim/sensing.py``); ideal reproduces the paper.
+    pose : array_like, optional
+        The wall's TCP pose [px, py, pz, alpha, beta, gamma] (m, rad), inside the
+        mechanism's workspace; default the TCP's home. The device starts at rest there.
     """
     if push is None:
         push = push_of(sensing)
-    loop, device = paper_setup(mech, kind, params, model, push, substeps, sensing)
+    loop, device = paper_setup(mech, kind, params, model, push, substeps, sensing, pose)
     record = run_device(device, loop.command, push['duration_s'])
     record['setpoint'] = loop.setpoint.copy()
     record['joint_names'] = list(loop.controller.joint_names)
@@ -192,8 +237,11 @@ def realism_metrics(record, loop, torque_limit=2.0):
 
 
 def step_compliance(mech, loop):
-    """Table II's step-reference part for the loop's controller (offline, nonlinear plant)."""
-    steps = step_tests(mech, loop.controller)
+    """Table II's step-reference part for the loop's controller (offline, nonlinear plant).
+
+    The steps start at rest at the loop's wall (its set-point's configuration).
+    """
+    steps = step_tests(mech, loop.controller, q_full=loop.q_full)
     return steps, step_checks(steps)
 
 
