@@ -3,7 +3,7 @@
 linearizer:
   ros__parameters:
     urdf: ""                      # empty: the installed urdf/tau.urdf
-    method: analytic              # analytic (Pinocchio derivatives) | fd (finite differences)
+    method: auto                  # auto (analytic, or fd with 6-D closures) | analytic | fd
     world_frame: world            # frame_id accepted on wall_setpoint
     # initial operating point, TCP pose [px, py, pz, alpha, beta, gamma] (m, rad): home
     operating_point: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]

@@ -105,9 +105,13 @@ def _cmd_linearize(args):
     for p in poles:
         print(f'  {p.real:+10.4f} {p.imag:+10.4f}j')
     print(f"Controllable rank {out['controllable_rank']} of {model.A.shape[0]}")
-    print(f"Analytic vs finite differences: largest relative difference "
-          f"{out['fd_vs_analytic_rel_err']:.2e}; {1e3 * out['seconds_analytic']:.2f} ms "
-          f"analytic, {1e3 * out['seconds_fd']:.2f} ms finite differences")
+    if out['fd_vs_analytic_rel_err'] is None:
+        print(f"Finite differences ({1e3 * out['seconds_fd']:.2f} ms): the analytic "
+              f"linearisation takes 3-D (point) closures only")
+    else:
+        print(f"Analytic vs finite differences: largest relative difference "
+              f"{out['fd_vs_analytic_rel_err']:.2e}; {1e3 * out['seconds_analytic']:.2f} ms "
+              f"analytic, {1e3 * out['seconds_fd']:.2f} ms finite differences")
     return 0
 
 

@@ -23,7 +23,8 @@ import pinocchio as pin
 
 from . import dynamics, kinematics
 
-__all__ = ['LinearModel', 'LinearizationError', 'linearize', 'analytic_ab', 'finite_difference_ab',
+__all__ = ['LinearModel', 'LinearizationError', 'linearize', 'analytic_supported', 'analytic_ab',
+           'finite_difference_ab',
            'reduced_acceleration', 'to_joint_coordinates', 'discretize', 'simulate_linear',
            'simulate_nonlinear', 'relative_difference']
 
@@ -273,7 +274,12 @@ def relative_difference(x, y):
     return float(np.abs(x - y).max() / max(np.abs(x).max(), np.abs(y).max(), 1e-300))
 
 
-def linearize(mech, operating_point=None, method='analytic', check=False):
+def analytic_supported(mech):
+    """Tell whether :func:`analytic_ab` handles the mechanism's closures (3-D ones only)."""
+    return all(spec.kind == '3d' for spec in mech.closures)
+
+
+def linearize(mech, operating_point=None, method='auto', check=False):
     """Linearise a mechanism at a rest point, in actuated-joint coordinates.
 
     Parameters
@@ -282,11 +288,14 @@ def linearize(mech, operating_point=None, method='analytic', check=False):
     operating_point : array_like, optional
         TCP pose [px, py, pz, alpha, beta, gamma] (m, rad) or every joint's position (rad);
         default home.
-    method : {'analytic', 'fd'}
-        Pinocchio's analytic derivatives, or central finite differences.
+    method : {'auto', 'analytic', 'fd'}
+        Pinocchio's analytic derivatives, or central finite differences; ``auto`` (the
+        default): analytic where every closure is a 3-D (point) closure, else finite
+        differences (6-D closures). ``info['method']`` says which ran.
     check : bool
         Also compute the other method and store the largest relative difference and both
-        timings in ``info`` (``fd_vs_analytic_rel_err``, ``seconds_analytic``, ``seconds_fd``).
+        timings in ``info`` (``fd_vs_analytic_rel_err``, ``seconds_analytic``, ``seconds_fd``);
+        with 6-D closures there is no analytic one to compare: the difference is None.
 
     Returns
     -------
@@ -297,20 +306,27 @@ def linearize(mech, operating_point=None, method='analytic', check=False):
     LinearizationError
         The operating point is malformed or unreachable.
     """
-    if method not in ('analytic', 'fd'):
-        raise ValueError(f"method: expected 'analytic' or 'fd', got {method!r}")
+    if method not in ('auto', 'analytic', 'fd'):
+        raise ValueError(f"method: expected 'auto', 'analytic' or 'fd', got {method!r}")
+    if method == 'auto':
+        method = 'analytic' if analytic_supported(mech) else 'fd'
     q = _operating_point(mech, operating_point)
     basis = kinematics.tangent_basis(mech, q)
     tau0 = dynamics.equilibrium_torque(mech, q, basis=basis)
-    results, info = {}, {}
-    for name in ((method, 'fd' if method == 'analytic' else 'analytic') if check else (method,)):
+    results, info = {}, {'method': method}
+    methods = (method,)
+    if check:
+        other = 'fd' if method == 'analytic' else 'analytic'
+        methods = (method, other) if other == 'fd' or analytic_supported(mech) else (method,)
+        info['fd_vs_analytic_rel_err'] = None
+    for name in methods:
         start = time.perf_counter()
         if name == 'analytic':
             results[name] = analytic_ab(mech, q, tau0, basis)
         else:
             results[name] = finite_difference_ab(mech, q, tau0)
         info[f'seconds_{name}'] = time.perf_counter() - start
-    if check:
+    if len(results) == 2:
         # np.max, not max(): a NaN in either must show, not lose the comparison
         info['fd_vs_analytic_rel_err'] = float(np.max([
             relative_difference(results['analytic'][0], results['fd'][0]),

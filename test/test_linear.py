@@ -152,19 +152,21 @@ def test_change_of_state_refuses_mismatched_shapes(home_model):
 def test_linearize_methods_and_what_it_records(tau):
     """The default computes the analytic model only; fd gives the same; check compares."""
     plain = L.linearize(tau)
-    assert set(plain.info) == {'seconds_analytic'} and 0 < plain.info['seconds_analytic'] < 60
+    assert set(plain.info) == {'method', 'seconds_analytic'} and plain.info['method'] == 'analytic'
+    assert 0 < plain.info['seconds_analytic'] < 60
     assert np.array_equal(plain.q0, tau.q_home[tau.actuated_idx])
     assert np.array_equal(plain.q_full, tau.q_home)
     fd = L.linearize(tau, method='fd')
-    assert set(fd.info) == {'seconds_fd'} and 0 < fd.info['seconds_fd'] < 60
+    assert set(fd.info) == {'method', 'seconds_fd'} and 0 < fd.info['seconds_fd'] < 60
     assert L.relative_difference(fd.A, plain.A) < 1e-5
     assert L.relative_difference(fd.B, plain.B) < 1e-5
     checked = L.linearize(tau, method='fd', check=True)
-    assert set(checked.info) == {'seconds_fd', 'seconds_analytic', 'fd_vs_analytic_rel_err'}
+    assert set(checked.info) == {'method', 'seconds_fd', 'seconds_analytic',
+                                 'fd_vs_analytic_rel_err'}
     assert np.array_equal(checked.A, fd.A)                  # the method asked for is returned
     with pytest.raises(ValueError) as err:
         L.linearize(tau, method='magic')
-    assert str(err.value) == "method: expected 'analytic' or 'fd', got 'magic'"
+    assert str(err.value) == "method: expected 'auto', 'analytic' or 'fd', got 'magic'"
     # the operating point as every joint's position (off home)
     q = tau.q_home.copy()
     q[tau.actuated_idx] += 0.01
@@ -180,17 +182,24 @@ def test_relative_difference_of_known_matrices():
 
 
 def test_a_weld_closure_needs_finite_differences(fourbar_path, fourbar6d_path):
-    """The analytic linearisation handles point closures; a 6-D one is refused, by name."""
+    """The analytic linearisation handles point closures; a 6-D one is refused, by name.
+
+    The default method, ``auto``, takes finite differences for it, and says so.
+    """
     weld = Mechanism.from_urdf(fourbar6d_path)
     with pytest.raises(L.LinearizationError) as err:
-        L.linearize(weld)
+        L.linearize(weld, method='analytic')
     assert str(err.value) == ("analytic linearization supports 3-D (point) closures only; this "
                               "mechanism has ['coupler_rocker'] as 6-D: use method=\"fd\"")
     # by finite differences it is the point-closed four-bar's model
     fd = L.linearize(weld, method='fd')
     point = L.linearize(Mechanism.from_urdf(fourbar_path))
+    assert point.info['method'] == 'analytic'
     assert L.relative_difference(fd.A, point.A) < 1e-3
     assert L.relative_difference(fd.B, point.B) < 1e-3
+    auto = L.linearize(weld, check=True)
+    assert auto.info['method'] == 'fd' and auto.info['fd_vs_analytic_rel_err'] is None
+    assert np.array_equal(auto.A, fd.A) and np.array_equal(auto.B, fd.B)
 
 
 def test_responses_report_time_and_velocity_off_home(tau):

@@ -10,8 +10,8 @@ workspace box (the URDF's ``<workspace>`` around the TCP's home, narrowed by
 linearised and served; an unreachable, outside or malformed one is logged with the reason,
 and the last model stays.
 
-Parameters: ``urdf`` (read-only; empty = installed urdf/tau.urdf), ``method`` ('analytic' or
-'fd'), ``world_frame`` (frame_id accepted on wall_setpoint, default 'world'),
+Parameters: ``urdf`` (read-only; empty = installed urdf/tau.urdf), ``method`` ('auto',
+'analytic' or 'fd'), ``world_frame`` (frame_id accepted on wall_setpoint, default 'world'),
 ``operating_point`` (initial TCP pose [px, py, pz, alpha, beta, gamma], m and rad; home).
 """
 
@@ -44,8 +44,10 @@ class LinearizerNode(Node):
         self.declare_parameter('urdf', '', ParameterDescriptor(
             description='URDF with loop closures; empty: the installed urdf/tau.urdf',
             read_only=True))
-        self.declare_parameter('method', 'analytic', ParameterDescriptor(
-            description="'analytic' (Pinocchio derivatives) or 'fd' (finite differences)"))
+        self.declare_parameter('method', 'auto', ParameterDescriptor(
+            description="'auto' (analytic where every closure is 3-D, else finite "
+                        "differences), 'analytic' (Pinocchio derivatives) or 'fd' (finite "
+                        "differences)"))
         self.declare_parameter('world_frame', 'world', ParameterDescriptor(
             description='frame_id accepted on wall_setpoint (empty frame_id is accepted too)'))
         self.declare_parameter('operating_point', [0.0] * 6, ParameterDescriptor(
@@ -78,10 +80,10 @@ class LinearizerNode(Node):
 
     def _validate(self, params):
         for p in params:
-            if p.name == 'method' and p.value not in ('analytic', 'fd'):
+            if p.name == 'method' and p.value not in ('auto', 'analytic', 'fd'):
                 return SetParametersResult(successful=False,
-                                           reason=f"method: {p.value!r}, expected 'analytic' "
-                                                  f"or 'fd'")
+                                           reason=f"method: {p.value!r}, expected 'auto', "
+                                                  f"'analytic' or 'fd'")
             if p.name == 'operating_point':
                 value = list(p.value)
                 if len(value) != 6 or any(abs(v) > POSE_LIMIT for v in value[:3]):
