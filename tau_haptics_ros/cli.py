@@ -263,7 +263,9 @@ def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=Non
     if 'lqr' in records and 'pid' in records:
         c = report['controllers']
         report['table_iii'] = scenario.table_iii(c['lqr'], c['pid'])
-        report['paper_table_iii'] = scenario.PAPER_TABLE_III
+        if len(report['table_iii']['mimo_dev_1e5_rad']) == len(
+                scenario.PAPER_TABLE_III['mimo_dev_1e5_rad']) and urdf is None:
+            report['paper_table_iii'] = scenario.PAPER_TABLE_III   # TAU's, the paper's
     suffix = ('_ros' if ros else '') + ('' if sensing == 'ideal' else f'_{sensing}')
     figure = pathlib.Path(figure) if figure else out / f'figure3{suffix}.png'
     plot_figure3(records, figure)
@@ -280,7 +282,7 @@ def _print_experiment(report):
     from .sim.scenario import format_table_iii
     c = report['controllers']
     if 'table_iii' in report:
-        print(format_table_iii(report['table_iii']))
+        print(format_table_iii(report['table_iii'], report.get('paper_table_iii')))
         print()
     push = report['push']
     what = (f"{push['force_n']:g} {'N along' if push['axis'] < 3 else 'N m about'} "

@@ -21,7 +21,8 @@ def plot_figure3(records, path, title=None):
     import matplotlib.pyplot as plt
 
     names = next(iter(records.values()))['joint_names']
-    fig, axes = plt.subplots(len(names), 2, figsize=(11, 2.0 * len(names)), sharex=True)
+    fig, axes = plt.subplots(len(names), 2, figsize=(11, 2.0 * max(len(names), 2)),
+                             sharex=True, squeeze=False)
     for kind, rec in records.items():
         dev = (rec['q'] - rec['setpoint']) * 1e5
         for i in range(len(names)):

@@ -79,7 +79,7 @@ def run_device(device, command, duration):
             device.tcp_wrench_into(tcp_wrench[k])
         if k % RESIDUAL_EVERY == 0 or k == steps - 1:
             closure = kinematics.closure_residual(device.mech, device.q)
-            residual = max(residual, float(np.abs(closure).max()))
+            residual = max(residual, float(np.abs(closure).max(initial=0.0)))
     if ideal:                          # what the ideal device did, from the record
         meas_q[:], meas_qd[:] = out['q'], out['qd']
         lim = device.mech.torque_limits

@@ -256,23 +256,32 @@ def table_iii(metrics_mimo, metrics_siso):
             'siso_torque_nm': tq_s.tolist(), 'torque_ratio': (tq_m / tq_s).tolist()}
 
 
-def format_table_iii(ours):
-    """Text of Table III: the paper's numbers and ours, side by side, per joint."""
-    paper = PAPER_TABLE_III
-    lines = [
-        'Table III: largest deviation (1e-5 rad) and largest torque (N m) per joint '
-        'under the 5 N push; ratio = MIMO / SISO',
-        f"{'':8}{'paper':^40}| {'ours':^40}",
-        f"{'joint':<8}{'MIMO':>7}{'SISO':>7}{'ratio':>6}{'MIMO':>7}{'SISO':>7}{'ratio':>6} |"
-        f"{'MIMO':>7}{'SISO':>7}{'ratio':>6}{'MIMO':>7}{'SISO':>7}{'ratio':>6}",
-    ]
-    for i in range(6):
+def format_table_iii(ours, paper=PAPER_TABLE_III):
+    """Text of Table III, per joint: ours, beside the paper's numbers when ``paper`` is given.
+
+    ``paper`` (default the paper's, TAU's six joints) is left out when None or when it has
+    another number of joints than ``ours`` (another mechanism).
+    """
+    n = len(ours['mimo_dev_1e5_rad'])
+    if paper is not None and len(paper['mimo_dev_1e5_rad']) != n:
+        paper = None
+    head = ('Table III: largest deviation (1e-5 rad) and largest torque (N m) per joint '
+            'under the 5 N push; ratio = MIMO / SISO')
+    cols = f"{'MIMO':>7}{'SISO':>7}{'ratio':>6}{'MIMO':>7}{'SISO':>7}{'ratio':>6}"
+    if paper is None:
+        lines = [head, f"{'joint':<8}{cols}"]
+    else:
+        lines = [head, f"{'':8}{'paper':^40}| {'ours':^40}", f"{'joint':<8}{cols} |{cols}"]
+    for i in range(n):
+        row = (f'{ours["mimo_dev_1e5_rad"][i]:7.2f}'
+               f'{ours["siso_dev_1e5_rad"][i]:7.2f}{ours["dev_ratio"][i]:6.2f}'
+               f'{ours["mimo_torque_nm"][i]:7.3f}{ours["siso_torque_nm"][i]:7.3f}'
+               f'{ours["torque_ratio"][i]:6.2f}')
+        if paper is None:
+            lines.append(f'{i + 1:<8}{row}')
+            continue
         pd_m, pd_s = paper['mimo_dev_1e5_rad'][i], paper['siso_dev_1e5_rad'][i]
         pt_m, pt_s = paper['mimo_torque_nm'][i], paper['siso_torque_nm'][i]
-        lines.append(
-            f'{i + 1:<8}{pd_m:7.2f}{pd_s:7.2f}{pd_m / pd_s:6.2f}{pt_m:7.2f}{pt_s:7.2f}'
-            f'{pt_m / pt_s:6.2f} |{ours["mimo_dev_1e5_rad"][i]:7.2f}'
-            f'{ours["siso_dev_1e5_rad"][i]:7.2f}{ours["dev_ratio"][i]:6.2f}'
-            f'{ours["mimo_torque_nm"][i]:7.3f}{ours["siso_torque_nm"][i]:7.3f}'
-            f'{ours["torque_ratio"][i]:6.2f}')
+        lines.append(f'{i + 1:<8}{pd_m:7.2f}{pd_s:7.2f}{pd_m / pd_s:6.2f}{pt_m:7.2f}'
+                     f'{pt_s:7.2f}{pt_m / pt_s:6.2f} |{row}')
     return '\n'.join(lines)

@@ -1,0 +1,100 @@
+"""Other mechanisms than TAU: a five-bar of our own and a serial arm without closures.
+
+``test/urdf/fivebar.urdf``: a planar five-bar in the vertical plane (two motors, two
+passive elbows, one point closure), its base 0.2 m above the world origin, home at motor
+angles of +-0.55 rad given alone in ``<home>`` (the elbows are solved for), its own
+``<workspace>``. ``test/urdf/serial_arm.urdf``: a two-link arm, no closure, home at 0.4 and
+-0.9 rad. On both, with no parameter file (the installed ones, their joints and torque
+limit from the URDF): the model, the linearisation (analytic against finite differences),
+both designs meeting Table II, and the offline experiment; Table III and Figure 3 follow
+the number of joints.
+"""
+
+import pathlib
+
+import numpy as np
+import pytest
+
+from tau_haptics_ros import kinematics
+from tau_haptics_ros.cli import design_report, experiment_report
+from tau_haptics_ros.linear import linearize, relative_difference
+from tau_haptics_ros.mechanism import Mechanism
+from tau_haptics_ros.sim.scenario import format_table_iii
+from tau_haptics_ros.workspace import model_summary
+
+URDF = pathlib.Path(__file__).resolve().parent / 'urdf'
+MECHANISMS = {'fivebar': (URDF / 'fivebar.urdf', [0.55, -0.55], 1),
+              'serial_arm': (URDF / 'serial_arm.urdf', [0.4, -0.9], 0)}
+
+
+@pytest.fixture(scope='module', params=sorted(MECHANISMS))
+def other(request):
+    path, home, closures = MECHANISMS[request.param]
+    return Mechanism.from_urdf(path), home, closures
+
+
+def test_the_model_of_another_mechanism(other):
+    mech, home, closures = other
+    summary = model_summary(mech)
+    assert summary['dof'] == 2 and summary['closures'] == closures
+    assert mech.q_home[mech.actuated_idx].tolist() == home     # home angles are not zero
+    assert summary['closure_residual'] < 1e-12
+    assert np.linalg.norm(mech.tcp_home[:3]) > 0.03            # the TCP is off the origin
+    assert np.array_equal(mech.workspace.centre, mech.tcp_home)
+
+
+def test_the_fivebar_elbows_are_solved_from_the_motors_alone():
+    bar = Mechanism.from_urdf(URDF / 'fivebar.urdf')
+    elbows = bar.q_home[bar.passive_idx]
+    assert np.all(np.abs(elbows) > 1.0)                 # far from the zero guess
+    assert np.allclose(elbows, [-1.4271, 1.4271], atol=1e-4)   # symmetric, handle below
+    assert abs(bar.tcp_home[0]) < 1e-12 and 0.03 < bar.tcp_home[2] < 0.05
+    assert bar.workspace.half_sides.tolist() == [0.01] * 3     # its own <workspace>
+
+
+def test_the_linearisation_of_another_mechanism(other):
+    mech, _, _ = other
+    model = linearize(mech, check=True)
+    assert model.A.shape == (4, 4) and model.B.shape == (4, 2)
+    assert model.info['fd_vs_analytic_rel_err'] < 1e-6
+    assert model.controllable_rank() == 4
+    assert np.allclose(model.q0, mech.q_home[mech.actuated_idx])
+
+
+@pytest.mark.parametrize('kind', ['lqr', 'pid'])
+def test_both_designs_meet_table_ii_on_another_mechanism(other, kind):
+    mech, _, _ = other
+    report = design_report(kind, mech=mech)
+    assert report['joint_names'] == mech.actuated_joints
+    assert report['meets_table_ii'], report['checks']
+    dist = report['disturbance']
+    # the push moved the handle (a real measurement, not a vacuous pass) and it held
+    assert 1e-6 < max(dist['tcp_max_dev_mm']) < 1.0
+    assert 0.01 < max(dist['max_torque_nm']) < 2.0
+
+
+def test_the_offline_experiment_on_another_mechanism(other, tmp_path):
+    mech, _, _ = other
+    report = experiment_report(['lqr', 'pid'], out_dir=tmp_path, urdf=str(mech.source))
+    assert report['urdf'] == str(mech.source) and report['pose'] == mech.tcp_home.tolist()
+    for entry in report['controllers'].values():
+        assert entry['meets_table_ii'] and entry['stable'] and not entry['faults']
+    # MIMO renders the stiffer wall here too
+    c = report['controllers']
+    assert c['lqr']['stiffness_n_per_mm'] > c['pid']['stiffness_n_per_mm']
+    # Table III has two rows, ours only (the paper's are TAU's six joints)
+    assert 'paper_table_iii' not in report
+    text = format_table_iii(report['table_iii'], report.get('paper_table_iii'))
+    assert len(text.splitlines()) == 2 + 2 and 'paper' not in text
+    assert pathlib.Path(report['figure']).stat().st_size > 10_000
+
+
+def test_a_wall_off_the_home_of_the_fivebar(tmp_path):
+    """A set-point inside the five-bar's own box, reachable in its plane."""
+    bar = Mechanism.from_urdf(URDF / 'fivebar.urdf')
+    q = kinematics.solve_closure(bar, [0.6, -0.5], bar.q_home)
+    pose = kinematics.tcp_pose(bar, q)
+    assert bar.workspace.contains(pose) and not np.allclose(pose, bar.tcp_home)
+    report = experiment_report(['lqr'], out_dir=tmp_path, urdf=str(bar.source), pose=pose)
+    assert report['controllers']['lqr']['meets_table_ii']
+    assert relative_difference(np.array(report['pose']), pose) < 1e-9
