@@ -201,7 +201,8 @@ def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=Non
     ``urdf`` (default TAU), ``params`` (one parameter file, for one controller; default
     :func:`~tau_haptics_ros.sim.scenario.params_for`) and ``pose`` (the wall's TCP pose in
     the mechanism's workspace, the device at rest there; default the TCP's home) are for the
-    offline run; over ROS the experiment is TAU's at home with the installed files.
+    offline run and over ROS alike (the three nodes share the URDF; the controller gets the
+    parameter file, or the installed one with the URDF's joints and torque limit).
     """
     import pathlib
     from .figure import plot_figure3
@@ -211,9 +212,6 @@ def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=Non
     say = progress or (lambda line: None)
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    if ros and (urdf is not None or params is not None or pose is not None):
-        raise ValueError('experiment --ros runs TAU at home with the installed parameter '
-                         'files: --urdf, --params and --pose are for the offline run')
     if params is not None and len(kinds) != 1:
         raise ValueError(f'--params is one controller\'s file: choose --controller lqr or '
                          f'pid, not {kinds}')
@@ -232,10 +230,13 @@ def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=Non
         entry = {'params': str(params) if params else scenario.controller_file(kind, sensing)}
         if ros:
             from .bag import bag_summary, record_from_bag
-            from .ros.experiment import run_ros_experiment, sim_push_args
+            from .ros.experiment import mechanism_args, run_ros_experiment, sim_push_args
+            other = urdf is not None or pose is not None
             run = run_ros_experiment(
-                kind, out, config_path(scenario.controller_file(kind, sensing)),
-                progress=say, sim_args=sim_push_args(push, sensing))
+                kind, out, params or config_path(scenario.controller_file(kind, sensing)),
+                progress=say, sim_args=sim_push_args(push, sensing),
+                pose=wall_pose if other else None,
+                node_args=mechanism_args(mech, kind_params) if urdf is not None else None)
             record = record_from_bag(run['bag'], mech)
             record['push'] = push
             metrics = scenario.record_metrics(record, wrench=w)
@@ -555,15 +556,15 @@ def build_parser():
                                                                'MZ'),
                      help='the push instead of the paper\'s (N, N m, at the TCP, world '
                           'axes), for the same 0.25 s')
-    exp.add_argument('--urdf', help='URDF with loop closures (default: installed TAU; '
-                                    'offline)')
+    exp.add_argument('--urdf', help='URDF with loop closures (default: installed TAU), for '
+                                    'every node')
     exp.add_argument('--params', help="one controller's parameter file (default: installed "
                                       "config/<controller>[_realistic].yaml, the joints and "
-                                      "torque limit of --urdf's; offline)")
+                                      "torque limit of --urdf's)")
     exp.add_argument('--pose', type=float, nargs=6, metavar=('X', 'Y', 'Z', 'ALPHA', 'BETA',
                                                              'GAMMA'),
                      help="the wall's TCP pose (m, rad) in the mechanism's workspace, the "
-                          "device at rest there (default the TCP's home; offline)")
+                          "device at rest there (default the TCP's home)")
     exp.add_argument('--json', action='store_true', help='print one JSON object')
     exp.set_defaults(func=_cmd_experiment)
     bench = verbs.add_parser('bench', help='benchmarks, as ratios measured in one run')

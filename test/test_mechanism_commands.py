@@ -75,3 +75,18 @@ def test_experiment_refuses_a_pose_outside_the_workspace(capsys):
                         '--json')
     assert status == 2
     assert 'px = 0.03 m (limit +-0.025)' in out.err
+
+
+def test_tau_sim_starts_at_its_initial_pose(tau):
+    """tau_sim's ``initial_pose``: unset is home; a pose is solved; outside is refused, named."""
+    from rclpy.parameter import Parameter
+    from tau_haptics_ros.ros.tau_sim import initial_configuration
+    unset = Parameter('initial_pose', Parameter.Type.NOT_SET)
+    assert np.array_equal(initial_configuration(tau, unset), tau.q_home)
+    q = initial_configuration(tau, Parameter('initial_pose', value=POSE))
+    assert np.allclose(kinematics.tcp_pose(tau, q), POSE, atol=1e-9)
+    with pytest.raises(ValueError, match=r'pz = 0.04 m \(limit \+-0.025\)'):
+        initial_configuration(tau, Parameter('initial_pose',
+                                             value=[0.0, 0.0, 0.04, 0.0, 0.0, 0.0]))
+    with pytest.raises(ValueError, match='initial_pose: .*expected 6 numbers'):
+        initial_configuration(tau, Parameter('initial_pose', value=[0.0, 0.0]))

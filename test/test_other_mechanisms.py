@@ -98,3 +98,25 @@ def test_a_wall_off_the_home_of_the_fivebar(tmp_path):
     report = experiment_report(['lqr'], out_dir=tmp_path, urdf=str(bar.source), pose=pose)
     assert report['controllers']['lqr']['meets_table_ii']
     assert relative_difference(np.array(report['pose']), pose) < 1e-9
+
+
+@pytest.mark.ros
+def test_the_ros_experiment_on_the_fivebar(tmp_path):
+    """The three nodes on the five-bar's URDF, recorded to a bag: the offline run's numbers.
+
+    The linearizer serves the five-bar's model, the wall controller runs the installed LQR
+    file with the five-bar's joints, tau_sim simulates the five-bar; the bag holds its two
+    joints and agrees with the offline run.
+    """
+    from tau_haptics_ros.bag import record_from_bag
+    bar = Mechanism.from_urdf(URDF / 'fivebar.urdf')
+    report = experiment_report(['lqr'], ros=True, out_dir=tmp_path, urdf=str(bar.source))
+    entry = report['controllers']['lqr']
+    assert entry['missed_steps'] == 0 and entry['offline_agreement']['within_1pct_or_1e-7']
+    assert entry['meets_table_ii']
+    record = record_from_bag(entry['bag'], bar)
+    assert record['joint_names'] == bar.actuated_joints
+    assert np.allclose(record['q'][0], bar.q_home[bar.actuated_idx], atol=1e-12)
+    offline = experiment_report(['lqr'], out_dir=tmp_path / 'offline', urdf=str(bar.source))
+    assert max(entry['max_dev_rad']) == pytest.approx(
+        max(offline['controllers']['lqr']['max_dev_rad']), rel=1e-6)

@@ -82,7 +82,7 @@ def test_linearizer_params_file_and_validation(tau, tmp_path):
     params = tmp_path / 'lin.yaml'
     text = config_path('linearizer.yaml').read_text()
     pose = [0.0, 0.01, -0.02, 0.0, 0.05, 0.0]
-    params.write_text(text.replace('operating_point: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]',
+    params.write_text(text.replace('# operating_point: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]',
                                    f'operating_point: {pose}'))
     context = rclpy.Context()
     rclpy.init(args=['--ros-args', '--params-file', str(params)], context=context)

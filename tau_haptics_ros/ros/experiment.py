@@ -34,7 +34,8 @@ from .qos import LATCHED, RECORD_LATCHED, RECORD_VOLATILE
 from .runner import make_executor
 
 __all__ = ['TOPICS', 'PER_STATE', 'ros_environment', 'run_ros_experiment', 'sim_push_args',
-           'NodeStatuses', 'Recorder', 'start_node', 'stop_nodes', 'spin_until', 'graph_node']
+           'list_param', 'mechanism_args', 'NodeStatuses', 'Recorder', 'start_node',
+           'stop_nodes', 'spin_until', 'graph_node']
 
 #: Every topic of the experiment: (message class, rosbag2 type name, transient local: the
 #: publisher keeps a history that a late subscriber asks for, see :mod:`.qos`).
@@ -219,6 +220,25 @@ class NodeStatuses:
         """Hear that ``name``'s status (``self.status[name]``) just came."""
 
 
+def list_param(name, values):
+    """Return a ``name:=[v0, v1, ...]`` parameter of floats, exactly as Python prints them."""
+    return f"{name}:=[{', '.join(repr(float(v)) for v in values)}]"
+
+
+def mechanism_args(mech, params):
+    """Return the nodes' ``name:=value`` parameters for a mechanism and a wall pose.
+
+    ``{'linearizer': [...], 'wall_controller': [...], 'tau_sim': [...]}``: the URDF for
+    all three (they share one), the joints and torque limit of ``params`` (a flat
+    parameter dict, :func:`~tau_haptics_ros.sim.scenario.params_for`'s) for the controller.
+    """
+    urdf = f'urdf:={mech.source}'
+    names = ', '.join(params['joint_names'])
+    return {'linearizer': [urdf], 'tau_sim': [urdf],
+            'wall_controller': [urdf, f'joint_names:=[{names}]',
+                                f"torque_limit:={float(params['torque_limit'])!r}"]}
+
+
 def sim_push_args(push, sensing):
     """Return tau_sim's parameters (``name:=value``) for a push and a sensing preset.
 
@@ -233,7 +253,7 @@ def sim_push_args(push, sensing):
 
 
 def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, timeout=120.0,
-                       progress=None, sim_args=()):
+                       progress=None, sim_args=(), pose=None, node_args=None):
     """Run the experiment for one controller over ROS 2; return the bag path and a summary.
 
     Parameters
@@ -248,6 +268,11 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
         Called with one line of text at each stage.
     sim_args : sequence of str
         ``name:=value`` parameters of tau_sim over its file (``sensing:=realistic``, a push).
+    pose : array_like, optional
+        The wall's TCP pose (m, rad): the set-point published, the linearizer's operating
+        point and where tau_sim starts the device at rest. Default TAU's home, the origin.
+    node_args : dict, optional
+        More ``name:=value`` parameters per node name (:func:`mechanism_args`).
     """
     say = progress or (lambda line: None)
     out_dir = pathlib.Path(out_dir)
@@ -273,18 +298,24 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
             spin_until(executor, predicate, limit,
                        f'{kind}: {what} within {limit:.0f} s; node logs in {log_dir}')
 
+        extra = {name: list(args) for name, args in (node_args or {}).items()}
+        if pose is not None:
+            extra.setdefault('linearizer', []).append(list_param('operating_point', pose))
+            extra.setdefault('tau_sim', []).append(list_param('initial_pose', pose))
         try:
             if kind == 'lqr':
-                procs.append(start_node('tau_haptics_ros.ros.linearizer', [], log_dir,
-                                        'linearizer', env))
+                procs.append(start_node('tau_haptics_ros.ros.linearizer',
+                                        extra.get('linearizer', []), log_dir, 'linearizer',
+                                        env))
             # lockstep: the device waits for each answer, so no wall-clock gap is a lost state;
             # the watchdog is set beyond any such wait (the fault tests set their own)
             timeout_arg = f'state_timeout:={LOCKSTEP_STATE_TIMEOUT}'
             procs.append(start_node('tau_haptics_ros.ros.wall_controller',
-                                    [controller_params, timeout_arg], log_dir,
+                                    [controller_params, timeout_arg,
+                                     *extra.get('wall_controller', [])], log_dir,
                                     'wall_controller', env))
             say(f'{kind}: started {"linearizer and " if kind == "lqr" else ""}wall_controller')
-            home = PoseStamped(pose=array_to_pose_msg([0.0] * 6))
+            home = PoseStamped(pose=array_to_pose_msg([0.0] * 6 if pose is None else pose))
             home.header.frame_id = 'world'
             last_pub = [0.0]
 
@@ -297,9 +328,9 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
             wait_for(controller_ready, 60.0, 'the wall controller was not ready')
             say(f'{kind}: wall_controller ready (holding the TCP at home); starting tau_sim')
             procs.append(start_node('tau_haptics_ros.ros.tau_sim',
-                                    [sim_params, 'wait_for_subscribers:=2', *sim_args],
-                                    log_dir, 'tau_sim',
-                                    env))
+                                    [sim_params, 'wait_for_subscribers:=2', *sim_args,
+                                     *extra.get('tau_sim', [])],
+                                    log_dir, 'tau_sim', env))
             shown = [-1]
 
             def sim_done():

@@ -12,7 +12,8 @@ and the last model stays.
 
 Parameters: ``urdf`` (read-only; empty = installed urdf/tau.urdf), ``method`` ('auto',
 'analytic' or 'fd'), ``world_frame`` (frame_id accepted on wall_setpoint, default 'world'),
-``operating_point`` (initial TCP pose [px, py, pz, alpha, beta, gamma], m and rad; home).
+``operating_point`` (initial TCP pose [px, py, pz, alpha, beta, gamma], m and rad; unset: the
+TCP's home).
 """
 
 import sys
@@ -21,6 +22,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -50,10 +52,11 @@ class LinearizerNode(Node):
                         "differences)"))
         self.declare_parameter('world_frame', 'world', ParameterDescriptor(
             description='frame_id accepted on wall_setpoint (empty frame_id is accepted too)'))
-        self.declare_parameter('operating_point', [0.0] * 6, ParameterDescriptor(
+        start_desc = ParameterDescriptor(
             description='initial TCP pose [px, py, pz, alpha, beta, gamma] (m, rad), '
-                        f'|p| <= {POSE_LIMIT} m, |angle| <= pi',
-            floating_point_range=[FloatingPointRange(from_value=-np.pi, to_value=np.pi)]))
+                        f"|p| <= {POSE_LIMIT} m, |angle| <= pi; unset: the TCP's home",
+            floating_point_range=[FloatingPointRange(from_value=-np.pi, to_value=np.pi)])
+        self.declare_parameter('operating_point', Parameter.Type.DOUBLE_ARRAY, start_desc)
         self.declare_parameter('workspace.half_side', 0.0, ParameterDescriptor(
             description="m: set-points served within this box around the TCP's home, per "
                         "axis (as wall_controller); 0: the URDF's <workspace>, which a "
@@ -76,7 +79,10 @@ class LinearizerNode(Node):
         self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, LATCHED)
         self.model = None
         self.served = None      # the pose the served model was asked for
-        self.serve(np.array(self.get_parameter('operating_point').value, dtype=float))
+        start = self.get_parameter_or('operating_point', None)
+        self.serve(self.mechanism.tcp_home.copy() if start is None
+                   or start.type_ == Parameter.Type.NOT_SET
+                   else np.array(start.value, dtype=float))
 
     def _validate(self, params):
         for p in params:

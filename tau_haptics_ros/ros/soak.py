@@ -38,8 +38,8 @@ from sensor_msgs.msg import JointState
 from ..control.requirements import TABLE_II
 from ..resources import config_path
 from .conversions import pose_msg_to_array
-from .experiment import (NodeStatuses, graph_node, ros_environment, spin_until, start_node,
-                         stop_nodes)
+from .experiment import (NodeStatuses, graph_node, list_param, ros_environment, spin_until,
+                         start_node, stop_nodes)
 from .qos import RECORD_LATCHED
 from .runner import NICENESS_RANGE, REALTIME_PRIORITY_RANGE
 
@@ -261,10 +261,6 @@ def _cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def _list_param(name, values):
-    return f"{name}:=[{', '.join(repr(float(v)) for v in values)}]"
-
-
 def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_every=3.0,
              force=5.0, load_nice=0, niceness=0,
              realtime_priority=DEFAULT_REALTIME_PRIORITY):
@@ -339,8 +335,8 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
     env = ros_environment()
     sim_args = [config_path('tau_sim.yaml'), *realtime, 'sensing:=realistic', 'mode:=free',
                 f'duration:={seconds!r}', 'wait_for_subscribers:=2',
-                _list_param('disturbance.start_times', times),
-                _list_param('disturbance.wrenches', wrenches)]
+                list_param('disturbance.start_times', times),
+                list_param('disturbance.wrenches', wrenches)]
     period_us = offline_period_us(kind)
     say(f'{kind}: one realistic period offline costs {period_us:.0f} us here (a 1 kHz loop '
         f'in these nodes needs at most {REAL_TIME_BUDGET_US:.0f})')

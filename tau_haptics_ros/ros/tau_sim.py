@@ -50,7 +50,9 @@ analysis. The status adds ``sensing``, ``at_stops`` (joints at a URDF limit now)
 ``stop_events`` and ``assembly_changed_s`` (simulated time the device left the assembly
 branch it started on, or null).
 
-Parameters: ``urdf``, ``sensing``, ``period`` (s), ``substeps``, ``mode``, ``command_timeout`` (s),
+Parameters: ``urdf``, ``initial_pose`` (the TCP pose [px, py, pz, alpha, beta, gamma], m and
+rad, the device starts at rest at, inside the mechanism's workspace; unset: the TCP's home),
+``sensing``, ``period`` (s), ``substeps``, ``mode``, ``command_timeout`` (s),
 ``duration`` (s of simulated time, 0 = forever), ``wait_for_subscribers`` (start once
 ``joint_states`` has this many subscribers and a commands publisher exists), ``start_timeout``
 (s), the scripted disturbance ``disturbance.start_times`` (s) with
@@ -69,10 +71,12 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
+from .. import kinematics
 from ..mechanism import Mechanism
 from ..resources import urdf_path
 from ..sim.device import SUBSTEPS, VirtualDevice, WrenchProfile
@@ -96,6 +100,24 @@ def _stamp(msg, t):
     return msg
 
 
+def initial_configuration(mech, parameter):
+    """Return every joint's position (rad) for ``initial_pose`` (home where it is unset).
+
+    Raises
+    ------
+    ValueError
+        Not 6 numbers, outside the mechanism's workspace, or unreachable (named).
+    """
+    if parameter is None or parameter.type_ == Parameter.Type.NOT_SET:
+        return mech.q_home.copy()
+    pose = list(parameter.value)
+    if len(pose) != 6:
+        raise ValueError(f'initial_pose: {pose}, expected 6 numbers [px, py, pz, alpha, beta, '
+                         f'gamma] (m, rad)')
+    pose = mech.workspace.check(pose)
+    return kinematics.inverse_kinematics(mech, pose)
+
+
 class TauSimNode(Node):
     """Wires :class:`~tau_haptics_ros.sim.device.VirtualDevice` to ROS topics."""
 
@@ -104,6 +126,10 @@ class TauSimNode(Node):
         d = self.declare_parameter
         d('urdf', '', ParameterDescriptor(description='URDF; empty: installed tau.urdf',
                                           read_only=True))
+        d('initial_pose', Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
+            description="TCP pose [px, py, pz, alpha, beta, gamma] (m, rad) the device starts "
+                        "at rest at, inside the URDF's <workspace>; unset: the TCP's home",
+            read_only=True))
         d('sensing', 'realistic', ParameterDescriptor(
             description=f"device preset: {' or '.join(repr(k) for k in PRESETS)} (see "
                         f"sim/sensing.py; 'ideal' is the paper's world)", read_only=True))
@@ -139,6 +165,7 @@ class TauSimNode(Node):
             raise ValueError(f"mode: {p['mode']!r}, expected 'lockstep' or 'free'")
         self.p = p
         mech = Mechanism.from_urdf(p['urdf'] or urdf_path())
+        q0 = initial_configuration(mech, self.get_parameter_or('initial_pose', None))
         profile = WrenchProfile(p['disturbance.start_times'], p['disturbance.wrenches'])
         config = device_config(p['sensing'])
         # free mode with a delay: the state goes out at its tick and the command in hand
@@ -147,7 +174,7 @@ class TauSimNode(Node):
         self._ahead = self._free and config.delay_samples >= 1
         if self._ahead:
             config = replace(config, delay_samples=config.delay_samples - 1)
-        self.device = VirtualDevice(mech, p['period'], p['substeps'], profile=profile,
+        self.device = VirtualDevice(mech, p['period'], p['substeps'], q0=q0, profile=profile,
                                     config=config)
         self._ideal = self.device.config.is_ideal
         self._act = mech.actuated_idx
