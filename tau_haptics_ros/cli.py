@@ -444,7 +444,8 @@ def _cmd_robustness(args):
     from .studies.robustness import robustness_report
     kinds = ['lqr', 'pid'] if args.controller == 'all' else [args.controller]
     progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
-    report = robustness_report(Mechanism.from_urdf(urdf_path()), kinds, progress=progress)
+    report = robustness_report(Mechanism.from_urdf(args.urdf or urdf_path()), kinds,
+                               progress=progress, params=args.params)
     if args.figure:
         from .figure import plot_tradeoff
         report['figure'] = str(plot_tradeoff(report, args.figure))
@@ -452,7 +453,8 @@ def _cmd_robustness(args):
         print(json.dumps(report, indent=2))
         return 0
     for kind, e in report['controllers'].items():
-        print(f"{kind.upper()} ({kind}_realistic.yaml) on the realistic device: delay margin "
+        print(f"{kind.upper()} ({args.params or kind + '_realistic.yaml'}) on the realistic "
+              f"device: delay margin "
               f"{e['delay_margin_samples']} samples (linear prediction "
               f"{e['predicted_delay_margin_samples']}, without friction "
               f"{e['delay_margin_without_friction_samples']}), encoder margin "
@@ -506,8 +508,16 @@ def _cmd_golden(args):
     dst = pathlib.Path(args.out)
     if dst.exists():
         shutil.rmtree(dst)
+    node_args = None
+    if args.urdf:
+        from .ros.experiment import mechanism_args
+        from .sim.scenario import params_for
+        mech = _load(args)
+        params = params_for(mech, args.controller, path=args.params)
+        node_args = mechanism_args(mech, params)
     with tempfile.TemporaryDirectory() as tmp:
-        run = run_ros_experiment(args.controller, tmp, progress=print)
+        run = run_ros_experiment(args.controller, tmp, controller_params=args.params,
+                                 progress=print, node_args=node_args)
         copy_topics(run['bag'], dst, GOLDEN_TOPICS, limit=args.steps)
     print(f'golden bag {dst}: {bag_summary(dst)}')
     return 0
@@ -585,6 +595,10 @@ def build_parser():
     rob = verbs.add_parser('robustness', help='delay and encoder margins on the realistic '
                                               'device')
     rob.add_argument('--controller', choices=('lqr', 'pid', 'all'), default='all')
+    rob.add_argument('--urdf', help='URDF with loop closures (default: installed TAU)')
+    rob.add_argument('--params', help="one controller's parameter file (default: installed "
+                                      "config/<controller>_realistic.yaml, the joints and "
+                                      "torque limit of --urdf's)")
     rob.add_argument('--figure', help='PNG of the trade-off: stiffness, rest noise and '
                                       'spectral radius against delay')
     rob.add_argument('--json', action='store_true', help='print one JSON object')
@@ -610,6 +624,11 @@ def build_parser():
 
     gold = verbs.add_parser('golden', help='record the golden bag of the regression test')
     gold.add_argument('--controller', choices=('lqr', 'pid'), default='pid')
+    gold.add_argument('--urdf', help='URDF with loop closures, for every node (default: '
+                                     'installed TAU)')
+    gold.add_argument('--params', help='the controller\'s parameter file (default: installed '
+                                       'config/<controller>.yaml, the joints and torque '
+                                       "limit of --urdf's)")
     gold.add_argument('--steps', type=int, default=120, help='joint states to keep')
     gold.add_argument('--out', default='test/golden/pid_push')
     gold.set_defaults(func=_cmd_golden)

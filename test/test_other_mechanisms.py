@@ -120,3 +120,16 @@ def test_the_ros_experiment_on_the_fivebar(tmp_path):
     offline = experiment_report(['lqr'], out_dir=tmp_path / 'offline', urdf=str(bar.source))
     assert max(entry['max_dev_rad']) == pytest.approx(
         max(offline['controllers']['lqr']['max_dev_rad']), rel=1e-6)
+
+
+def test_the_robustness_study_on_the_fivebar():
+    """The realistic device on the five-bar (its reductions from its URDF), one case."""
+    from tau_haptics_ros.studies.robustness import robustness_report
+    bar = Mechanism.from_urdf(URDF / 'fivebar.urdf')
+    report = robustness_report(bar, ['lqr'], delays=(1,), scales=(1,))
+    assert report['urdf'] == str(bar.source)
+    (case,) = report['controllers']['lqr']['cases']
+    assert case['stable'] and case['meets_table_ii'] and case['spectral_radius'] < 1
+    assert 0.01 < case['rest_torque_rms_nm'] < 0.5      # the encoder limit cycle, not zero
+    with pytest.raises(ValueError, match="one controller's"):
+        robustness_report(bar, ['lqr', 'pid'], params='config/lqr_realistic.yaml')

@@ -40,16 +40,13 @@ def robustness_case(mech, kind, delay_samples, encoder_scale, model=None, params
         linear sampled loop at that delay), ``max_dev_rad``, ``stiffness_n_per_mm``,
         ``rest_torque_rms_nm``, ``meets_table_ii`` (disturbance part), ``faults``.
     """
-    from ..control.config import load_params
     from ..linear import linearize
-    from ..resources import config_path
     base = PRESETS['realistic']
     counts = max(1, int(round(base.encoder_counts_per_rev / encoder_scale)))
     config = device_config('realistic', delay_samples=int(delay_samples),
                            encoder_counts_per_rev=counts, coulomb_friction=bool(friction))
     model = linearize(mech) if model is None else model
-    params = load_params(config_path(scenario.controller_file(kind, 'realistic'))) \
-        if params is None else params
+    params = scenario.params_for(mech, kind, 'realistic') if params is None else params
     record, loop = scenario.run_experiment(mech, kind, params=params, model=model,
                                            sensing=config)
     metrics = scenario.record_metrics(record)
@@ -78,7 +75,7 @@ def _margin(cases, key, values):
 
 
 def robustness_report(mech, kinds=('lqr', 'pid'), delays=DELAYS, scales=ENCODER_SCALES,
-                      progress=None):
+                      progress=None, params=None):
     """Every case of both sweeps for each controller, and the margins they give.
 
     Returns
@@ -89,16 +86,24 @@ def robustness_report(mech, kinds=('lqr', 'pid'), delays=DELAYS, scales=ENCODER_
         ``delay_margin_without_friction_samples`` and ``prediction_holds_without_friction``
         (the simulation without friction and the spectral radius agree on stability at
         every delay), ``cases`` (see :func:`robustness_case`).
+
+    ``params``: a parameter file for the one controller of ``kinds`` (default the installed
+    ``config/<kind>_realistic.yaml``, with ``mech``'s joints and torque limit).
     """
     from ..linear import linearize
     say = progress or (lambda line: None)
+    kinds = list(kinds)
+    if params is not None and len(kinds) != 1:
+        raise ValueError(f"a parameter file is one controller's: choose one of {kinds}")
     model = linearize(mech)
-    out = {'preset': 'realistic', 'table_ii': TABLE_II, 'controllers': {}}
+    out = {'preset': 'realistic', 'table_ii': TABLE_II, 'urdf': str(mech.source),
+           'controllers': {}}
     for kind in kinds:
+        kind_params = scenario.params_for(mech, kind, 'realistic', params)
         cases = []
         for d in delays:
-            case = robustness_case(mech, kind, d, 1, model)
-            bare = robustness_case(mech, kind, d, 1, model, friction=False)
+            case = robustness_case(mech, kind, d, 1, model, kind_params)
+            bare = robustness_case(mech, kind, d, 1, model, kind_params, friction=False)
             case['stable_without_friction'] = bare['stable']
             cases.append(case)
             say(f"{kind}: delay {d}, encoder x1: stable {case['stable']} (without friction "
@@ -106,7 +111,7 @@ def robustness_report(mech, kinds=('lqr', 'pid'), delays=DELAYS, scales=ENCODER_
         for s in scales:
             if s == 1 and 1 in delays:
                 continue          # the nominal case, run above at delay 1
-            cases.append(robustness_case(mech, kind, 1, s, model))
+            cases.append(robustness_case(mech, kind, 1, s, model, kind_params))
             say(f"{kind}: delay 1, encoder x{s}: stable {cases[-1]['stable']}")
         by_delay = [c for c in cases if c['encoder_scale'] == 1]
         by_scale = [c for c in cases if c['delay_samples'] == 1]
