@@ -523,6 +523,11 @@ def _cmd_golden(args):
     return 0
 
 
+def _pose_argument(parser, text):
+    parser.add_argument('--pose', type=float, nargs=6,
+                        metavar=('X', 'Y', 'Z', 'ALPHA', 'BETA', 'GAMMA'), help=text)
+
+
 def build_parser():
     """Build the argument parser of the command line."""
     parser = argparse.ArgumentParser(
@@ -535,19 +540,15 @@ def build_parser():
     model.set_defaults(func=_cmd_model)
     lin = verbs.add_parser('linearize', help='state-space model at an operating point')
     lin.add_argument('--urdf', help='URDF with loop closures (default: installed TAU)')
-    lin.add_argument('--pose', type=float, nargs=6, metavar=('X', 'Y', 'Z', 'ALPHA', 'BETA',
-                                                             'GAMMA'),
-                     help='TCP pose (m, rad; roll-pitch-yaw), default home')
+    _pose_argument(lin, 'TCP pose (m, rad; roll-pitch-yaw), default home')
     lin.add_argument('--json', action='store_true', help='print one JSON object')
     lin.set_defaults(func=_cmd_linearize)
     des = verbs.add_parser('design', help='design a wall controller and check Table II')
     des.add_argument('--controller', choices=('lqr', 'pid'), required=True)
     des.add_argument('--urdf', help='URDF with loop closures (default: the parameter '
                                     "file's, else installed TAU)")
-    des.add_argument('--pose', type=float, nargs=6, metavar=('X', 'Y', 'Z', 'ALPHA', 'BETA',
-                                                             'GAMMA'),
-                     help="operating point: TCP pose (m, rad) in the mechanism's workspace "
-                          "(default the TCP's home)")
+    _pose_argument(des, "operating point: TCP pose (m, rad) in the mechanism's workspace "
+                        "(default the TCP's home)")
     des.add_argument('--params', help='ROS parameter file (default: installed config/'
                                       '<controller>.yaml)')
     des.add_argument('--json', action='store_true', help='print one JSON object')
@@ -571,10 +572,8 @@ def build_parser():
     exp.add_argument('--params', help="one controller's parameter file (default: installed "
                                       "config/<controller>[_realistic].yaml, the joints and "
                                       "torque limit of --urdf's)")
-    exp.add_argument('--pose', type=float, nargs=6, metavar=('X', 'Y', 'Z', 'ALPHA', 'BETA',
-                                                             'GAMMA'),
-                     help="the wall's TCP pose (m, rad) in the mechanism's workspace, the "
-                          "device at rest there (default the TCP's home)")
+    _pose_argument(exp, "the wall's TCP pose (m, rad) in the mechanism's workspace, the "
+                        "device at rest there (default the TCP's home)")
     exp.add_argument('--json', action='store_true', help='print one JSON object')
     exp.set_defaults(func=_cmd_experiment)
     bench = verbs.add_parser('bench', help='benchmarks, as ratios measured in one run')
