@@ -469,6 +469,38 @@ def _cmd_robustness(args):
     return 0
 
 
+def _cmd_workspace(args):
+    from .resources import urdf_path
+    from .studies.grid import run_grid
+    kinds = ['lqr', 'pid'] if args.controller == 'all' else [args.controller]
+    report = run_grid(args.urdf or str(urdf_path()), kinds, sensing=args.sensing,
+                      policy=args.policy, workers=args.workers, scheduler=args.scheduler,
+                      params=args.params, progress=not args.json)
+    if args.figure:
+        from .figure import plot_grid
+        report['figure'] = str(plot_grid(report, args.figure))
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(f"The wall at {report['poses']} poses of the workspace ({report['sensing']} "
+          f"device; the LQR's model: {report['policy']}; {report['runner']['kind']}, "
+          f"{report['runner']['workers']} workers, {report['wall_time_s']:.0f} s)")
+    for kind, e in report['controllers'].items():
+        worst = e['worst']
+        print(f"  {kind.upper()}: Table II met at {e['meets']} of {report['poses']} "
+              f"({100 * e['meets_table_ii_fraction']:.1f} %); failures by check "
+              f"{e['failures'] or 'none'}; {e['errors']} not run")
+        if worst:
+            print(f"    worst: {worst['check']} {worst['value']:.4g} (limit {worst['limit']:g})"
+                  f" at {np.round(worst['pose'], 4).tolist()}")
+        print(f"    worst joint deviation {e['worst_joint_dev_rad']:.3g} rad, TCP "
+              f"{e['worst_tcp_dev_mm']:.3g} mm / {e['worst_tcp_rot_rad']:.3g} rad, settling "
+              f"{e['worst_settling_s']:.3g} s, overshoot {e['worst_overshoot_pct']:.3g} %")
+    if args.figure:
+        print(f"Figure: {report['figure']}")
+    return 0
+
+
 def _cmd_soak(args):
     from .ros.soak import DEFAULT_REALTIME_PRIORITY, run_soaks
     kinds = ['lqr', 'pid'] if args.controller == 'all' else [args.controller]
@@ -602,6 +634,20 @@ def build_parser():
                                       'spectral radius against delay')
     rob.add_argument('--json', action='store_true', help='print one JSON object')
     rob.set_defaults(func=_cmd_robustness)
+
+    grid = verbs.add_parser('workspace', help='Table II at every pose of the workspace grid')
+    grid.add_argument('--controller', choices=('lqr', 'pid', 'all'), default='all')
+    grid.add_argument('--sensing', choices=('ideal', 'realistic'), default='ideal')
+    grid.add_argument('--policy', choices=('redesign', 'home'), default='redesign',
+                      help="the LQR's model: linearised at each pose (default) or home's")
+    grid.add_argument('--workers', type=int, help='local processes (default: every core)')
+    grid.add_argument('--scheduler', help='address of a Dask scheduler (tcp://host:8786): '
+                                          'run the cases there')
+    grid.add_argument('--urdf', help='URDF with loop closures (default: installed TAU)')
+    grid.add_argument('--params', help="one controller's parameter file")
+    grid.add_argument('--figure', help='PNG of the failures over the grid')
+    grid.add_argument('--json', action='store_true', help='print one JSON object')
+    grid.set_defaults(func=_cmd_workspace)
 
     soak = verbs.add_parser('soak', help='the three nodes in real time under load, pushed')
     soak.add_argument('--seconds', type=float, default=60.0, help='simulated s (default 60)')

@@ -1,6 +1,8 @@
-"""Figures: the paper's Figure 3 (deviation and torque per joint), and the trade-off."""
+"""Figures: the paper's Figure 3 (deviation and torque per joint), the trade-off, the grid."""
 
-__all__ = ['plot_figure3', 'plot_tradeoff']
+import numpy as np
+
+__all__ = ['plot_figure3', 'plot_tradeoff', 'plot_grid']
 
 LABELS = {'lqr': 'MIMO (LQR)', 'pid': 'SISO (6 PIDs)'}
 COLORS = {'lqr': 'tab:blue', 'pid': 'tab:orange'}
@@ -85,6 +87,52 @@ def plot_tradeoff(report, path):
     fig.suptitle('Realistic device, nominal encoder, 5 N push along z: designs for 1 period '
                  'of delay run at 0-5 (unstable cases left out of the first two)', fontsize=10)
     fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_grid(report, path, levels=3):
+    """Write the workspace study as a PNG: per controller, the worst Table II ratio per pose.
+
+    Parameters
+    ----------
+    report : dict
+        :func:`~tau_haptics_ros.studies.grid.run_grid`'s, on the mechanism's grid (poses in
+        its order: position levels x, y, z outer, angle levels inner).
+    path : path
+        PNG to write. Rows are the ``levels**3`` positions, columns the ``levels**3``
+        orientations; the colour is a case's largest value / limit over Table II's checks
+        (1 is the limit), a cross marks a failed case.
+    """
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+
+    kinds = list(report['cases'])
+    side = levels ** 3
+    fig, axes = plt.subplots(1, len(kinds), figsize=(5.5 * len(kinds), 5.2), squeeze=False)
+    image = None
+    for ax, kind in zip(axes[0], kinds):
+        cases = report['cases'][kind]
+        ratio = np.array([max(c['ratios'].values()) if c['ratios'] else np.nan for c in cases])
+        failed = np.array([not c['meets_table_ii'] for c in cases])
+        grid = ratio.reshape(side, side)
+        image = ax.imshow(grid, norm=LogNorm(vmin=0.05, vmax=5.0), cmap='RdYlGn_r',
+                          origin='lower')
+        rows, cols = np.nonzero(failed.reshape(side, side))
+        ax.plot(cols, rows, 'kx', markersize=4)
+        summary = report['controllers'][kind]
+        ax.set_title(f"{kind.upper()}: Table II met at {summary['meets']} of {len(cases)} "
+                     f"poses", fontsize=9)
+        ax.set_xlabel(f'orientation index ({levels}^3: alpha, beta, gamma levels)', fontsize=8)
+        ax.set_ylabel(f'position index ({levels}^3: x, y, z levels)', fontsize=8)
+        ax.tick_params(labelsize=7)
+    fig.colorbar(image, ax=axes[0].tolist(), shrink=0.8,
+                 label='largest value / Table II limit (x: not met)')
+    fig.suptitle(f"The wall over the workspace ({report['sensing']} device, LQR model: "
+                 f"{report['policy']})", fontsize=10)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

@@ -1,0 +1,72 @@
+"""The workspace study (``python -m tau_haptics_ros workspace``): Table II at every pose.
+
+A case is ``experiment --pose``'s push and step tests at one pose; its numbers are the
+experiment's. The cases run in this process, in local processes or on a Dask cluster
+(``LocalCluster``): the same numbers whichever runs them.
+"""
+
+import numpy as np
+import pytest
+
+from tau_haptics_ros.resources import urdf_path
+from tau_haptics_ros.sim import scenario
+from tau_haptics_ros.studies.grid import LIMITS, pose_case, run_grid, summarize
+
+URDF = str(urdf_path())
+OFF = [0.025, 0.0, -0.025, 0.0, 0.17453292519943295, -0.17453292519943295]   # a grid corner
+
+
+def test_a_case_is_the_experiment_at_the_pose(tau):
+    case = pose_case(URDF, 'lqr', OFF)
+    record, loop = scenario.run_experiment(tau, 'lqr', pose=np.array(OFF))
+    metrics = scenario.record_metrics(record)
+    assert case['joint_dev_rad'] == max(metrics['max_dev_rad'])
+    assert case['tcp_rot_rad'] == max(metrics['tcp_max_rot_rad'])
+    steps, checks = scenario.step_compliance(tau, loop)
+    assert case['settling_s'] == max(s['settling_s'] for s in steps)
+    assert case['checks'] == {**checks, **metrics['disturbance_checks']}
+    assert case['meets_table_ii'] == all(case['checks'].values())
+    assert case['ratios']['tcp_rot_rad'] == case['tcp_rot_rad'] / LIMITS['tcp_rot_rad']
+
+
+def test_the_policy_is_where_the_lqr_model_comes_from(tau):
+    home = tau.tcp_home.tolist()
+    assert pose_case(URDF, 'lqr', home, policy='home') == pose_case(URDF, 'lqr', home)
+    far_home = pose_case(URDF, 'lqr', OFF, policy='home')
+    far_redesign = pose_case(URDF, 'lqr', OFF)
+    assert far_home['joint_dev_rad'] != far_redesign['joint_dev_rad']
+    with pytest.raises(ValueError, match="policy: 'scheduled'"):
+        pose_case(URDF, 'lqr', home, policy='scheduled')
+
+
+def test_a_case_that_cannot_run_is_counted_not_raised():
+    case = pose_case(URDF, 'pid', [0.2, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert case['meets_table_ii'] is False and 'outside the workspace' in case['error']
+    summary = summarize([case, {**case, 'error': None, 'meets_table_ii': True, 'checks': {},
+                                'ratios': {'settling_s': 0.5}, 'settling_s': 0.05,
+                                **{k: 0.0 for k in ('joint_dev_rad', 'tcp_dev_mm',
+                                                    'tcp_rot_rad', 'overshoot_pct')}}],
+                        poses=[0, 1])
+    assert summary['errors'] == 1 and summary['meets'] == 1
+    assert summary['meets_table_ii_fraction'] == 0.5
+    assert summary['worst']['check'] == 'settling_s' and summary['worst']['value'] == 0.05
+
+
+@pytest.mark.subprocess
+@pytest.mark.timeout(600)
+def test_local_processes_and_dask_return_the_same_cases(tau):
+    from distributed import Client, LocalCluster
+    poses = tau.workspace.grid()[[0, 364, 728]]
+    inline = run_grid(URDF, ['lqr', 'pid'], poses=poses, workers=1)
+    pooled = run_grid(URDF, ['lqr', 'pid'], poses=poses, workers=2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        dask = run_grid(URDF, ['lqr', 'pid'], poses=poses, scheduler=client)
+    assert dask['runner']['kind'] == 'dask' and dask['runner']['workers'] == 2
+    assert pooled['runner'] == {'kind': 'local', 'workers': 2}
+    assert inline['cases'] == pooled['cases'] == dask['cases']
+    assert inline['controllers'] == dask['controllers']
+    # the grid's centre is home, where both meet Table II; the corners are measured
+    assert inline['cases']['lqr'][1]['meets_table_ii'] and inline['cases']['pid'][1][
+        'meets_table_ii']
+    assert all(c['error'] is None for cases in inline['cases'].values() for c in cases)
