@@ -638,8 +638,10 @@ def build_parser():
     grid = verbs.add_parser('workspace', help='Table II at every pose of the workspace grid')
     grid.add_argument('--controller', choices=('lqr', 'pid', 'all'), default='all')
     grid.add_argument('--sensing', choices=('ideal', 'realistic'), default='ideal')
-    grid.add_argument('--policy', choices=('redesign', 'home'), default='redesign',
-                      help="the LQR's model: linearised at each pose (default) or home's")
+    grid.add_argument('--policy', choices=('redesign', 'home', 'scheduled'),
+                      default='redesign',
+                      help="the LQR's gains: designed on the model at each pose (default), "
+                           "on home's, or interpolated from a schedule over the box's corners")
     grid.add_argument('--workers', type=int, help='local processes (default: every core)')
     grid.add_argument('--scheduler', help='address of a Dask scheduler (tcp://host:8786): '
                                           'run the cases there')

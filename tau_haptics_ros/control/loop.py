@@ -118,6 +118,7 @@ class WallLoop:
         self._held_from = None               # stamp the set-point began to be held (s)
         self._safe_tau = None                # gravity holding at the last start
         self.fallback = False                # the LQR waits for its model: PIDs hold
+        self.schedule = None                 # LQR gains over the workspace (set_schedule)
         # the URDF's limits of the actuated joints (a velocity limit of 0 means none)
         act = mech.actuated_idx
         self._lower = mech.model.lowerPositionLimit[act].copy()
@@ -204,6 +205,29 @@ class WallLoop:
             self.fault = None
         return True
 
+    def set_schedule(self, schedule):
+        """Take the LQR's gains at each new set-point from a GainSchedule (control/schedule.py).
+
+        A set-point then gets K interpolated at its pose at once, without a model or a
+        design (the feed-forward is the gravity torque at the pose, as always); a linear
+        model that comes later is still designed on and takes over bumplessly.
+
+        Raises
+        ------
+        ControllerError
+            The controller is not the LQR of the paper's design (no delay, no estimator).
+        """
+        probe = build_controller(self.params)
+        if probe.kind != 'lqr' or not probe.ideal:
+            raise ControllerError('a gain schedule serves the LQR without delay states or '
+                                  f'estimator; this loop runs {self.kind}')
+        self.schedule = schedule
+
+    def _scheduled(self, pose):
+        candidate = build_controller(self.params)
+        candidate.set_gain(self.schedule.gain_at(pose))
+        return candidate
+
     def set_target_pose(self, pose):
         """Hold the TCP at ``pose`` [px, py, pz, alpha, beta, gamma] (m, rad).
 
@@ -223,6 +247,8 @@ class WallLoop:
             candidate = None
             if self.kind == 'pid':
                 candidate = build_controller(self.params, linearize(self.mech, q_full))
+            elif self.schedule is not None:
+                candidate = self._scheduled(pose)
             elif self.fallback:
                 candidate = self._fallback_pid(q_full)
         except (ValueError, kinematics.KinematicsError, ControllerError) as err:
@@ -231,6 +257,11 @@ class WallLoop:
             raise
         self._rearm()
         self.setpoint_pose = pose.copy()
+        if self.schedule is not None and self.kind == 'lqr':
+            self.fallback = False           # the scheduled LQR holds: no stand-in PIDs
+            if self.mode == 'waiting_for_model':
+                self.mode = 'holding'
+                self.fault = None
         self._set_target(q_full, candidate)
         return True
 

@@ -220,6 +220,31 @@ class LqrController(Controller):
         self.set_feedforward(model.tau0)
         return self.gain
 
+    def set_gain(self, gain, tau0=None):
+        """Take a gain K designed elsewhere (a :class:`~.schedule.GainSchedule`'s), no design.
+
+        Only for the paper's design (no delay states, no estimator). ``tau0``, if given, is
+        the feed-forward. :meth:`closed_loop_poles` needs a design model and is not
+        available after this.
+
+        Raises
+        ------
+        ControllerError
+            Not the paper's design, or K not finite of shape (n, 3n).
+        """
+        if not self.ideal:
+            raise ControllerError('LQR set_gain: the delay-augmented design with an '
+                                  'estimator has more than K; design it on a model')
+        gain = np.asarray(gain, dtype=float)
+        if gain.shape != (self.n, 3 * self.n) or not np.all(np.isfinite(gain)):
+            raise ControllerError(f'LQR gain: expected {self.n} x {3 * self.n} finite '
+                                  f'values, got shape {gain.shape}')
+        self.gain = gain.copy()
+        self._aa = self._bb = None
+        if tau0 is not None:
+            self.set_feedforward(tau0)
+        return self.gain
+
     def _blocks(self):
         """K split as (K_q, K_v, K_i, K_u): positions, velocities, integral, in flight."""
         n = self.n
@@ -236,6 +261,9 @@ class LqrController(Controller):
         log(z) / T with |z| floored at :data:`DEADBEAT_FLOOR`: the delay line's modes at
         z = 0 come out at ln(1e-12) / T (-27631 1/s at 1 ms), finite and stable.
         """
+        if self._aa is None:
+            raise ControllerError('LQR: closed-loop poles need the design model (the gain '
+                                  'came from a schedule)')
         eig = np.linalg.eigvals(self._aa - self._bb @ self.gain)
         if self.ideal:
             if self.weights.discrete:

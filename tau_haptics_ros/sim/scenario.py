@@ -124,7 +124,7 @@ def wall_configuration(mech, pose=None):
 
 
 def paper_setup(mech, kind, params=None, model=None, push=None, substeps=SUBSTEPS,
-                sensing='ideal', pose=None):
+                sensing='ideal', pose=None, schedule=None):
     """Return the experiment's wall loop, holding the wall, and its device with the push.
 
     Arguments as :func:`run_experiment`; nothing has run yet. The device rests at the
@@ -135,7 +135,9 @@ def paper_setup(mech, kind, params=None, model=None, push=None, substeps=SUBSTEP
         params = params_for(mech, kind, sensing)
     pose, q_full = wall_configuration(mech, pose)
     loop = WallLoop(mech, params)
-    if kind == 'lqr':
+    if kind == 'lqr' and schedule is not None:
+        loop.set_schedule(schedule)          # K interpolated at the pose, no model
+    elif kind == 'lqr':
         loop.set_model(linearize(mech, q_full) if model is None else model)
     loop.set_target_pose(pose)
     if push is None:
@@ -166,7 +168,7 @@ def params_for(mech, kind, sensing='ideal', path=None):
 
 
 def run_experiment(mech, kind, params=None, model=None, push=None, substeps=SUBSTEPS,
-                   sensing='ideal', pose=None):
+                   sensing='ideal', pose=None, schedule=None):
     """Run the paper's experiment offline for one controller; return its record.
 
     Parameters
@@ -184,10 +186,14 @@ def run_experiment(mech, kind, params=None, model=None, push=None, substeps=SUBS
     pose : array_like, optional
         The wall's TCP pose [px, py, pz, alpha, beta, gamma] (m, rad), inside the
         mechanism's workspace; default the TCP's home. The device starts at rest there.
+    schedule : GainSchedule, optional
+        The LQR takes its gain interpolated at the pose (control/schedule.py) instead of a
+        design on ``model``.
     """
     if push is None:
         push = push_of(sensing)
-    loop, device = paper_setup(mech, kind, params, model, push, substeps, sensing, pose)
+    loop, device = paper_setup(mech, kind, params, model, push, substeps, sensing, pose,
+                               schedule)
     record = run_device(device, loop.command, push['duration_s'])
     record['setpoint'] = loop.setpoint.copy()
     record['joint_names'] = list(loop.controller.joint_names)

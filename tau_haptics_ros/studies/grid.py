@@ -8,7 +8,11 @@ is run through the wall loop (:func:`~tau_haptics_ros.sim.scenario.run_experimen
 ``experiment --pose``. A *policy* says where the LQR's model comes from:
 
 - ``redesign``: linearised at the pose (what the linearizer serves for a set-point there);
-- ``home``: the model of home at every pose (the first release's single operating point).
+- ``home``: the model of home at every pose (the first release's single operating point);
+- ``scheduled``: no model at the pose: K interpolated from a
+  :class:`~tau_haptics_ros.control.schedule.GainSchedule` designed at the
+  ``SCHEDULE_LEVELS``-per-axis nodes of the box (2: its 64 corners, so every other pose of
+  the 3-level grid is interpolated), built once per process.
 
 The PIDs are always designed on the model at their set-point, as the wall loop does.
 
@@ -29,8 +33,10 @@ from ..control.requirements import TABLE_II
 
 __all__ = ['POLICIES', 'LIMITS', 'pose_case', 'run_grid', 'summarize']
 
-#: Where the LQR's design model comes from (see the module text).
-POLICIES = ('redesign', 'home')
+#: Where the LQR's gains come from (see the module text).
+POLICIES = ('redesign', 'home', 'scheduled')
+#: Nodes per axis of the ``scheduled`` policy's gain schedule.
+SCHEDULE_LEVELS = 2
 #: Each Table II quantity of a case and its limit: a case's ``ratios`` are value / limit.
 LIMITS = {'overshoot_pct': TABLE_II['overshoot_pct'], 'rise_s': TABLE_II['rise_s'],
           'settling_s': TABLE_II['settling_s'],
@@ -44,6 +50,15 @@ LIMITS = {'overshoot_pct': TABLE_II['overshoot_pct'], 'rise_s': TABLE_II['rise_s
 def _mechanism(urdf):
     from ..mechanism import Mechanism
     return Mechanism.from_urdf(urdf)
+
+
+@functools.lru_cache(maxsize=4)
+def _schedule(urdf, sensing, params):
+    from ..control.schedule import GainSchedule
+    from ..sim import scenario
+    mech = _mechanism(urdf)
+    return GainSchedule.build(mech, scenario.params_for(mech, 'lqr', sensing, params),
+                              levels=SCHEDULE_LEVELS)
 
 
 @functools.lru_cache(maxsize=4)
@@ -63,7 +78,7 @@ def pose_case(urdf, kind, pose, sensing='ideal', policy='redesign', params=None)
     pose : sequence of 6 floats
         The wall's TCP pose (m, rad), in the mechanism's workspace.
     sensing : {'ideal', 'realistic'}
-    policy : {'redesign', 'home'}
+    policy : {'redesign', 'home', 'scheduled'}
     params : str, optional
         A parameter file (default :func:`~tau_haptics_ros.sim.scenario.params_for`).
 
@@ -83,9 +98,11 @@ def pose_case(urdf, kind, pose, sensing='ideal', policy='redesign', params=None)
     out = {'pose': [float(v) for v in pose], 'kind': kind, 'error': None}
     try:
         model = _home_model(urdf) if kind == 'lqr' and policy == 'home' else None
+        schedule = _schedule(urdf, sensing, params) if kind == 'lqr' and \
+            policy == 'scheduled' else None
         record, loop = scenario.run_experiment(
             mech, kind, params=scenario.params_for(mech, kind, sensing, params), model=model,
-            sensing=sensing, pose=np.asarray(pose, float))
+            sensing=sensing, pose=np.asarray(pose, float), schedule=schedule)
         steps, step_checks = scenario.step_compliance(mech, loop)
     except (ValueError, np.linalg.LinAlgError) as err:    # ControllerError, KinematicsError
         out.update({'meets_table_ii': False, 'checks': {}, 'ratios': {}, 'faults': 0,

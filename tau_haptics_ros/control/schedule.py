@@ -1,0 +1,155 @@
+"""LQR gains scheduled over the workspace: designed once on a grid, interpolated at a pose.
+
+A wall set-point that moves needs gains for the new pose. Designing them (linearise there,
+solve the Riccati equation) takes 12-39 ms; a :class:`GainSchedule` holds the gains K of
+the LQR designed on the model at every node of a regular grid of TCP poses (the
+mechanism's workspace box, ``levels`` per axis) and returns, for a pose inside the box, K
+interpolated multilinearly between the 2^6 nodes around it (at a node: that node's design
+exactly). The feed-forward is not interpolated: the wall loop computes the torque that holds
+the set-point against gravity at the pose itself.
+
+A schedule is kept in a file (.npz) keyed by the SHA-256 of the URDF's text and of the
+controller parameters: a file made for another mechanism or other weights is refused, not
+used. Scheduling covers the LQR of the paper's design (no delay states, no estimator); a
+delay-augmented design with a Kalman estimator has more than K to schedule and is refused.
+"""
+
+import hashlib
+import json
+import pathlib
+
+import numpy as np
+
+from .base import ControllerError
+
+__all__ = ['GainSchedule', 'schedule_key']
+
+
+def schedule_key(urdf_text, params):
+    """Return the SHA-256 (hex) of a URDF's text and a controller's flat parameters."""
+    h = hashlib.sha256()
+    h.update(urdf_text.encode())
+    h.update(json.dumps({k: params[k] for k in sorted(params) if k != 'urdf'},
+                        sort_keys=True, default=str).encode())
+    return h.hexdigest()
+
+
+class GainSchedule:
+    """LQR gains on a regular grid of TCP poses, interpolated multilinearly.
+
+    Parameters
+    ----------
+    axes : sequence of 6 arrays
+        The grid's levels per pose coordinate [px, py, pz, alpha, beta, gamma] (m, rad),
+        each increasing.
+    gains : numpy.ndarray
+        Shape ``(len(axes[0]), ..., len(axes[5]), n, m)``: K at every node.
+    key : str
+        :func:`schedule_key` of the mechanism and parameters it was made for.
+    """
+
+    def __init__(self, axes, gains, key):
+        self.axes = [np.asarray(a, dtype=float) for a in axes]
+        self.gains = np.asarray(gains, dtype=float)
+        shape = tuple(len(a) for a in self.axes)
+        if len(self.axes) != 6 or self.gains.shape[:6] != shape or self.gains.ndim != 8:
+            raise ControllerError(f'gain schedule: gains of shape {self.gains.shape} do not '
+                                  f'fit a grid of {shape} nodes')
+        if any(len(a) < 2 or np.any(np.diff(a) <= 0) for a in self.axes):
+            raise ControllerError('gain schedule: every axis needs two or more increasing '
+                                  'levels')
+        self.key = key
+        # the 2^6 corners of a cell, as offsets (0 or 1) per axis
+        self._corners = np.array(np.meshgrid(*[[0, 1]] * 6, indexing='ij')).reshape(6, -1).T
+
+    @classmethod
+    def build(cls, mech, params, levels=3, progress=None):
+        """Design the LQR at every node of ``mech``'s workspace grid (``levels`` per axis).
+
+        Raises
+        ------
+        ControllerError
+            The parameters are not the paper's LQR design (delay states or an estimator),
+            or a design fails at a node (the node named).
+        """
+        from ..linear import linearize
+        from .config import build_controller
+        probe = build_controller(params)
+        if probe.kind != 'lqr' or not probe.ideal:
+            raise ControllerError('gain schedule: only the LQR without delay states or '
+                                  'estimator is scheduled (delay_samples 0, lqr.estimator '
+                                  f'none), got {probe.kind} with delay '
+                                  f'{getattr(probe, "delay_samples", 0)}')
+        ws = mech.workspace
+        axes = [np.linspace(c - h, c + h, levels) for c, h in zip(ws.centre, ws.limits)]
+        gains = None
+        nodes = np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, 6)
+        for i, pose in enumerate(nodes):
+            try:
+                controller = build_controller(params, linearize(mech, pose))
+            except (ControllerError, ValueError) as err:
+                raise ControllerError(f'gain schedule: no LQR design at node '
+                                      f'{np.round(pose, 6).tolist()}: {err}') from err
+            if gains is None:
+                gains = np.zeros((len(nodes),) + controller.gain.shape)
+            gains[i] = controller.gain
+            if progress is not None:
+                progress(i + 1, len(nodes))
+        text = pathlib.Path(mech.source).read_text()
+        return cls(axes, gains.reshape(tuple([levels] * 6) + gains.shape[1:]),
+                   schedule_key(text, params))
+
+    def gain_at(self, pose):
+        """Return K interpolated at ``pose`` (6 floats, m and rad) inside the grid's box.
+
+        Raises
+        ------
+        ValueError
+            The pose lies outside the grid (named).
+        """
+        pose = np.asarray(pose, dtype=float)
+        lo = np.array([a[0] for a in self.axes])
+        hi = np.array([a[-1] for a in self.axes])
+        # the grid's faces are inside: a set-point on them (to rounding) is clipped onto them
+        tol = 1e-9
+        if pose.shape != (6,) or np.any(pose < lo - tol) or np.any(pose > hi + tol):
+            raise ValueError(f'gain schedule: pose {np.round(pose, 6).tolist()} outside the '
+                             f'scheduled box {lo.tolist()} .. {hi.tolist()}')
+        pose = np.clip(pose, lo, hi)
+        # per axis: the cell [a_i, a_i+1] holding the pose and the fraction t along it
+        cell = np.empty(6, dtype=int)
+        frac = np.empty(6)
+        for k, a in enumerate(self.axes):
+            i = min(int(np.searchsorted(a, pose[k], side='right')) - 1, len(a) - 2)
+            cell[k], frac[k] = i, (pose[k] - a[i]) / (a[i + 1] - a[i])
+        # multilinear weights of the 64 corners: prod over axes of t or 1 - t
+        weights = np.prod(np.where(self._corners == 1, frac, 1.0 - frac), axis=1)
+        index = tuple((cell + self._corners).T)
+        return np.tensordot(weights, self.gains[index], axes=1)
+
+    def save(self, path):
+        """Write the schedule to ``path`` (.npz)."""
+        np.savez_compressed(path, gains=self.gains, key=self.key,
+                            **{f'axis{i}': a for i, a in enumerate(self.axes)})
+        return pathlib.Path(path)
+
+    @classmethod
+    def load(cls, path, key=None):
+        """Read a schedule; with ``key``, refuse one made for another mechanism or weights.
+
+        Raises
+        ------
+        ControllerError
+            The file is not a schedule, or its key is not ``key``.
+        """
+        try:
+            with np.load(path) as data:
+                axes = [data[f'axis{i}'] for i in range(6)]
+                gains, stored = data['gains'], str(data['key'])
+        except (OSError, KeyError, ValueError) as err:
+            raise ControllerError(f'gain schedule {path}: not readable ({err})') from err
+        if key is not None and stored != key:
+            raise ControllerError(f'gain schedule {path} was made for another mechanism or '
+                                  f'other parameters (key {stored[:12]}..., expected '
+                                  f'{key[:12]}...): build it again')
+        return cls(axes, gains, stored)

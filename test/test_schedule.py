@@ -1,0 +1,78 @@
+"""Gains scheduled over the workspace: designed at the nodes of a grid, interpolated between.
+
+At a node the schedule's K is that node's design, exactly; between nodes it is the
+multilinear interpolation (checked against SciPy's RegularGridInterpolator, an independent
+implementation); a file made for another mechanism or other weights is refused; the wall
+loop holds a set-point with a scheduled K at once, without a model.
+"""
+
+import numpy as np
+import pytest
+from scipy.interpolate import RegularGridInterpolator
+
+from tau_haptics_ros.control.base import ControllerError
+from tau_haptics_ros.control.config import build_controller, load_params
+from tau_haptics_ros.control.loop import WallLoop
+from tau_haptics_ros.control.schedule import GainSchedule, schedule_key
+from tau_haptics_ros.linear import linearize
+from tau_haptics_ros.resources import config_path
+from tau_haptics_ros.sim import scenario
+
+PARAMS = load_params(config_path('lqr.yaml'))
+BETWEEN = np.array([0.01, -0.012, 0.007, 0.05, -0.08, 0.1])     # m, rad: not a node
+
+
+@pytest.fixture(scope='module')
+def schedule(tau):
+    return GainSchedule.build(tau, PARAMS, levels=2)
+
+
+def test_a_node_gets_its_own_design(tau, schedule):
+    corner = np.array([a[-1] for a in schedule.axes[:3]] + [a[0] for a in schedule.axes[3:]])
+    design = build_controller(PARAMS, linearize(tau, corner)).gain
+    assert np.array_equal(schedule.gain_at(corner), design)
+
+
+def test_between_nodes_the_interpolation_is_multilinear(tau, schedule):
+    reference = RegularGridInterpolator(schedule.axes, schedule.gains)(BETWEEN)[0]
+    assert np.allclose(schedule.gain_at(BETWEEN), reference, rtol=1e-12, atol=1e-9)
+    # and near the design at the pose: 1.6 % of the largest gain at worst on 30 poses (README)
+    design = build_controller(PARAMS, linearize(tau, BETWEEN)).gain
+    error = np.abs(schedule.gain_at(BETWEEN) - design).max() / np.abs(design).max()
+    assert 1e-6 < error < 0.02
+    with pytest.raises(ValueError, match='outside the scheduled box'):
+        schedule.gain_at(BETWEEN + [0.02, 0, 0, 0, 0, 0])
+
+
+def test_a_schedule_file_is_for_one_mechanism_and_one_set_of_weights(tau, schedule, tmp_path):
+    path = schedule.save(tmp_path / 'lqr_schedule.npz')
+    loaded = GainSchedule.load(path, schedule.key)
+    assert np.array_equal(loaded.gain_at(BETWEEN), schedule.gain_at(BETWEEN))
+    other = schedule_key(open(tau.source).read(), {**PARAMS, 'lqr.position_weight': 1e7})
+    with pytest.raises(ControllerError, match='made for another mechanism or other '
+                                              'parameters'):
+        GainSchedule.load(path, other)
+    with pytest.raises(ControllerError, match='not readable'):
+        GainSchedule.load(tmp_path / 'missing.npz')
+    realistic = load_params(config_path('lqr_realistic.yaml'))
+    with pytest.raises(ControllerError, match='only the LQR without delay states'):
+        GainSchedule.build(tau, realistic, levels=2)
+
+
+def test_the_loop_holds_a_new_setpoint_with_scheduled_gains_at_once(tau, schedule):
+    loop = WallLoop(tau, PARAMS)
+    loop.set_schedule(schedule)
+    loop.set_target_pose(BETWEEN)
+    assert loop.designed and not loop.fallback
+    assert np.array_equal(loop.controller.gain, schedule.gain_at(BETWEEN))
+    with pytest.raises(ControllerError, match='a gain schedule serves the LQR'):
+        WallLoop(tau, load_params(config_path('pid.yaml'))).set_schedule(schedule)
+
+
+def test_the_push_with_scheduled_gains_is_the_redesign_s(tau, schedule):
+    scheduled, loop = scenario.run_experiment(tau, 'lqr', pose=BETWEEN, schedule=schedule)
+    redesign, _ = scenario.run_experiment(tau, 'lqr', pose=BETWEEN)
+    dev_s = np.abs(scheduled['q'] - scheduled['q'][0]).max()
+    dev_r = np.abs(redesign['q'] - redesign['q'][0]).max()
+    assert not loop.faults and loop.mode == 'holding'
+    assert abs(dev_s - dev_r) < 0.05 * dev_r            # within 5 % of the redesign's
