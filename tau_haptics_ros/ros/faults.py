@@ -54,6 +54,10 @@ HOLD_TOL = 1e-4        # rad: every actuated joint this close to the wall set-po
 HOLD_STATES = 100      # ... for this many states in a row (0.1 s of device time)
 PUSH = (0.0, 0.0, 5.0, 0.0, 0.0, 0.0)   # N, N m: the user's push at the TCP
 STATE_TIMEOUT = 0.1    # s: the wall controller's watchdog in these runs
+#: s: its watchdog where the fault is not the device's silence: a gap in a lockstep run is
+#: the machine's load, and a safe state there (gravity only, under the push) measured the
+#: load, not the PIDs holding (one CI run: no state for 0.124 s, 7.1e-4 rad instead of 1.5e-4)
+LOAD_STATE_TIMEOUT = {'linearizer_late': 5.0}
 STALL_MISSES = 10      # lockstep time-outs the frozen controller causes at least
 # joint_states subscribers: the controller, and this process's monitor and recorder
 # (the push comes from this process, not from tau_sim's scripted disturbance)
@@ -162,7 +166,8 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
         shutil.rmtree(bag_path)
     env = ros_environment()
     kind = 'pid' if scenario == 'controller_stall' else 'lqr'
-    controller_args = [config_path(f'{kind}.yaml'), f'state_timeout:={STATE_TIMEOUT}']
+    watchdog = LOAD_STATE_TIMEOUT.get(scenario, STATE_TIMEOUT)
+    controller_args = [config_path(f'{kind}.yaml'), f'state_timeout:={watchdog}']
     sim_args = [config_path('tau_sim.yaml'), *SIM_ARGS]
     mech = Mechanism.from_urdf(urdf_path())
 
