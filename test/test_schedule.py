@@ -76,3 +76,18 @@ def test_the_push_with_scheduled_gains_is_the_redesign_s(tau, schedule):
     dev_r = np.abs(redesign['q'] - redesign['q'][0]).max()
     assert not loop.faults and loop.mode == 'holding'
     assert abs(dev_s - dev_r) < 0.05 * dev_r            # within 5 % of the redesign's
+
+
+def test_relinearising_at_a_new_pose_gives_the_design_from_scratch_there(tau):
+    """A loop moved to a new pose and given the model there has the gains a new design has."""
+    loop = WallLoop(tau, PARAMS)
+    loop.set_model(linearize(tau))
+    loop.set_target_pose(tau.tcp_home)
+    loop.command(tau.q_home[tau.actuated_idx], np.zeros(6), 0.0)
+    loop.set_target_pose(BETWEEN)
+    model = linearize(tau, BETWEEN)
+    assert loop.set_model(model)
+    fresh = build_controller(PARAMS, linearize(tau, BETWEEN))
+    assert np.array_equal(loop.controller.gain, fresh.gain)
+    assert not np.allclose(fresh.gain, build_controller(PARAMS, linearize(tau)).gain,
+                           rtol=1e-3)                    # the pose matters
