@@ -35,8 +35,12 @@ def test_the_policy_is_where_the_lqr_model_comes_from(tau):
     far_home = pose_case(URDF, 'lqr', OFF, policy='home')
     far_redesign = pose_case(URDF, 'lqr', OFF)
     assert far_home['joint_dev_rad'] != far_redesign['joint_dev_rad']
-    with pytest.raises(ValueError, match="policy: 'scheduled'"):
-        pose_case(URDF, 'lqr', home, policy='scheduled')
+    # interpolated from the box's 64 corners: near the redesign (3.9 % at worst on the grid)
+    far_scheduled = pose_case(URDF, 'lqr', OFF, policy='scheduled')
+    assert far_scheduled['joint_dev_rad'] != far_redesign['joint_dev_rad']
+    assert abs(far_scheduled['joint_dev_rad'] / far_redesign['joint_dev_rad'] - 1) < 0.05
+    with pytest.raises(ValueError, match="policy: 'magic'"):
+        pose_case(URDF, 'lqr', home, policy='magic')
 
 
 def test_a_case_that_cannot_run_is_counted_not_raised():
