@@ -35,8 +35,9 @@ An optional ``<tool_center_point link=... length_scale=.../>`` names the TCP lin
 (m) that scales angular velocities in the conditioning of the TCP Jacobian (TAU: Rp).
 An optional ``<home>`` element lists ``<joint name=... position=.../>`` (rad) as the initial
 guess of the home configuration; by default every joint is at 0. It may list only the
-actuated joints: the closure solve (Gauss-Newton with backtracking) finds the passive ones,
-on the assembly branch nearest the guess.
+actuated joints: the closure solve finds the passive ones (Gauss-Newton, and where that fails
+or leaves the joint limits, Levenberg-Marquardt from the guess with the passive revolute
+joints brought back by whole turns).
 
 An optional ``<workspace half_side="..." half_angle="..."/>`` gives the box of TCP poses the
 package accepts as set-points and spans with its grids: half-sides (m, one number or one
@@ -377,10 +378,8 @@ class Mechanism:
                 f'at home (passive constraint Jacobian rank {np.linalg.matrix_rank(jp)} < '
                 f'{len(self.passive_idx)})')
         self.tcp_home = kinematics.tcp_pose(self, self.q_home)
-        half_sides, half_angles = (kinematics.DEFAULT_HALF_SIDE, kinematics.DEFAULT_HALF_ANGLE) \
-            if workspace is None else workspace
-        try:
-            self.workspace = kinematics.Workspace(self.tcp_home, half_sides, half_angles)
+        try:     # without <workspace>: the Workspace's defaults
+            self.workspace = kinematics.Workspace(self.tcp_home, *(workspace or ()))
         except ValueError as err:
             raise MechanismError(f'{source}: <workspace>: {err}') from err
 

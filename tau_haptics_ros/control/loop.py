@@ -54,6 +54,7 @@ from .. import dynamics, kinematics
 from ..linear import linearize
 from .base import ControllerError
 from .config import build_controller, validate_params
+from .schedule import require_schedulable
 from .watch import FaultRamp, LossDetector, LossLimits
 
 __all__ = ['WallLoop', 'MODES']
@@ -217,10 +218,11 @@ class WallLoop:
         ControllerError
             The controller is not the LQR of the paper's design (no delay, no estimator).
         """
-        probe = build_controller(self.params)
-        if probe.kind != 'lqr' or not probe.ideal:
+        try:
+            require_schedulable(self.params)
+        except ControllerError as err:
             raise ControllerError('a gain schedule serves the LQR without delay states or '
-                                  f'estimator; this loop runs {self.kind}')
+                                  f'estimator; this loop runs {self.kind}') from err
         self.schedule = schedule
 
     def _scheduled(self, pose):

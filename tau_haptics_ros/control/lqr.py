@@ -220,12 +220,12 @@ class LqrController(Controller):
         self.set_feedforward(model.tau0)
         return self.gain
 
-    def set_gain(self, gain, tau0=None):
+    def set_gain(self, gain):
         """Take a gain K designed elsewhere (a :class:`~.schedule.GainSchedule`'s), no design.
 
-        Only for the paper's design (no delay states, no estimator). ``tau0``, if given, is
-        the feed-forward. :meth:`closed_loop_poles` needs a design model and is not
-        available after this.
+        Only for the paper's design (no delay states, no estimator); the feed-forward is
+        set apart (:meth:`set_feedforward`). :meth:`closed_loop_poles` needs a design model
+        and is not available after this.
 
         Raises
         ------
@@ -241,8 +241,6 @@ class LqrController(Controller):
                                   f'values, got shape {gain.shape}')
         self.gain = gain.copy()
         self._aa = self._bb = None
-        if tau0 is not None:
-            self.set_feedforward(tau0)
         return self.gain
 
     def _blocks(self):

@@ -22,7 +22,7 @@ import numpy as np
 
 from .base import ControllerError
 
-__all__ = ['GainSchedule', 'schedule_key']
+__all__ = ['GainSchedule', 'schedule_key', 'require_schedulable']
 
 
 def schedule_key(urdf_text, params):
@@ -32,6 +32,23 @@ def schedule_key(urdf_text, params):
     h.update(json.dumps({k: params[k] for k in sorted(params) if k != 'urdf'},
                         sort_keys=True, default=str).encode())
     return h.hexdigest()
+
+
+def require_schedulable(params):
+    """Refuse parameters whose controller is not the LQR of the paper's design.
+
+    Raises
+    ------
+    ControllerError
+        Not the LQR, or an LQR with delay states or an estimator (more than K to schedule).
+    """
+    from .config import build_controller
+    probe = build_controller(params)
+    if probe.kind != 'lqr' or not probe.ideal:
+        raise ControllerError('gain schedule: only the LQR without delay states or '
+                              'estimator is scheduled (delay_samples 0, lqr.estimator '
+                              f'none), got {probe.kind} with delay '
+                              f'{getattr(probe, "delay_samples", 0)}')
 
 
 class GainSchedule:
@@ -74,12 +91,7 @@ class GainSchedule:
         """
         from ..linear import linearize
         from .config import build_controller
-        probe = build_controller(params)
-        if probe.kind != 'lqr' or not probe.ideal:
-            raise ControllerError('gain schedule: only the LQR without delay states or '
-                                  'estimator is scheduled (delay_samples 0, lqr.estimator '
-                                  f'none), got {probe.kind} with delay '
-                                  f'{getattr(probe, "delay_samples", 0)}')
+        require_schedulable(params)
         ws = mech.workspace
         axes = [np.linspace(c - h, c + h, levels) for c, h in zip(ws.centre, ws.limits)]
         gains = None

@@ -31,7 +31,7 @@ from ..mechanism import Mechanism
 from ..resources import urdf_path
 from .conversions import array_to_pose_msg, matrix_to_msg, pose_msg_to_array
 from .qos import LATCHED
-from .runner import run_node
+from .runner import run_node, unset
 
 __all__ = ['LinearizerNode', 'main']
 
@@ -80,8 +80,7 @@ class LinearizerNode(Node):
         self.model = None
         self.served = None      # the pose the served model was asked for
         start = self.get_parameter_or('operating_point', None)
-        self.serve(self.mechanism.tcp_home.copy() if start is None
-                   or start.type_ == Parameter.Type.NOT_SET
+        self.serve(self.mechanism.tcp_home.copy() if unset(start)
                    else np.array(start.value, dtype=float))
 
     def _validate(self, params):

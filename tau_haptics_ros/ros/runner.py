@@ -31,13 +31,23 @@ import threading
 import rclpy
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.parameter import Parameter
 
 __all__ = ['run_node', 'make_executor', 'EXECUTORS', 'SCHEDULING_PARAMETERS',
            'REALTIME_PRIORITY_RANGE', 'NICENESS_RANGE', 'declare_scheduling',
-           'set_scheduling', 'node_scheduling', 'reapply_scheduling', 'freeze_garbage']
+           'set_scheduling', 'node_scheduling', 'reapply_scheduling', 'freeze_garbage', 'unset']
 
 #: Executors a node can spin in, by the name ``TAU_HAPTICS_EXECUTOR`` gives.
 EXECUTORS = ('events', 'single')
+
+
+def unset(parameter):
+    """Tell whether a typed parameter declared without a default was given no value.
+
+    ``parameter`` is what ``node.get_parameter_or(name, None)`` returns: None, or a
+    Parameter of type NOT_SET where the name was declared by type and not overridden.
+    """
+    return parameter is None or parameter.type_ == Parameter.Type.NOT_SET
 
 
 def make_executor(kind=None, context=None):

@@ -263,7 +263,7 @@ def _cpu_seconds(pid):
 
 def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_every=3.0,
              force=5.0, load_nice=0, niceness=0,
-             realtime_priority=DEFAULT_REALTIME_PRIORITY):
+             realtime_priority=DEFAULT_REALTIME_PRIORITY, period_us=None):
     """Soak one controller over ROS 2 in free mode under load (see the module text).
 
     Parameters
@@ -286,6 +286,9 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
         Called with one line of text at each stage.
     push_every, force : float
         A push of ``force`` N every ``push_every`` s (:func:`push_profile`).
+    period_us : float, optional
+        :func:`offline_period_us` as the caller measured it just before (default: measured
+        here).
 
     Returns
     -------
@@ -337,7 +340,7 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
                 f'duration:={seconds!r}', 'wait_for_subscribers:=2',
                 list_param('disturbance.start_times', times),
                 list_param('disturbance.wrenches', wrenches)]
-    period_us = offline_period_us(kind)
+    period_us = offline_period_us(kind) if period_us is None else float(period_us)
     say(f'{kind}: one realistic period offline costs {period_us:.0f} us here (a 1 kHz loop '
         f'in these nodes needs at most {REAL_TIME_BUDGET_US:.0f})')
     busy = []

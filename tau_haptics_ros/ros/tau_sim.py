@@ -83,7 +83,8 @@ from ..sim.device import SUBSTEPS, VirtualDevice, WrenchProfile
 from ..sim.sensing import PRESETS, device_config
 from .conversions import JointStateReader, array_to_pose_msg
 from .qos import LATCHED, STATE
-from .runner import declare_scheduling, freeze_garbage, reapply_scheduling, run_node
+from .runner import (declare_scheduling, freeze_garbage, reapply_scheduling, run_node,
+                     unset)
 
 __all__ = ['TauSimNode', 'main']
 
@@ -108,7 +109,7 @@ def initial_configuration(mech, parameter):
     ValueError
         Not 6 numbers, outside the mechanism's workspace, or unreachable (named).
     """
-    if parameter is None or parameter.type_ == Parameter.Type.NOT_SET:
+    if unset(parameter):
         return mech.q_home.copy()
     pose = list(parameter.value)
     if len(pose) != 6:
