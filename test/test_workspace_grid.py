@@ -49,8 +49,7 @@ def test_a_case_that_cannot_run_is_counted_not_raised():
     summary = summarize([case, {**case, 'error': None, 'meets_table_ii': True, 'checks': {},
                                 'ratios': {'settling_s': 0.5}, 'settling_s': 0.05,
                                 **{k: 0.0 for k in ('joint_dev_rad', 'tcp_dev_mm',
-                                                    'tcp_rot_rad', 'overshoot_pct')}}],
-                        poses=[0, 1])
+                                                    'tcp_rot_rad', 'overshoot_pct')}}])
     assert summary['errors'] == 1 and summary['meets'] == 1
     assert summary['meets_table_ii_fraction'] == 0.5
     assert summary['worst']['check'] == 'settling_s' and summary['worst']['value'] == 0.05

@@ -128,7 +128,7 @@ def _case(args):
     return pose_case(*args)
 
 
-def summarize(cases, poses):
+def summarize(cases):
     """Per-controller summary of a grid's cases (the JSON ``workspace`` prints).
 
     Returns ``{'meets_table_ii_fraction', 'meets', 'failures' (per check: count),
@@ -148,7 +148,7 @@ def summarize(cases, poses):
         name, ratio = max(c['ratios'].items(), key=lambda item: item[1])
         if worst is None or ratio > worst[0]:
             worst = (ratio, c, name)
-    out = {'meets_table_ii_fraction': met / len(poses) if len(poses) else None, 'meets': met,
+    out = {'meets_table_ii_fraction': met / len(cases) if cases else None, 'meets': met,
            'failures': failures, 'errors': len(cases) - len(ran),
            'worst': None if worst is None else {
                'pose': worst[1]['pose'], 'check': worst[2],
@@ -216,7 +216,7 @@ def run_grid(urdf, kinds=('lqr', 'pid'), sensing='ideal', policy='redesign', wor
     cases = {kind: results[i * len(poses):(i + 1) * len(poses)] for i, kind in enumerate(kinds)}
     return {'urdf': urdf, 'sensing': sensing, 'policy': policy, 'poses': len(poses),
             'runner': runner, 'wall_time_s': time.monotonic() - start,
-            'controllers': {kind: summarize(cases[kind], poses) for kind in kinds},
+            'controllers': {kind: summarize(cases[kind]) for kind in kinds},
             'cases': cases}
 
 
