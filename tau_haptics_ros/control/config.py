@@ -56,6 +56,7 @@ DEFAULTS = {
     'lqr.integral_weight': 1.0e12,
     'lqr.effort_weight': 1.0,
     'lqr.setpoint_weight': 0.0,
+    'lqr.reference_headroom': 0.0,
     'lqr.discrete': True,
     'lqr.estimator': 'none',
     'lqr.process_noise': 0.1,
@@ -91,6 +92,7 @@ RANGES = {
     'lqr.integral_weight': (0.0, 1e20),
     'lqr.effort_weight': (1e-12, 1e20),
     'lqr.setpoint_weight': (0.0, 1.0),
+    'lqr.reference_headroom': (0.0, 1.0),
     'lqr.process_noise': (1e-9, 1e3),
     'lqr.disturbance_noise': (0.0, 1e3),
     'pid.natural_frequency': (1.0, 1000.0),
@@ -118,6 +120,8 @@ _UNITS = {
     'lqr.position_weight': '1/rad^2',
     'lqr.velocity_weight': 's^2/rad^2', 'lqr.integral_weight': '1/(rad s)^2',
     'lqr.effort_weight': '1/(N m)^2 (R = effort_weight I must be positive definite)',
+    'lqr.reference_headroom': "fraction of each motor's torque headroom a set-point change "
+                              "may use (0: no reference trajectory, the paper's law)",
     'pid.natural_frequency': 'rad/s', 'state_timeout': 's', 'setpoint_speed': 'rad/s',
     'workspace.half_side': "m (0: the URDF's <workspace>)",
     'workspace.half_angle': "rad (0: the URDF's <workspace>)", 'loss.deviation': 'rad',
@@ -214,7 +218,8 @@ def lqr_weights(params):
                       integral=float(params['lqr.integral_weight']),
                       effort=float(params['lqr.effort_weight']),
                       setpoint_weight=float(params['lqr.setpoint_weight']),
-                      discrete=bool(params['lqr.discrete']))
+                      discrete=bool(params['lqr.discrete']),
+                      reference_headroom=float(params['lqr.reference_headroom']))
 
 
 def pid_targets(params):

@@ -225,9 +225,12 @@ class WallLoop:
                                   f'estimator; this loop runs {self.kind}') from err
         self.schedule = schedule
 
-    def _scheduled(self, pose):
+    def _scheduled(self, pose, q_full):
         candidate = build_controller(self.params)
         candidate.set_gain(self.schedule.gain_at(pose))
+        if candidate.weights.reference_headroom > 0:    # the trajectory's M and headroom
+            candidate.set_reference_dynamics(dynamics.reduced_mass_matrix(self.mech, q_full),
+                                             dynamics.equilibrium_torque(self.mech, q_full))
         return candidate
 
     def set_target_pose(self, pose):
@@ -250,7 +253,7 @@ class WallLoop:
             if self.kind == 'pid':
                 candidate = build_controller(self.params, linearize(self.mech, q_full))
             elif self.schedule is not None:
-                candidate = self._scheduled(pose)
+                candidate = self._scheduled(pose, q_full)
             elif self.fallback:
                 candidate = self._fallback_pid(q_full)
         except (ValueError, kinematics.KinematicsError, ControllerError) as err:

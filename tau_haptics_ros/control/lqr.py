@@ -23,6 +23,16 @@
 # Kalman estimator (estimator.py) [q - r; qd] is replaced by the current estimate x_f from
 # the quantized positions, and a constant-disturbance estimate w_f (if configured) is
 # cancelled: u = -K [x_f; xi; U] - w_f. The integrator integrates the measured q - r.
+#
+# Reference trajectory (reference_headroom h > 0; 0 is the paper's law): r above is not the
+# set-point itself but r_f, which moves to the set-point along the fastest trajectory with
+# each joint's acceleration bounded by a_i = h min_j (tau_lim_j - |tau0_j|) / |M_ji| (M the
+# model's mass matrix, inv(B's lower block); the torque joint i's acceleration alone takes
+# from every motor, within the headroom its gravity load leaves), and qd in z becomes
+# qd - r_f'. A set-point step then reaches the loop as a motion the motors can follow
+# instead of a step that saturates every motor (which distorts the MIMO law's torque
+# direction); the feedback K, hence the loop's stiffness and stability, is unchanged. At a
+# reset with q, r_f starts at q, at rest: nothing to make bumpless in the integral state.
 """LQR with integral action: design on a LinearModel and the discrete control law."""
 
 from dataclasses import asdict, dataclass
@@ -59,6 +69,10 @@ class LqrWeights:
         plain LQR law.
     discrete : bool
         Design in discrete time at the control period (default) or in continuous time.
+    reference_headroom : float
+        h in 0..1: the fraction of each motor's torque headroom a set-point change may take
+        to accelerate the reference trajectory (module header); 0 (the default, the
+        paper's law): no trajectory, the set-point reaches the loop as it is.
     """
 
     position: float = 1.0e6
@@ -67,6 +81,7 @@ class LqrWeights:
     effort: float = 1.0
     setpoint_weight: float = 1.0
     discrete: bool = True
+    reference_headroom: float = 0.0
 
     def __post_init__(self):
         check_fields(self, 'LQR weight', ('position', 'velocity', 'integral', 'effort'),
@@ -76,6 +91,24 @@ class LqrWeights:
         if not 0 <= self.setpoint_weight <= 1:
             raise ControllerError(f'LQR setpoint_weight: expected 0..1, got '
                                   f'{self.setpoint_weight!r}')
+        if not 0 <= self.reference_headroom <= 1:
+            raise ControllerError(f'LQR reference_headroom: expected 0..1 (0: no reference '
+                                  f'trajectory), got {self.reference_headroom!r}')
+
+
+def step_accelerations(mass, tau0, torque_limits, headroom):
+    """Return each joint's bounded reference acceleration a_i (rad/s^2).
+
+    ``mass``: the mass matrix in the actuated joints (n x n, kg m^2; a linear model's is
+    the inverse of its input matrix's lower block), ``tau0`` the torques holding the
+    operating point (N m), ``torque_limits`` (N m), ``headroom`` h: a_i = h min_j
+    (tau_lim_j - |tau0_j|) / |M_ji|, the largest acceleration of joint i alone (the others
+    held) for which no motor's share exceeds h of its headroom.
+    """
+    mass = np.abs(np.asarray(mass, float))
+    spare = np.maximum(np.asarray(torque_limits, float) - np.abs(tau0), 0.0)
+    with np.errstate(divide='ignore'):
+        return headroom * np.min(spare[:, None] / mass, axis=0)
 
 
 def augmented_model(a, b, period=None):
@@ -173,6 +206,10 @@ class LqrController(Controller):
         self.xi = np.zeros(self.n)
         self.inflight = np.zeros((self.delay_samples, self.n))   # absolute torques, oldest first
         self._z = np.zeros(3 * self.n + self.n * self.delay_samples)
+        self._trajectory = self.weights.reference_headroom > 0   # a reference trajectory
+        self.reference = None                 # r_f (rad) with the trajectory, else None
+        self.reference_rate = np.zeros(self.n)   # r_f' (rad/s)
+        self.reference_acceleration = None    # a_i (rad/s^2), set with the gains
         if model is not None:
             self.design(model)
 
@@ -218,6 +255,8 @@ class LqrController(Controller):
                 self.gain, self.estimator, self._aa, self._bb = previous
                 raise
         self.set_feedforward(model.tau0)
+        if self._trajectory:
+            self.set_reference_dynamics(np.linalg.inv(model.B[n:]), model.tau0)
         return self.gain
 
     def set_gain(self, gain):
@@ -366,12 +405,18 @@ class LqrController(Controller):
             raise ControllerError('LQR has no gain yet: design(model) first')
         self.setpoint = self.check('setpoint', setpoint)
         self.xi = np.zeros(self.n)
+        if self._trajectory:
+            if self.reference_acceleration is None:
+                raise ControllerError('LQR reference trajectory: no accelerations yet '
+                                      '(design(model) or set_reference_dynamics)')
+            self.reference = self.setpoint.copy() if q is None else self.check('q', q).copy()
+            self.reference_rate = np.zeros(self.n)
         if not self.ideal:
             self._reset_augmented(q, qd, tau)
             return
         if q is None:
             return
-        e = self.check('q', q) - self.setpoint
+        e = self.check('q', q) - self._target()
         kq, kv, ki = np.split(self.gain, 3, axis=1)
         if tau is not None:
             qd = np.zeros(self.n) if qd is None else self.check('qd', qd)
@@ -386,7 +431,7 @@ class LqrController(Controller):
         ff = self.feedforward
         tau = None if tau is None else self.check('tau', tau)
         self.inflight[:] = ff if tau is None else tau
-        e = np.zeros(n) if q is None else self.check('q', q) - self.setpoint
+        e = np.zeros(n) if q is None else self.check('q', q) - self._target()
         v = np.zeros(n) if qd is None else self.check('qd', qd)
         w = None
         if self.estimator is not None:
@@ -412,6 +457,9 @@ class LqrController(Controller):
         moves with the set-point.
         """
         new = self.check('setpoint', setpoint)
+        if self._trajectory:      # r_f follows on its own: nothing to move
+            self.setpoint = new
+            return
         if self.setpoint is not None and self.gain is not None:
             kq, _, ki, _ = self._blocks()
             delta = new - self.setpoint
@@ -421,14 +469,68 @@ class LqrController(Controller):
                 self.estimator.shift(delta)
         self.setpoint = new
 
+    def _target(self):
+        # the r the loop regulates to: r_f with the prefilter, else the set-point
+        return self.setpoint if not self._trajectory else self.reference
+
+    def set_reference_dynamics(self, mass, tau0):
+        """Set the reference trajectory's mass matrix and, from it, its acceleration bounds.
+
+        ``mass``: n x n (kg m^2, actuated joints) at the set-point, for the feed-forward
+        M r_f'' that carries the trajectory's acceleration and for each joint's bound
+        (:func:`step_accelerations` with the weights' headroom); ``tau0``: the torques
+        holding the set-point (N m). :meth:`design` calls it with the model's.
+        """
+        mass = np.asarray(mass, dtype=float)
+        if mass.shape != (self.n, self.n) or not np.all(np.isfinite(mass)):
+            raise ControllerError(f'LQR reference trajectory: expected a finite {self.n} x '
+                                  f'{self.n} mass matrix, got shape {mass.shape}')
+        accel = step_accelerations(mass, self.check('tau0', tau0), self.torque_limits,
+                                   self.weights.reference_headroom)
+        if not np.all(accel > 0):
+            raise ControllerError(f'LQR reference trajectory: no torque headroom to move a '
+                                  f'joint (accelerations {accel.tolist()} rad/s^2): gravity '
+                                  f'takes the motors\' whole torque at the set-point')
+        self.reference_acceleration = accel
+        self._reference_mass = mass
+        self._reference_torque = np.zeros(self.n)
+
+    def _advance_reference(self):
+        # one period of the fastest bounded-acceleration motion towards the set-point, the
+        # position integrated exactly (trapezoid: the acceleration is constant over the
+        # period): the speed v' after it is the braking curve's, on which the distance
+        # then left is v'^2 / (2 a), reached within a T; return r_f's move (rad)
+        a, t = self.reference_acceleration, self.period
+        rate = self.reference_rate
+        left = self.setpoint - self.reference
+        at = a * t
+        ahead = left - 0.5 * t * rate
+        brake = np.sign(ahead) * (np.sqrt(0.25 * at * at + 2.0 * a * np.abs(ahead)) - 0.5 * at)
+        new_rate = rate + np.clip(brake - rate, -at, at)
+        delta = 0.5 * (rate + new_rate) * t
+        arrived = (np.abs(left - delta) <= 0.5 * at * t) & (np.abs(rate) <= at)
+        delta = np.where(arrived, left, delta)
+        new_rate = np.where(arrived, 0.0, new_rate)
+        self._reference_torque = self._reference_mass @ ((new_rate - rate) / t)
+        self.reference_rate = new_rate
+        self.reference = self.reference + delta
+        return delta
+
     def _law(self, q, qd, t):
         if not self.ideal:
             return self._law_augmented(q, qd)
-        e = q - self.setpoint
         n, z = self.n, self._z
-        z[:n], z[n:2 * n], z[2 * n:] = e, qd, self.xi   # z = [q - r; qd; xi], reused
+        if not self._trajectory:
+            e = q - self.setpoint
+            z[:n], z[n:2 * n], z[2 * n:] = e, qd, self.xi   # z = [q - r; qd; xi], reused
+        else:
+            e = q - self.reference
+            z[:n], z[n:2 * n], z[2 * n:] = e, qd - self.reference_rate, self.xi
         u = self.gain @ z
         np.negative(u, out=u)                           # u = -K z, exactly as (-K) z
+        if self._trajectory:
+            self._advance_reference()
+            u += self._reference_torque                 # M r_f'' over this period
         tau = self.saturate(self.feedforward + u)
         if not (self.anti_windup and self.saturated.any()):
             self.xi = self.xi - self.period * e
@@ -437,15 +539,16 @@ class LqrController(Controller):
     def _law_augmented(self, q, qd):
         # the module header's delay-augmented law; the in-flight torques are the saturated
         # outputs already sent, relative to the current feed-forward
-        e = q - self.setpoint
+        e = q - self._target()
         n, z, ff = self.n, self._z, self.feedforward
         est = self.estimator
         w = None
+        rate = 0.0 if not self._trajectory else self.reference_rate
         if est is None:
-            z[:n], z[n:2 * n] = e, qd
+            z[:n], z[n:2 * n] = e, qd - rate
         else:
             s = est.update(e)
-            z[:2 * n] = s[:2 * n]
+            z[:n], z[n:2 * n] = s[:n], s[n:2 * n] - rate
             if est.nw:
                 w = s[2 * n:]
         z[2 * n:3 * n] = self.xi
@@ -453,6 +556,9 @@ class LqrController(Controller):
         u = -(self.gain @ z)
         if w is not None:
             u = u - w
+        if self._trajectory:
+            delta = self._advance_reference()
+            u = u + self._reference_torque              # M r_f'' over this period
         tau = self.saturate(ff + u)
         if not (self.anti_windup and self.saturated.any()):
             self.xi = self.xi - self.period * e
@@ -464,4 +570,6 @@ class LqrController(Controller):
             applied = tau - ff
         if est is not None:
             est.predict(applied)
+        if self._trajectory and est is not None:
+            est.shift(delta)           # the estimate is of q - r_f: r_f moved
         return tau

@@ -1,0 +1,109 @@
+"""The LQR's reference trajectory: a set-point change the motors can follow.
+
+With ``lqr.reference_headroom`` h > 0 the LQR regulates to r_f, which moves to the set-point
+along the fastest motion whose acceleration stays within h of each motor's torque headroom
+(control/lqr.py), with the feed-forward M r_f''. The trajectory keeps its bounds and ends
+exactly at the set-point; its mass matrix (from the linear model) is Pinocchio's; at rest
+on the set-point it changes nothing (the paper's push is bit-identical); and at the pose
+where the paper's law fails Table II's settling time, the workspace parameters
+(config/lqr_workspace.yaml: stiffer weights and the trajectory) meet every limit.
+"""
+
+import numpy as np
+import pytest
+
+from tau_haptics_ros import dynamics, kinematics
+from tau_haptics_ros.control.base import ControllerError
+from tau_haptics_ros.control.config import build_controller, load_params, validate_params
+from tau_haptics_ros.control.loop import WallLoop
+from tau_haptics_ros.control.schedule import GainSchedule
+from tau_haptics_ros.linear import linearize
+from tau_haptics_ros.resources import config_path
+from tau_haptics_ros.sim import scenario
+from tau_haptics_ros.studies.grid import pose_case
+
+PAPER = load_params(config_path('lqr.yaml'))
+WORKSPACE = config_path('lqr_workspace.yaml')
+#: the grid pose where the paper's LQR settles slowest (0.111 s > 0.1 s) and turns most
+HARDEST = [0.025, 0.025, 0.025, -np.radians(10), np.radians(10), -np.radians(10)]
+
+
+def _designed(mech, pose, params):
+    q_full = kinematics.inverse_kinematics(mech, np.asarray(pose, float))
+    return build_controller(params, linearize(mech, q_full)), q_full
+
+
+def test_the_trajectory_keeps_its_bounds_and_ends_on_the_set_point(tau):
+    params = {**PAPER, 'lqr.reference_headroom': 0.5}
+    ctrl, q_full = _designed(tau, HARDEST, params)
+    q0 = q_full[tau.actuated_idx]
+    step = np.array([0.01, -0.004, 0.0, 0.002, 0.0, -0.01])
+    ctrl.reset(q0 + step, q=q0)
+    refs, rates = [ctrl.reference.copy()], [ctrl.reference_rate.copy()]
+    for k in range(300):
+        ctrl.law(q0, np.zeros(6), k * ctrl.period)     # the device held still: r_f alone
+        refs.append(ctrl.reference.copy())
+        rates.append(ctrl.reference_rate.copy())
+    refs, rates = np.array(refs), np.array(rates)
+    a, t = ctrl.reference_acceleration, ctrl.period
+    assert np.all(np.abs(np.diff(rates, axis=0)) <= a * t * (1 + 1e-9))
+    assert np.array_equal(refs[-1], q0 + step) and not rates[-1].any()
+    # monotonic, no overshoot of the set-point; the fastest such motion takes 2 sqrt(d / a)
+    moving = step != 0
+    progress = (refs[:, moving] - q0[moving]) / step[moving]
+    assert np.all(np.diff(progress, axis=0) >= -1e-12) and progress.max() <= 1 + 1e-12
+    arrival = np.argmax(np.all(np.isclose(refs, q0 + step, rtol=0, atol=0), axis=1)) * t
+    fastest = 2 * np.sqrt(np.abs(step[moving]) / a[moving]).max()
+    assert fastest <= arrival <= fastest + 4 * t
+
+
+def test_the_trajectory_mass_matrix_is_pinocchios(tau):
+    # inv(B's lower block) of the linearisation and S^T M S from the CRBA: two computations
+    ctrl, q_full = _designed(tau, HARDEST, {**PAPER, 'lqr.reference_headroom': 0.5})
+    crba = dynamics.reduced_mass_matrix(tau, q_full)
+    assert np.abs(ctrl._reference_mass - crba).max() < 1e-8 * np.abs(crba).max()
+    spare = 2.0 - np.abs(dynamics.equilibrium_torque(tau, q_full))
+    # joint i alone at a_i: no motor beyond half its headroom, one at exactly half
+    shares = np.abs(crba * ctrl.reference_acceleration[None, :]) / spare[:, None]
+    assert np.allclose(shares.max(axis=0), 0.5, rtol=1e-12)
+
+
+def test_at_rest_on_the_set_point_the_trajectory_changes_nothing(tau):
+    paper, _ = scenario.run_experiment(tau, 'lqr', params=PAPER)
+    shaped, _ = scenario.run_experiment(tau, 'lqr',
+                                        params={**PAPER, 'lqr.reference_headroom': 0.5})
+    assert np.array_equal(paper['q'], shaped['q']) and np.array_equal(paper['tau'],
+                                                                      shaped['tau'])
+
+
+@pytest.mark.parametrize('params, meets', [('lqr.yaml', False), ('lqr_workspace.yaml', True)])
+def test_the_workspace_lqr_meets_table_ii_where_the_papers_does_not(tau, params, meets):
+    case = pose_case(str(tau.source), 'lqr', HARDEST, params=str(config_path(params)))
+    assert case['error'] is None
+    assert case['meets_table_ii'] is meets, case['checks']
+    if meets:
+        assert case['settling_s'] < 0.1 and case['tcp_rot_rad'] < 1e-3
+        assert case['overshoot_pct'] < 2.0 and case['rise_s'] < 0.05
+    else:     # the paper's law there: settling and orientation (grid study, README)
+        assert not case['checks']['settling'] and not case['checks']['tcp_orientation']
+
+
+def test_a_headroom_outside_0_to_1_is_refused_by_name():
+    for bad in (-0.1, 1.5, float('nan')):
+        with pytest.raises(ControllerError, match='reference_headroom'):
+            validate_params({**PAPER, 'lqr.reference_headroom': bad})
+    assert load_params(WORKSPACE)['lqr.reference_headroom'] > 0
+
+
+def test_a_scheduled_set_point_gets_the_trajectory_of_a_design_at_the_pose(tau):
+    # the schedule holds K only: the loop takes the trajectory's M and tau0 from Pinocchio
+    params = load_params(WORKSPACE)
+    schedule = GainSchedule.build(tau, params, levels=2)
+    loop = WallLoop(tau, params)
+    loop.set_schedule(schedule)
+    loop.set_target_pose(HARDEST)
+    designed, _ = _designed(tau, HARDEST, params)
+    scheduled = loop.controller
+    assert np.allclose(scheduled.reference_acceleration, designed.reference_acceleration,
+                       rtol=1e-8)
+    assert np.array_equal(scheduled.gain, schedule.gain_at(np.asarray(HARDEST)))
