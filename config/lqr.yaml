@@ -16,6 +16,10 @@ wall_controller:
     workspace:                    # set-points accepted: TCP within this box around home
       half_side: 0.0              # m per axis; 0: the URDF's <workspace> (TAU: 0.025)
       half_angle: 0.0             # rad per angle; 0: the URDF's (TAU: 10 deg); may only narrow it
+    # a gain schedule file (python -m tau_haptics_ros schedule --out FILE): K interpolated at
+    # each new set-point at once; refused at start-up if made for another URDF or other
+    # design parameters (lqr.*, period, torque_limit, joints). Empty: none (read-only)
+    gain_schedule: ""
     lqr:
       # Q = diag(position I, velocity I, integral I), R = effort I on x = [q - r; qd; int(r - q)]
       position_weight: 1.0e8      # 1/rad^2

@@ -91,3 +91,68 @@ def test_relinearising_at_a_new_pose_gives_the_design_from_scratch_there(tau):
     assert np.array_equal(loop.controller.gain, fresh.gain)
     assert not np.allclose(fresh.gain, build_controller(PARAMS, linearize(tau)).gain,
                            rtol=1e-3)                    # the pose matters
+
+
+def test_the_key_is_the_urdf_and_the_design_not_the_run(tau, tmp_path):
+    """Only what changes K enters the key: the URDF's text, the lqr.* weights, the period..."""
+    text = open(tau.source).read()
+    key = schedule_key(text, PARAMS)
+    for name, value in (('setpoint_speed', 0.5), ('state_timeout', 5.0), ('world_frame', 'map'),
+                        ('gain_schedule', '/some/file.npz'), ('urdf', '/other/path.urdf'),
+                        ('workspace.half_side', 0.01), ('loss.deviation', 2e-3),
+                        ('pid.natural_frequency', 50.0), ('lqr.position_weight', int(1e8))):
+        assert schedule_key(text, {**PARAMS, name: value}) == key, name
+    for name, value in (('lqr.position_weight', 1e7), ('lqr.integral_weight', 2e12),
+                        ('period', 0.002), ('torque_limit', 1.5), ('controller', 'pid'),
+                        ('joint_names', PARAMS['joint_names'][::-1])):
+        assert schedule_key(text, {**PARAMS, name: value}) != key, name
+    assert schedule_key(text + '<!-- another mechanism -->', PARAMS) != key
+
+
+def test_the_loop_loads_a_schedule_file_made_for_it_and_refuses_others(tau, schedule,
+                                                                         tmp_path):
+    path = str(schedule.save(tmp_path / 'lqr_schedule.npz'))
+    # the run's own settings (speed, watchdog) leave the key, and the file, valid
+    loop = WallLoop(tau, {**PARAMS, 'gain_schedule': path, 'setpoint_speed': 0.5,
+                          'state_timeout': 5.0})
+    assert loop.schedule is not None and loop.schedule.key == schedule.key
+    loop.set_target_pose(BETWEEN)
+    assert loop.designed and not loop.fallback
+    assert np.array_equal(loop.controller.gain, schedule.gain_at(BETWEEN))
+    with pytest.raises(ControllerError, match=r'lqr\.position_weight: 100000000\.0 in the '
+                                              r'file, 10000000\.0 here'):
+        WallLoop(tau, {**PARAMS, 'gain_schedule': path, 'lqr.position_weight': 1e7})
+    with pytest.raises(ControllerError, match='a gain schedule serves the LQR'):
+        WallLoop(tau, {**load_params(config_path('pid.yaml')), 'gain_schedule': path})
+    with pytest.raises(ControllerError, match='not readable'):
+        WallLoop(tau, {**PARAMS, 'gain_schedule': str(tmp_path / 'missing.npz')})
+    with pytest.raises(ControllerError, match='gain_schedule: 3 is not a path'):
+        WallLoop(tau, {**PARAMS, 'gain_schedule': 3})
+    # another URDF (its text differs): refused, saying so
+    from tau_haptics_ros.mechanism import Mechanism
+    other_urdf = tmp_path / 'tau_copy.urdf'
+    other_urdf.write_text(open(tau.source).read() + '<!-- edited -->\n')
+    with pytest.raises(ControllerError, match='the URDF differs'):
+        WallLoop(Mechanism.from_urdf(other_urdf), {**PARAMS, 'gain_schedule': path})
+    # an in-memory schedule is checked as well
+    stale = GainSchedule(schedule.axes, schedule.gains, '0' * 64)
+    with pytest.raises(ControllerError, match='made for another mechanism'):
+        WallLoop(tau, PARAMS).set_schedule(stale)
+
+
+def test_with_a_schedule_the_design_parameters_are_fixed(tau, schedule, tmp_path):
+    path = str(schedule.save(tmp_path / 'lqr_schedule.npz'))
+    loop = WallLoop(tau, {**PARAMS, 'gain_schedule': path})
+    loop.set_target_pose(BETWEEN)
+    gain = loop.controller.gain.copy()
+    with pytest.raises(ControllerError, match='lqr.position_weight: the gain schedule was '
+                                              'built for the present values'):
+        loop.update_params({'lqr.position_weight': 1e7})
+    with pytest.raises(ControllerError, match='gain_schedule: fixed at start-up'):
+        loop.update_params({'gain_schedule': ''})
+    assert np.array_equal(loop.controller.gain, gain)       # the old gains stay
+    assert loop.update_params({'setpoint_speed': 0.3})       # not a design parameter
+    assert loop.params['setpoint_speed'] == 0.3
+    # still the scheduled LQR at the set-point, not stand-in PIDs waiting for a model
+    assert loop.kind == 'lqr' and loop.designed and not loop.fallback
+    assert np.array_equal(loop.controller.gain, gain)

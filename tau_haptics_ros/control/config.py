@@ -22,6 +22,16 @@ The parameters of the sampled-data designs (see control/lqr.py, estimator.py, sa
 ``lqr.disturbance_noise`` (N m, default 0)
     Kalman: standard deviation of the per-period change of a constant-disturbance torque
     state, estimated and cancelled; 0 leaves the state out.
+
+And of the gains over the workspace (control/schedule.py):
+
+``gain_schedule`` (path, read-only in the node, default '': none)
+    A :class:`~tau_haptics_ros.control.schedule.GainSchedule` file
+    (``python -m tau_haptics_ros schedule --out FILE``). The LQR then gives every new wall
+    set-point K interpolated at its pose at once, without waiting for a linear model. The
+    file is refused at start-up unless it was built for this URDF's text and these design
+    parameters (its key, :func:`~tau_haptics_ros.control.schedule.schedule_key`); PIDs, or
+    an LQR with delay states or an estimator, refuse any schedule.
 """
 
 import math
@@ -34,7 +44,7 @@ from .lqr import LqrController, LqrWeights
 from .pid import PidController, PidTargets
 from .sampled import ENCODER_RESOLUTION
 
-__all__ = ['DEFAULTS', 'RANGES', 'ESTIMATORS', 'load_params', 'flatten', 'validate_params',
+__all__ = ['DEFAULTS', 'RANGES', 'DESCRIPTIONS', 'READ_ONLY', 'ESTIMATORS', 'load_params', 'flatten', 'validate_params',
            'build_controller', 'lqr_weights', 'pid_targets', 'kalman_settings']
 
 #: Accepted values of ``lqr.estimator``.
@@ -77,6 +87,20 @@ DEFAULTS = {
     'loss.settle_time': 0.1,
     'fault.hold_time': 1.0,
     'fault.ramp_time': 1.0,
+    'gain_schedule': '',             # path of a GainSchedule file; '': none
+}
+
+#: Parameters fixed at start-up (read-only in the node).
+READ_ONLY = ('urdf', 'gain_schedule')
+
+#: What a parameter is, where the parameter files' comments are not enough (the node's
+#: parameter descriptions; the others say where they are documented).
+DESCRIPTIONS = {
+    'urdf': 'URDF with loop closures; empty: the installed urdf/tau.urdf',
+    'gain_schedule': ("path of a gain schedule file (python -m tau_haptics_ros schedule); "
+                      "empty: none. The LQR takes K interpolated at each new set-point from "
+                      "it at once; refused at start-up if built for another URDF or other "
+                      "design parameters"),
 }
 
 #: Accepted closed ranges of the numeric parameters (SI units), checked by
@@ -190,6 +214,10 @@ def validate_params(params):
         lo, hi = RANGES['delay_samples']
         raise ControllerError(f'delay_samples: {delay!r} is not a whole number, expected '
                               f'{lo}..{hi} control periods')
+    for name in READ_ONLY:
+        if not isinstance(out[name], str):
+            raise ControllerError(f'{name}: {out[name]!r} is not a path (a string; empty: '
+                                  f'none)')
     names = out['joint_names']
     if (isinstance(names, str) or not all(isinstance(n, str) and n for n in names)
             or len(set(names)) != len(names) or not names):

@@ -13,7 +13,9 @@ offline and in the node. A haptic device holds a person's hand, so the loop trus
   at ``setpoint_speed`` (rad/s), never as a step; the feed-forward (the torque holding the
   device against gravity) is blended from the start to the target along the way;
 - the LQR is (re)designed on every linear model it is given (the linearizer's), the PIDs on
-  the model at the set-point, linearised here; a model of the wrong size, non-finite or
+  the model at the set-point, linearised here; with a gain schedule (``gain_schedule``: a
+  file, checked at start-up to be made for this URDF's text and these design parameters) a
+  new set-point gets the LQR's K interpolated at its pose at once; a model of the wrong size, non-finite or
   uncontrollable, or a design that fails, is refused and the previous gains stay; new gains
   and parameters take over bumplessly (the new controller continues the last torque);
 - a joint state that cannot be trusted (wrong size, not finite, outside the URDF's position
@@ -53,8 +55,9 @@ import numpy as np
 from .. import dynamics, kinematics
 from ..linear import linearize
 from .base import ControllerError
-from .config import build_controller, validate_params
-from .schedule import require_schedulable
+from .config import READ_ONLY, build_controller, validate_params
+from .schedule import (GainSchedule, design_params, require_schedulable,
+                       schedule_key)
 from .watch import FaultRamp, LossDetector, LossLimits
 
 __all__ = ['WallLoop', 'MODES']
@@ -86,7 +89,9 @@ class WallLoop:
     Raises
     ------
     ControllerError
-        A parameter is invalid, or ``joint_names`` are not the mechanism's actuated joints.
+        A parameter is invalid, ``joint_names`` are not the mechanism's actuated joints, or
+        the ``gain_schedule`` file is unreadable, not for the LQR of the paper's design, or
+        made for another URDF or other design parameters.
     """
 
     def __init__(self, mech, params):
@@ -126,6 +131,9 @@ class WallLoop:
         self._upper = mech.model.upperPositionLimit[act].copy()
         vmax = mech.model.velocityLimit[act].copy()
         self._vmax = np.where(vmax > 0, vmax, np.inf)
+        self._urdf_text = None               # the URDF's text, read for the schedule key
+        if self.params['gain_schedule']:
+            self.load_schedule(self.params['gain_schedule'])
 
     def _checked(self, params):
         params = validate_params(params)
@@ -206,6 +214,43 @@ class WallLoop:
             self.fault = None
         return True
 
+    def schedule_key(self, params=None):
+        """Return the key a gain schedule for this mechanism and ``params`` has (hex).
+
+        The SHA-256 of the URDF's text and the design parameters (default the loop's own;
+        see :func:`~tau_haptics_ros.control.schedule.schedule_key`).
+        """
+        if self._urdf_text is None:
+            try:
+                with open(self.mech.source, encoding='utf-8') as f:
+                    self._urdf_text = f.read()
+            except OSError as err:
+                raise ControllerError(f'gain schedule: the URDF {self.mech.source!r} the key '
+                                      f'is computed from is not readable ({err})') from err
+        return schedule_key(self._urdf_text, self.params if params is None else params)
+
+    def load_schedule(self, path):
+        """Read a GainSchedule file made for this URDF and these parameters; use it.
+
+        Raises
+        ------
+        ControllerError
+            The file is unreadable, made for another URDF or other design parameters (the
+            message names those that differ), or the controller is not the LQR of the
+            paper's design.
+        """
+        self._require_schedulable()
+        schedule = GainSchedule.load(path, self.schedule_key(), design_params(self.params))
+        self.set_schedule(schedule)
+        return schedule
+
+    def _require_schedulable(self):
+        try:
+            require_schedulable(self.params)
+        except ControllerError as err:
+            raise ControllerError('a gain schedule serves the LQR without delay states or '
+                                  f'estimator; this loop runs {self.kind}') from err
+
     def set_schedule(self, schedule):
         """Take the LQR's gains at each new set-point from a GainSchedule (control/schedule.py).
 
@@ -216,14 +261,21 @@ class WallLoop:
         Raises
         ------
         ControllerError
-            The controller is not the LQR of the paper's design (no delay, no estimator).
+            The controller is not the LQR of the paper's design (no delay, no estimator), or
+            the schedule's key is not this mechanism's and parameters' (:meth:`schedule_key`).
         """
-        try:
-            require_schedulable(self.params)
-        except ControllerError as err:
-            raise ControllerError('a gain schedule serves the LQR without delay states or '
-                                  f'estimator; this loop runs {self.kind}') from err
+        self._require_schedulable()
+        key = self.schedule_key()
+        if schedule.key != key:
+            raise ControllerError(f'gain schedule made for another mechanism or other design '
+                                  f'parameters (key {str(schedule.key)[:12]}..., this loop\'s '
+                                  f'{key[:12]}...): build it again')
         self.schedule = schedule
+
+    def _model_at_setpoint(self):
+        """Tell whether the last model was linearised at the set-point (its q0, to 1e-9 rad)."""
+        return (self.model is not None and self.setpoint is not None
+                and np.allclose(self.model.q0, self.setpoint, rtol=0.0, atol=1e-9))
 
     def _scheduled(self, pose):
         candidate = build_controller(self.params)
@@ -277,10 +329,25 @@ class WallLoop:
             values and gains stay.
         """
         try:
+            fixed = [k for k in READ_ONLY if k in changes and changes[k] != self.params[k]]
+            if fixed:
+                raise ControllerError(f'{", ".join(fixed)}: fixed at start-up (read-only), '
+                                      f'stays {[self.params[k] for k in fixed]}')
             params = self._checked({**self.params, **changes})
+            if self.schedule is not None and self.schedule_key(params) != self.schedule.key:
+                changed = sorted(k for k, v in design_params(params).items()
+                                 if design_params(self.params).get(k) != v)
+                raise ControllerError(f'{", ".join(changed)}: the gain schedule was built '
+                                      f'for the present values; build one for the new ones '
+                                      f'and restart with it')
             workspace = self._workspace(params)
             candidate = build_controller(params)
-            if candidate.kind == 'lqr' and self.model is not None:
+            scheduled = (candidate.kind == 'lqr' and self.schedule is not None
+                         and self.setpoint_pose is not None and not self._model_at_setpoint())
+            if scheduled:
+                # the set-point's K comes from the schedule (no model there, or a stale one)
+                candidate.set_gain(self.schedule.gain_at(self.setpoint_pose))
+            elif candidate.kind == 'lqr' and self.model is not None:
                 candidate.design(self.model)
                 _check_stable(candidate)
             elif candidate.kind == 'pid' and self.setpoint is not None:
@@ -295,7 +362,7 @@ class WallLoop:
         if self.kind == 'pid':
             designed = self.setpoint is not None
         else:
-            designed = self.model is not None
+            designed = self.model is not None or scheduled
         self.fallback = False
         if designed:
             self._swap(candidate)

@@ -9,8 +9,12 @@ exactly). The feed-forward is not interpolated: the wall loop computes the torqu
 the set-point against gravity at the pose itself.
 
 A schedule is kept in a file (.npz) keyed by the SHA-256 of the URDF's text and of the
-controller parameters: a file made for another mechanism or other weights is refused, not
-used. Scheduling covers the LQR of the paper's design (no delay states, no estimator); a
+controller parameters that shape K (:data:`KEY_PARAMS`: the controller, its joints, period,
+torque limit, delay and every ``lqr.*`` parameter; not the URDF's path, the file's own path,
+the approach speed, time-outs, frames, the workspace narrowing, the wall-loss limits or the
+process's scheduling, which leave K as it is): a file made for another mechanism or other
+weights is refused, not used, and the message names the parameters that differ.
+Scheduling covers the LQR of the paper's design (no delay states, no estimator); a
 delay-augmented design with a Kalman estimator has more than K to schedule and is refused.
 """
 
@@ -22,15 +26,39 @@ import numpy as np
 
 from .base import ControllerError
 
-__all__ = ['GainSchedule', 'schedule_key', 'require_schedulable']
+__all__ = ['GainSchedule', 'KEY_PARAMS', 'design_params', 'schedule_key',
+           'require_schedulable']
+
+
+#: The flat parameters that shape the LQR's gain K, besides every ``lqr.*`` one.
+KEY_PARAMS = ('controller', 'joint_names', 'period', 'torque_limit', 'delay_samples')
+
+
+def design_params(params):
+    """Return the parameters of ``params`` that shape K (:data:`KEY_PARAMS`, ``lqr.*``).
+
+    Numbers are compared as floats (a YAML ``100000000`` and a ROS double ``1.0e8`` are one
+    design), names as given.
+    """
+    def canonical(value):
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        if isinstance(value, (list, tuple)):
+            return [canonical(v) for v in value]
+        return value
+    return {k: canonical(params[k]) for k in sorted(params)
+            if k in KEY_PARAMS or k.startswith('lqr.')}
 
 
 def schedule_key(urdf_text, params):
-    """Return the SHA-256 (hex) of a URDF's text and a controller's flat parameters."""
+    """Return the SHA-256 (hex) of a URDF's text and a controller's design parameters.
+
+    Only :func:`design_params` enter it: a schedule stays valid when the approach speed,
+    a time-out, the frame, the workspace narrowing or the schedule file's path change.
+    """
     h = hashlib.sha256()
     h.update(urdf_text.encode())
-    h.update(json.dumps({k: params[k] for k in sorted(params) if k != 'urdf'},
-                        sort_keys=True, default=str).encode())
+    h.update(json.dumps(design_params(params), sort_keys=True, default=str).encode())
     return h.hexdigest()
 
 
@@ -47,8 +75,9 @@ def require_schedulable(params):
     if probe.kind != 'lqr' or not probe.ideal:
         raise ControllerError('gain schedule: only the LQR without delay states or '
                               'estimator is scheduled (delay_samples 0, lqr.estimator '
-                              f'none), got {probe.kind} with delay '
-                              f'{getattr(probe, "delay_samples", 0)}')
+                              f"none), got controller {probe.kind!r}, delay_samples "
+                              f"{getattr(probe, 'delay_samples', 0)}, lqr.estimator "
+                              f"{params.get('lqr.estimator', 'none')!r}")
 
 
 class GainSchedule:
@@ -63,9 +92,11 @@ class GainSchedule:
         Shape ``(len(axes[0]), ..., len(axes[5]), n, m)``: K at every node.
     key : str
         :func:`schedule_key` of the mechanism and parameters it was made for.
+    design : dict, optional
+        Their :func:`design_params`, kept to name what differs when a key does not match.
     """
 
-    def __init__(self, axes, gains, key):
+    def __init__(self, axes, gains, key, design=None):
         self.axes = [np.asarray(a, dtype=float) for a in axes]
         self.gains = np.asarray(gains, dtype=float)
         shape = tuple(len(a) for a in self.axes)
@@ -76,6 +107,7 @@ class GainSchedule:
             raise ControllerError('gain schedule: every axis needs two or more increasing '
                                   'levels')
         self.key = key
+        self.design = design      # the design parameters it was built with, if known
         # the 2^6 corners of a cell, as offsets (0 or 1) per axis
         self._corners = np.array(np.meshgrid(*[[0, 1]] * 6, indexing='ij')).reshape(6, -1).T
 
@@ -109,7 +141,17 @@ class GainSchedule:
                 progress(i + 1, len(nodes))
         text = pathlib.Path(mech.source).read_text()
         return cls(axes, gains.reshape(tuple([levels] * 6) + gains.shape[1:]),
-                   schedule_key(text, params))
+                   schedule_key(text, params), design_params(params))
+
+    @property
+    def levels(self):
+        """Return the number of levels of the grid per pose coordinate (6 ints)."""
+        return [len(a) for a in self.axes]
+
+    @property
+    def nodes(self):
+        """Return the number of grid nodes (designs) the schedule holds."""
+        return int(np.prod(self.levels))
 
     def gain_at(self, pose):
         """Return K interpolated at ``pose`` (6 floats, m and rad) inside the grid's box.
@@ -141,13 +183,17 @@ class GainSchedule:
 
     def save(self, path):
         """Write the schedule to ``path`` (.npz)."""
-        np.savez_compressed(path, gains=self.gains, key=self.key,
+        design = json.dumps(self.design, sort_keys=True, default=str)
+        np.savez_compressed(path, gains=self.gains, key=self.key, design=design,
                             **{f'axis{i}': a for i, a in enumerate(self.axes)})
         return pathlib.Path(path)
 
     @classmethod
-    def load(cls, path, key=None):
+    def load(cls, path, key=None, design=None):
         """Read a schedule; with ``key``, refuse one made for another mechanism or weights.
+
+        ``design`` (the :func:`design_params` ``key`` was computed from) lets the refusal
+        name the parameters that differ.
 
         Raises
         ------
@@ -158,10 +204,23 @@ class GainSchedule:
             with np.load(path) as data:
                 axes = [data[f'axis{i}'] for i in range(6)]
                 gains, stored = data['gains'], str(data['key'])
+                built = json.loads(str(data['design'])) if 'design' in data.files else None
         except (OSError, KeyError, ValueError) as err:
             raise ControllerError(f'gain schedule {path}: not readable ({err})') from err
         if key is not None and stored != key:
             raise ControllerError(f'gain schedule {path} was made for another mechanism or '
                                   f'other parameters (key {stored[:12]}..., expected '
-                                  f'{key[:12]}...): build it again')
-        return cls(axes, gains, stored)
+                                  f'{key[:12]}...{_differences(built, design)}): build it '
+                                  f'again (python -m tau_haptics_ros schedule)')
+        return cls(axes, gains, stored, built)
+
+
+def _differences(built, design):
+    """Text naming the design parameters that differ (empty when unknown or the same)."""
+    if not built or not design:
+        return ''
+    names = sorted(k for k in set(built) | set(design) if built.get(k) != design.get(k))
+    if not names:
+        return '; the same design parameters: the URDF differs'
+    return '; ' + ', '.join(f'{k}: {built.get(k)!r} in the file, {design.get(k)!r} here'
+                            for k in names)

@@ -28,7 +28,9 @@ matched: its own side of discovery) and the node's process id (``pid``: a restar
 controller's status is told from the latched one its predecessor left).
 
 Parameters (see config/lqr.yaml, config/pid.yaml): ``controller`` ('lqr' | 'pid'), ``urdf``
-(read-only), ``joint_names`` (must be the URDF's actuated joints), ``period`` (s),
+(read-only), ``gain_schedule`` (read-only; a gain schedule file, '' none: the LQR gives a new
+set-point K interpolated at its pose at once; a file made for another URDF or other design
+parameters is refused at start-up, see :mod:`~tau_haptics_ros.control.schedule`), ``joint_names`` (must be the URDF's actuated joints), ``period`` (s),
 ``torque_limit`` (N m), ``world_frame``, ``state_timeout`` (s), ``setpoint_speed`` (rad/s),
 ``workspace.half_side`` (m), ``workspace.half_angle`` (rad) (0: the URDF's ``<workspace>``
 around the TCP's home; a value may only narrow it), ``lqr.*`` weights, ``pid.*``
@@ -54,7 +56,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from ..control.base import ControllerError
-from ..control.config import DEFAULTS, RANGES
+from ..control.config import DEFAULTS, DESCRIPTIONS, RANGES, READ_ONLY
 from ..control.loop import WallLoop
 from ..kinematics import KinematicsError
 from ..linear import LinearModel
@@ -85,8 +87,9 @@ class WallControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('wall_controller', **kwargs)
         for name, default in DEFAULTS.items():
-            desc = ParameterDescriptor(description=f'{name}: see config/lqr.yaml, config/pid.yaml',
-                                       read_only=name == 'urdf')
+            text = DESCRIPTIONS.get(name, 'see config/lqr.yaml, config/pid.yaml')
+            desc = ParameterDescriptor(description=f'{name}: {text}',
+                                       read_only=name in READ_ONLY)
             if name in RANGES:
                 lo, hi = RANGES[name]
                 if isinstance(default, int) and not isinstance(default, bool):
