@@ -84,3 +84,24 @@ def test_lqr_node_designs_on_the_linearizer_model(tau, ros_node, tmp_path):
         states = list(_states(tau, 10))
         _lockstep(probe, loop, tau, states)
         assert len(probe.commands) == 10
+
+
+def test_a_gain_schedule_made_for_other_weights_stops_the_node_at_start_up(tau, tmp_path):
+    """The node exits with the reason, naming the weight that differs; no command is sent."""
+    import subprocess
+    import sys
+
+    from tau_haptics_ros.control.schedule import GainSchedule, design_params, schedule_key
+    from tau_haptics_ros.ros.experiment import ros_environment
+    params = {**load_params(config_path('lqr.yaml')), 'lqr.position_weight': 1e7}
+    axes = [np.array([-1.0, 1.0])] * 6
+    stale = GainSchedule(axes, np.zeros((2,) * 6 + (6, 18)),
+                         schedule_key(open(tau.source).read(), params), design_params(params))
+    path = stale.save(tmp_path / 'other_weights.npz')
+    proc = subprocess.run([sys.executable, '-m', 'tau_haptics_ros.ros.wall_controller',
+                           '--ros-args', '--params-file', str(config_path('lqr.yaml')),
+                           '-p', f'gain_schedule:={path}'], env=ros_environment(),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert 'refused to start' in proc.stderr and str(path) in proc.stderr
+    assert 'lqr.position_weight: 10000000.0 in the file, 100000000.0 here' in proc.stderr

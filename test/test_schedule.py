@@ -109,8 +109,7 @@ def test_the_key_is_the_urdf_and_the_design_not_the_run(tau, tmp_path):
     assert schedule_key(text + '<!-- another mechanism -->', PARAMS) != key
 
 
-def test_the_loop_loads_a_schedule_file_made_for_it_and_refuses_others(tau, schedule,
-                                                                         tmp_path):
+def test_the_loop_loads_a_schedule_file_made_for_it_and_refuses_others(tau, schedule, tmp_path):
     path = str(schedule.save(tmp_path / 'lqr_schedule.npz'))
     # the run's own settings (speed, watchdog) leave the key, and the file, valid
     loop = WallLoop(tau, {**PARAMS, 'gain_schedule': path, 'setpoint_speed': 0.5,

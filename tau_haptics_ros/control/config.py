@@ -44,8 +44,9 @@ from .lqr import LqrController, LqrWeights
 from .pid import PidController, PidTargets
 from .sampled import ENCODER_RESOLUTION
 
-__all__ = ['DEFAULTS', 'RANGES', 'DESCRIPTIONS', 'READ_ONLY', 'ESTIMATORS', 'load_params', 'flatten', 'validate_params',
-           'build_controller', 'lqr_weights', 'pid_targets', 'kalman_settings']
+__all__ = ['DEFAULTS', 'RANGES', 'DESCRIPTIONS', 'READ_ONLY', 'ESTIMATORS', 'load_params',
+           'flatten', 'validate_params', 'build_controller', 'lqr_weights', 'pid_targets',
+           'kalman_settings']
 
 #: Accepted values of ``lqr.estimator``.
 ESTIMATORS = ('none', 'kalman')

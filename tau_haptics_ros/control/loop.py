@@ -15,9 +15,10 @@ offline and in the node. A haptic device holds a person's hand, so the loop trus
 - the LQR is (re)designed on every linear model it is given (the linearizer's), the PIDs on
   the model at the set-point, linearised here; with a gain schedule (``gain_schedule``: a
   file, checked at start-up to be made for this URDF's text and these design parameters) a
-  new set-point gets the LQR's K interpolated at its pose at once; a model of the wrong size, non-finite or
-  uncontrollable, or a design that fails, is refused and the previous gains stay; new gains
-  and parameters take over bumplessly (the new controller continues the last torque);
+  new set-point gets the LQR's K interpolated at its pose at once; a model of the wrong
+  size, non-finite or uncontrollable, or a design that fails, is refused and the previous
+  gains stay; new gains and parameters take over bumplessly (the new controller continues
+  the last torque);
 - a joint state that cannot be trusted (wrong size, not finite, outside the URDF's position
   or velocity limits, stamp going backwards, a position that does not assemble) is
   rejected: :meth:`WallLoop.command` returns ``None`` and ``rejected`` says why; the device

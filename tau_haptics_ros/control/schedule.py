@@ -150,7 +150,7 @@ class GainSchedule:
 
     @property
     def nodes(self):
-        """Return the number of grid nodes (designs) the schedule holds."""
+        """Return how many LQR designs, one per grid node, the schedule holds."""
         return int(np.prod(self.levels))
 
     def gain_at(self, pose):

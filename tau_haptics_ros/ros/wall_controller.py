@@ -30,8 +30,9 @@ controller's status is told from the latched one its predecessor left).
 Parameters (see config/lqr.yaml, config/pid.yaml): ``controller`` ('lqr' | 'pid'), ``urdf``
 (read-only), ``gain_schedule`` (read-only; a gain schedule file, '' none: the LQR gives a new
 set-point K interpolated at its pose at once; a file made for another URDF or other design
-parameters is refused at start-up, see :mod:`~tau_haptics_ros.control.schedule`), ``joint_names`` (must be the URDF's actuated joints), ``period`` (s),
-``torque_limit`` (N m), ``world_frame``, ``state_timeout`` (s), ``setpoint_speed`` (rad/s),
+parameters is refused at start-up, see :mod:`~tau_haptics_ros.control.schedule`),
+``joint_names`` (must be the URDF's actuated joints), ``period`` (s), ``torque_limit``
+(N m), ``world_frame``, ``state_timeout`` (s), ``setpoint_speed`` (rad/s),
 ``workspace.half_side`` (m), ``workspace.half_angle`` (rad) (0: the URDF's ``<workspace>``
 around the TCP's home; a value may only narrow it), ``lqr.*`` weights, ``pid.*``
 design targets, and the process's scheduling ``niceness`` and ``realtime_priority`` (see
