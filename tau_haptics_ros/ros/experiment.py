@@ -253,7 +253,8 @@ def sim_push_args(push, sensing):
 
 
 def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, timeout=120.0,
-                       progress=None, sim_args=(), pose=None, node_args=None):
+                       progress=None, sim_args=(), pose=None, node_args=None, name=None,
+                       linearizer=None, during=None):
     """Run the experiment for one controller over ROS 2; return the bag path and a summary.
 
     Parameters
@@ -273,15 +274,26 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
         point and where tau_sim starts the device at rest. Default TAU's home, the origin.
     node_args : dict, optional
         More ``name:=value`` parameters per node name (:func:`mechanism_args`).
+    name : str, optional
+        The run's name in the bag's and logs' folder names (default ``kind``).
+    linearizer : bool, optional
+        Start the linearizer (default: for the LQR).
+    during : callable, optional
+        Called as ``during(recorder, setpoint_pub)`` while tau_sim runs, after every
+        callback this process serves (a driver: publish a set-point once the simulated time
+        passes some value, say; ``recorder.latest['/clock']`` holds the latest /clock's
+        bytes). ``setpoint_pub`` is the latched ``/wall_setpoint`` publisher.
     """
     say = progress or (lambda line: None)
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    bag_path = out_dir / f'{kind}_bag'
+    name = name or kind
+    bag_path = out_dir / f'{name}_bag'
     if bag_path.exists():
         import shutil
         shutil.rmtree(bag_path)
-    log_dir = out_dir / f'logs_{kind}'
+    log_dir = out_dir / f'logs_{name}'
+    linearizer = kind == 'lqr' if linearizer is None else linearizer
     log_dir.mkdir(exist_ok=True)
     env = ros_environment()
     controller_params = controller_params or config_path(f'{kind}.yaml')
@@ -303,7 +315,7 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
             extra.setdefault('linearizer', []).append(list_param('operating_point', pose))
             extra.setdefault('tau_sim', []).append(list_param('initial_pose', pose))
         try:
-            if kind == 'lqr':
+            if linearizer:
                 procs.append(start_node('tau_haptics_ros.ros.linearizer',
                                         extra.get('linearizer', []), log_dir, 'linearizer',
                                         env))
@@ -314,7 +326,7 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
                                     [controller_params, timeout_arg,
                                      *extra.get('wall_controller', [])], log_dir,
                                     'wall_controller', env))
-            say(f'{kind}: started {"linearizer and " if kind == "lqr" else ""}wall_controller')
+            say(f'{name}: started {"linearizer and " if linearizer else ""}wall_controller')
             home = PoseStamped(pose=array_to_pose_msg([0.0] * 6 if pose is None else pose))
             home.header.frame_id = 'world'
             last_pub = [0.0]
@@ -340,7 +352,10 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
                     say(f"{kind}: tau_sim at {status['sim_time_s']:.3f} s simulated "
                         f"({status['steps']} steps, {status['missed_steps']} missed)")
                 return bool(status and status['done'])
-            wait_for(sim_done, timeout, 'tau_sim did not finish')
+            spin_until(executor, sim_done, timeout,
+                       f'{kind}: tau_sim did not finish within {timeout:.0f} s; node logs in '
+                       f'{log_dir}',
+                       tick=None if during is None else lambda: during(recorder, setpoint_pub))
             status = recorder.status('/tau_sim/status')
             # every state (steps + the initial one) and its answer, however late the
             # recorder's share of the CPU brings them in (a lockstep run loses none)
