@@ -15,6 +15,11 @@ experiment
     The paper's experiment (Section V), offline or with ``--ros`` over ROS 2 (tau_sim,
     linearizer and wall_controller as processes, recorded to rosbag2): Table III beside the
     paper's, Table II compliance, rendered stiffness, Figure 3 as a PNG.
+    With ``--move X Y Z ALPHA BETA GAMMA``: the wall held at home, then moved to that pose
+    (approached at ``setpoint_speed``), held and pushed there (``sim/move.py``).
+schedule
+    Build the LQR's gain schedule over the mechanism's workspace box and save it (the
+    wall controller's ``gain_schedule``).
 bench
     Time the offline closed loop beside its bare Pinocchio calls, linearisation, the control
     laws, and (over ROS 2) round trips through the wall controller beside a bare echo node,
@@ -274,6 +279,160 @@ def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=Non
     return report
 
 
+def schedule_report(out, urdf=None, params_path=None, levels=2, progress=None):
+    """Build and save a gain schedule; return what the ``schedule`` verb prints (JSON).
+
+    ``urdf`` defaults to the parameter file's (else TAU), ``params_path`` to the installed
+    config/lqr.yaml with the URDF's joints and torque limit.
+
+    Raises
+    ------
+    ValueError
+        ``levels`` below 2, or parameters that are not the LQR of the paper's ideal design
+        (ControllerError, named).
+    """
+    import time
+    from .control.config import load_params
+    from .control.schedule import GainSchedule, require_schedulable
+    from .mechanism import Mechanism
+    from .resources import urdf_path
+    from .sim.scenario import params_for
+    if isinstance(levels, bool) or not isinstance(levels, int) or levels < 2:
+        raise ValueError(f'--levels: {levels!r}, expected a whole number of 2 or more levels '
+                         f'per pose coordinate (2: the box\'s 64 corners)')
+    if params_path is not None:
+        params = load_params(params_path)
+        mech = Mechanism.from_urdf(urdf or params['urdf'] or urdf_path())
+    else:
+        mech = Mechanism.from_urdf(urdf or urdf_path())
+        params = params_for(mech, 'lqr')
+    try:
+        require_schedulable(params)
+    except ValueError as err:
+        raise ValueError(f"{params_path or 'the parameters'}: {err}") from err
+    start = time.monotonic()
+    schedule = GainSchedule.build(mech, params, levels=levels, progress=progress)
+    built = time.monotonic() - start
+    path = schedule.save(out)
+    return {'out': str(path), 'key': schedule.key, 'levels': schedule.levels,
+            'nodes': schedule.nodes, 'build_s': built, 'urdf': str(mech.source),
+            'params': str(params_path) if params_path else 'config/lqr.yaml',
+            'design': schedule.design}
+
+
+def _cmd_schedule(args):
+    def progress(i, n):
+        if i == n or i % 64 == 0:
+            print(f'  .. {i} of {n} designs', flush=True)
+    report = schedule_report(args.out, args.urdf, args.params, args.levels,
+                             None if args.json else progress)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(f"Gain schedule {report['out']}: {report['nodes']} LQR designs "
+          f"({report['levels'][0]} levels per axis) over the workspace of {report['urdf']}, "
+          f"built in {report['build_s']:.1f} s")
+    print(f"  key {report['key']} (SHA-256 of the URDF's text and the design parameters)")
+    return 0
+
+
+def move_report(kinds, target, ros=False, out_dir='out', gain_schedule=None, progress=None,
+                urdf=None):
+    """Run the move experiment for each controller; the JSON ``experiment --move`` prints.
+
+    The wall at the TCP's home, then at ``target`` (m, rad) from ``sim.move.MOVE_AT`` s on,
+    pushed there (see :mod:`~tau_haptics_ros.sim.move`); offline, and with ``ros`` over ROS
+    2 as well (the bag measured alone, beside the offline run). ``gain_schedule``: a gain
+    schedule file for the LQR (else the LQR is re-designed on the model at the new pose,
+    the linearizer's over ROS).
+    """
+    import pathlib
+    from .control.loop import WallLoop
+    from .mechanism import Mechanism
+    from .resources import urdf_path
+    from .sim import move, scenario
+    if ros and urdf is not None:
+        raise ValueError('--move --ros runs TAU (the installed URDF) only; drop --urdf')
+    say = progress or (lambda line: None)
+    mech = Mechanism.from_urdf(urdf or urdf_path())
+    target = mech.workspace.check(target)
+    report = {'mode': 'ros' if ros else 'offline', 'urdf': str(mech.source),
+              'target': target.tolist(), 'controllers': {}}
+    for kind in kinds:
+        params = scenario.params_for(mech, kind)
+        gains, schedule = 'redesign', None
+        if kind == 'lqr' and gain_schedule:
+            gains = 'schedule'
+            schedule = WallLoop(mech, {**params, 'gain_schedule': str(gain_schedule)}).schedule
+        record, loop = move.run_move(mech, kind, target, params, gains, schedule)
+        timeline = record['timeline']
+        entry = {'gains': gains if kind == 'lqr' else 'designed at the set-point',
+                 'timeline': timeline, 'offline': move.move_metrics(record, timeline),
+                 'faults': record['faults']}
+        entry['offline']['modes'] = [m for i, m in enumerate(record['mode'])
+                                     if i == 0 or record['mode'][i - 1] != m]
+        say(f"{kind}: offline move of {entry['offline']['move_s']:.3f} s")
+        if ros:
+            from .ros.move import move_record_from_bag, run_ros_move
+            run = run_ros_move(kind, pathlib.Path(out_dir), target, gains,
+                               gain_schedule and str(gain_schedule), progress=say)
+            bag = move_record_from_bag(run['bag'], mech, timeline)
+            metrics = move.move_metrics(bag, timeline)
+            metrics['modes'] = [m for _, m in bag['modes']]
+            off, on = entry['offline'], metrics
+            dev_off = np.array(off['push']['max_dev_rad'])
+            dev_ros = np.array(on['push']['max_dev_rad'])
+            entry['ros'] = {**{k: run[k] for k in ('bag', 'steps', 'missed_steps',
+                                                   'wall_time_s', 'sent_at_s')},
+                            **metrics, 'faults': bag['faults']}
+            entry['agreement'] = {
+                'push_max_dev_rel_diff': float(np.abs(dev_ros - dev_off).max()
+                                               / dev_off.max()),
+                'move_s_diff': on['move_s'] - off['move_s'],
+                'tcp_final_diff_m': abs(on['tcp_error_final_m'] - off['tcp_error_final_m'])}
+        chosen = entry.get('ros', entry['offline'])
+        entry['arrived'] = chosen['arrival_s'] is not None and not chosen['faults'] \
+            if 'ros' in entry else chosen['arrival_s'] is not None and not entry['faults']
+        entry['meets_table_ii_push'] = chosen['meets_table_ii_push']
+        report['controllers'][kind] = entry
+    return report
+
+
+def _print_move(report):
+    c = report['controllers']
+    kinds = list(c)
+    modes = ['offline'] + (['ros'] if report['mode'] == 'ros' else [])
+    print(f"The wall moved from the TCP's home to {np.round(report['target'], 6).tolist()} "
+          f"(m, rad) and pushed there ({report['mode']} run)")
+    cols = [(k, m) for k in kinds for m in modes]
+    print(f"  {'':40}" + ''.join(f'{k.upper() + " " + m:>14}' for k, m in cols))
+    rows = [('set-point given (s)', lambda e, m: e['timeline']['t1_s'] if m == 'offline'
+             else e['ros']['sent_at_s']),
+            ('first motion (s)', lambda e, m: e[m]['moved_s']),
+            ('arrived within 1e-4 rad (s)', lambda e, m: e[m]['arrival_s']),
+            ('approach, first motion to arrival (s)', lambda e, m: e[m]['move_s']),
+            ('peak reference speed (rad/s)', lambda e, m: e[m]['peak_reference_speed_rad_s']),
+            ('peak joint speed (rad/s)', lambda e, m: e[m]['peak_joint_speed_rad_s']),
+            ('TCP error before the push (m)', lambda e, m: e[m]['tcp_error_before_push_m']),
+            ('TCP error before the push (rad)', lambda e, m: e[m]['tcp_error_before_push_rad']),
+            ('push: joint deviation, worst (rad)', lambda e, m: max(e[m]['push']['max_dev_rad'])),
+            ('push: TCP position dev. (mm)', lambda e, m: max(e[m]['push']['tcp_max_dev_mm'])),
+            ('push: TCP orientation dev. (rad)',
+             lambda e, m: max(e[m]['push']['tcp_max_rot_rad'])),
+            ('push: largest torque (N m)', lambda e, m: max(e[m]['push']['max_torque_nm']))]
+    for label, get in rows:
+        print(f'  {label:40}' + ''.join(f'{_num(get(c[k], m)):>14.4g}' for k, m in cols))
+    print(f"  {'push meets Table II':40}" + ''.join(
+        f"{str(c[k][m]['meets_table_ii_push']):>14}" for k, m in cols))
+    for kind, e in c.items():
+        if 'agreement' in e:
+            a = e['agreement']
+            print(f"{kind}: bag {e['ros']['bag']} ({e['ros']['steps']} steps, "
+                  f"{e['ros']['missed_steps']} missed); modes {' -> '.join(e['ros']['modes'])};"
+                  f" push deviation within {100 * a['push_max_dev_rel_diff']:.3g} % of the "
+                  f"offline run, approach {1e3 * a['move_s_diff']:+.0f} ms")
+
+
 def _num(value):
     return float('nan') if value is None else float(value)
 
@@ -349,11 +508,38 @@ def _print_side_by_side(reports):
         print(f'  {label:36}' + ''.join(f'{get(e):>16.4g}' for _, _, e in cols))
 
 
+def _experiment_move(args, kinds, progress, start):
+    import time
+    other = [name for name, value in (('--sensing', args.sensing != 'ideal'),
+                                      ('--wrench', args.wrench is not None),
+                                      ('--pose', args.pose is not None),
+                                      ('--params', args.params is not None),
+                                      ('--figure', args.figure is not None)) if value]
+    if other:
+        raise ValueError(f"--move starts at the TCP's home on the ideal device with the "
+                         f"paper's push and the installed parameter files; drop "
+                         f"{', '.join(other)}")
+    report = move_report(kinds, args.move, args.ros, args.out, args.gain_schedule, progress,
+                         args.urdf)
+    report['wall_time_s'] = time.monotonic() - start
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        _print_move(report)
+        print(f"Done in {report['wall_time_s']:.1f} s.")
+    entries = report['controllers'].values()
+    return 0 if all(e['arrived'] and e['meets_table_ii_push'] for e in entries) else 1
+
+
 def _cmd_experiment(args):
     import time
     kinds = ['lqr', 'pid'] if args.controller == 'all' else [args.controller]
     start = time.monotonic()
     progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
+    if args.move is not None:
+        return _experiment_move(args, kinds, progress, start)
+    if args.gain_schedule:
+        raise ValueError('--gain-schedule is for --move (the LQR at the moved set-point)')
     if args.sensing == 'both':
         reports = {sensing: experiment_report(kinds, ros=args.ros, out_dir=args.out,
                                               progress=progress, sensing=sensing,
@@ -606,8 +792,28 @@ def build_parser():
                                       "torque limit of --urdf's)")
     _pose_argument(exp, "the wall's TCP pose (m, rad) in the mechanism's workspace, the "
                         "device at rest there (default the TCP's home)")
+    exp.add_argument('--move', type=float, nargs=6,
+                     metavar=('X', 'Y', 'Z', 'ALPHA', 'BETA', 'GAMMA'),
+                     help="the wall held at the TCP's home, then moved to this TCP pose "
+                          "(m, rad) at 0.1 s, approached at setpoint_speed, held and pushed "
+                          "there (exits 1 if it does not arrive or the push fails Table II)")
+    exp.add_argument('--gain-schedule', help='with --move: a gain schedule file (the '
+                                             "'schedule' verb's) for the LQR's gains at the "
+                                             'new pose (default: re-designed there)')
     exp.add_argument('--json', action='store_true', help='print one JSON object')
     exp.set_defaults(func=_cmd_experiment)
+    sch = verbs.add_parser('schedule', help="the LQR's gain schedule over the workspace, "
+                                            'to a file')
+    sch.add_argument('--urdf', help="URDF with loop closures (default: the parameter file's, "
+                                    'else installed TAU)')
+    sch.add_argument('--params', help='LQR parameter file (default: installed config/lqr.yaml '
+                                      "with the URDF's joints and torque limit)")
+    sch.add_argument('--levels', type=int, default=2,
+                     help='grid levels per pose coordinate, 2 or more (default 2: the box\'s '
+                          '64 corners; 3: 729 designs)')
+    sch.add_argument('--out', required=True, help='the schedule file to write (.npz)')
+    sch.add_argument('--json', action='store_true', help='print one JSON object')
+    sch.set_defaults(func=_cmd_schedule)
     bench = verbs.add_parser('bench', help='benchmarks, as ratios measured in one run')
     bench.add_argument('--urdf', help='URDF with loop closures (default: installed TAU)')
     bench.add_argument('--json', action='store_true', help='print one JSON object')

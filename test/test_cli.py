@@ -128,3 +128,40 @@ def test_bench_json_reports_every_figure():
     # the controller and the device load Pinocchio and the model; the echo node does not
     assert min(rss['wall_controller'], rss['tau_sim']) > rss['echo']
     assert data['machine']['nproc'] >= 1 and data['machine']['python']
+
+
+def test_schedule_builds_a_file_the_wall_loop_accepts(tau, tmp_path):
+    from tau_haptics_ros.control.config import load_params
+    from tau_haptics_ros.control.loop import WallLoop
+    from tau_haptics_ros.resources import config_path
+    out = tmp_path / 'lqr_schedule.npz'
+    data = json.loads(_run('schedule', '--out', str(out), '--json').stdout)
+    assert data['levels'] == [2] * 6 and data['nodes'] == 64 and data['build_s'] > 0
+    # the node's own run settings (a lockstep state_timeout) leave the key valid
+    params = {**load_params(config_path('lqr.yaml')), 'state_timeout': 5.0,
+              'gain_schedule': str(out)}
+    loop = WallLoop(tau, params)
+    assert data['key'] == loop.schedule_key() == loop.schedule.key
+    bad = _run('schedule', '--out', str(out), '--levels', '1', check=False)
+    assert bad.returncode == 2 and '--levels: 1, expected' in bad.stderr
+    pid = _run('schedule', '--out', str(out), '--params', str(config_path('pid.yaml')),
+               check=False)
+    assert pid.returncode == 2 and "controller 'pid'" in pid.stderr
+    realistic = _run('schedule', '--out', str(out), '--params',
+                     str(config_path('lqr_realistic.yaml')), check=False)
+    assert realistic.returncode == 2 and 'delay_samples 1' in realistic.stderr
+
+
+def test_experiment_move_offline(tmp_path):
+    proc = _run('experiment', '--move', '0.02', '-0.015', '0.01', '0.0873', '-0.0873', '0.1396',
+                '--controller', 'lqr', '--json', '--out', str(tmp_path))
+    data = json.loads(proc.stdout)
+    entry = data['controllers']['lqr']
+    assert data['mode'] == 'offline' and entry['arrived'] and entry['meets_table_ii_push']
+    assert entry['offline']['peak_reference_speed_rad_s'] == pytest.approx(0.2)
+    assert entry['offline']['modes'] == ['holding', 'approaching', 'holding']
+    bad = _run('experiment', '--move', '0.1', '0', '0', '0', '0', '0', check=False)
+    assert bad.returncode == 2 and 'outside the workspace' in bad.stderr
+    both = _run('experiment', '--move', '0', '0', '0', '0', '0', '0', '--wrench', '1', '0', '0',
+                '0', '0', '0', check=False)
+    assert both.returncode == 2 and 'drop --wrench' in both.stderr
