@@ -31,9 +31,9 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from .control.config import build_controller, load_params
+from .control.config import build_controller
 from .linear import linearize
-from .resources import config_path
+from .sim.scenario import params_for
 
 __all__ = ['run_benchmarks', 'machine', 'sim_benchmark']
 
@@ -210,7 +210,7 @@ def run_benchmarks(mech, repeat=5, ros=True, quick=False, progress=None):
     q = q0 + 1e-4  # off the set-point: the control law does its full work
     say('offline: control steps')
     for kind in ('lqr', 'pid'):
-        controller = build_controller(load_params(config_path(f'{kind}.yaml')), model)
+        controller = build_controller(params_for(mech, kind), model)
         controller.reset(q0)
         t_step = _best_of(lambda: controller.step(q, qd, 0.0), repeat, 2000)
         out[f'{kind}_step_us'] = 1e6 * t_step

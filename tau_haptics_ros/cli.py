@@ -608,7 +608,8 @@ def _cmd_bench(args):
 def _cmd_faults(args):
     from .ros.faults import HOLD_STATES, HOLD_TOL, SCENARIOS, run_faults
     progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
-    results = run_faults(args.out, args.scenario or SCENARIOS, progress)
+    results = run_faults(args.out, args.scenario or SCENARIOS, progress, urdf=args.urdf,
+                         params=args.params)
     if args.json:
         print(json.dumps(results, indent=2))
     else:
@@ -827,6 +828,10 @@ def build_parser():
                      choices=('sim_restart', 'controller_restart', 'linearizer_late',
                               'controller_stall'), help='run only this one (repeatable)')
     flt.add_argument('--out', default='out', help='folder for bags and logs (out/faults/)')
+    flt.add_argument('--urdf', help='URDF with loop closures (default: installed TAU), the '
+                                    "wall at the TCP's home")
+    flt.add_argument('--params', help='a controller parameter file, for the scenarios of its '
+                                      'controller (the others: the installed file)')
     flt.add_argument('--json', action='store_true', help='print one JSON object')
     flt.set_defaults(func=_cmd_faults)
     rob = verbs.add_parser('robustness', help='delay and encoder margins on the realistic '

@@ -133,3 +133,27 @@ def test_the_robustness_study_on_the_fivebar():
     assert 0.01 < case['rest_torque_rms_nm'] < 0.5      # the encoder limit cycle, not zero
     with pytest.raises(ValueError, match="one controller's"):
         robustness_report(bar, ['lqr', 'pid'], params='config/lqr_realistic.yaml')
+
+
+def test_the_offline_benchmark_on_the_fivebar():
+    """``bench --urdf``: the five-bar's own controllers and simulation are what is timed."""
+    from tau_haptics_ros.bench import run_benchmarks
+    bar = Mechanism.from_urdf(URDF / 'fivebar.urdf')
+    r = run_benchmarks(bar, ros=False, quick=True)
+    assert r['sim_rtf'] > 0 and r['sim_rtf_realistic'] > 0
+    assert 0 < r['lqr_step_us'] and 0 < r['pid_step_us'] and r['linearize_fd_ms'] > 0
+
+
+def test_a_fault_on_the_fivebar_over_ros(tmp_path):
+    """``faults --urdf``: the controller frozen mid-contact on the five-bar, then held again.
+
+    The wall at the five-bar's TCP home (not the world origin), the three nodes on its URDF;
+    under the 5 N push the PIDs hold it within Table II's 1e-3 rad, within the torque
+    limit, and hold it again after the stall.
+    """
+    from tau_haptics_ros.ros.faults import HOLD_STATES, run_fault
+    bar = Mechanism.from_urdf(URDF / 'fivebar.urdf')
+    r = run_fault('controller_stall', tmp_path, urdf=str(bar.source))
+    assert r['controller'] == 'pid' and r['max_abs_torque'] <= r['torque_limit']
+    assert r['max_deviation_rad'] < 1e-3
+    assert r['controller_status']['mode'] == 'holding' and r['states'] > HOLD_STATES

@@ -27,7 +27,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from ..resources import config_path
-from .experiment import ros_environment, stop_nodes
+from ..sim.scenario import params_for
+from .experiment import mechanism_args, ros_environment, stop_nodes
 from .experiment import spin_until as spin
 from .qos import LATCHED
 from .runner import make_executor
@@ -80,7 +81,8 @@ def run_ros_benchmarks(mech, round_trips=2000, warmup=200, lockstep_s=10.0, time
     Parameters
     ----------
     mech : Mechanism
-        TAU as the nodes load it (joint names and home configuration of the states sent).
+        The mechanism measured: the nodes load its URDF (joint names, torque limit) and the
+        states sent are its home configuration.
     round_trips : int
         Round trips timed through each node, after ``warmup`` untimed ones.
     lockstep_s : float
@@ -116,9 +118,13 @@ def run_ros_benchmarks(mech, round_trips=2000, warmup=200, lockstep_s=10.0, time
         spin(executor, predicate, limit, f'bench: {what} within {limit:.0f} s; logs in {log_dir}',
              step=0.01)
 
+    # the nodes load the mechanism measured (its URDF, joints and torque limit)
+    per_node = {name: [a for arg in args for a in ('-p', arg)]
+                for name, args in mechanism_args(mech, params_for(mech, 'pid')).items()}
     try:
         procs['wall_controller'] = _launch('tau_haptics_ros.ros.wall_controller',
-                                           ['--params-file', str(config_path('pid.yaml'))],
+                                           ['--params-file', str(config_path('pid.yaml')),
+                                            *per_node['wall_controller']],
                                            log_dir, 'wall_controller', env)
         procs['echo'] = _launch('tau_haptics_ros.ros.echo', ['-r', '__ns:=/echo'], log_dir,
                                 'echo', env)
@@ -165,8 +171,8 @@ def run_ros_benchmarks(mech, round_trips=2000, warmup=200, lockstep_s=10.0, time
         procs['tau_sim'] = _launch('tau_haptics_ros.ros.tau_sim',
                                    ['--params-file', str(config_path('tau_sim.yaml')),
                                     '-p', f'duration:={float(lockstep_s)}',
-                                    '-p', 'wait_for_subscribers:=1'], log_dir, 'tau_sim',
-                                   env)
+                                    '-p', 'wait_for_subscribers:=1', *per_node['tau_sim']],
+                                   log_dir, 'tau_sim', env)
         spin_until(lambda: statuses.get('tau_sim', {}).get('started'), 60.0,
                    'tau_sim did not start')
         spin_until(lambda: statuses.get('tau_sim', {}).get('done'), 60.0 + 30.0 * lockstep_s,

@@ -43,8 +43,9 @@ from ..bag import write_bag
 from ..control.config import load_params
 from ..mechanism import Mechanism
 from ..resources import config_path, urdf_path
-from .experiment import (NodeStatuses, Recorder, graph_node, ros_environment, start_node,
-                         stop_nodes)
+from ..sim.scenario import params_for
+from .experiment import (NodeStatuses, Recorder, graph_node, mechanism_args, ros_environment,
+                         start_node, stop_nodes)
 from .experiment import spin_until as spin
 
 __all__ = ['SCENARIOS', 'run_fault', 'run_faults', 'HOLD_TOL', 'HOLD_STATES']
@@ -75,7 +76,7 @@ class _User(NodeStatuses):
     def __init__(self, node, mech):
         self.node = node
         self.mech = mech
-        q_wall = kinematics.inverse_kinematics(mech, np.zeros(6))
+        q_wall = kinematics.inverse_kinematics(mech, mech.tcp_home)   # the wall: home
         self.q_wall = q_wall[mech.actuated_idx]
         self.index = None
         # (wall s, stamp s, max |q - q_wall| rad, the running controller's status then)
@@ -137,8 +138,27 @@ class _User(NodeStatuses):
         return before[-1] if before else {}
 
 
-def run_fault(scenario, out_dir, progress=None, timeout=90.0):
+def _node_args(scenario, mech, params):
+    # (kind, controller args, linearizer args, tau_sim args) of one scenario on ``mech``:
+    # ``params`` (a parameter file) is the controller's where it is of the scenario's kind
+    kind = 'pid' if scenario == 'controller_stall' else 'lqr'
+    watchdog = LOAD_STATE_TIMEOUT.get(scenario, STATE_TIMEOUT)
+    if params is not None and load_params(params)['controller'] == kind:
+        path, flat = str(params), load_params(params)
+    else:
+        path, flat = config_path(f'{kind}.yaml'), params_for(mech, kind)
+    per_node = mechanism_args(mech, flat)
+    controller_args = [path, f'state_timeout:={watchdog}', *per_node['wall_controller']]
+    sim_args = [config_path('tau_sim.yaml'), *SIM_ARGS, *per_node['tau_sim']]
+    return kind, controller_args, per_node['linearizer'], sim_args, flat
+
+
+def run_fault(scenario, out_dir, progress=None, timeout=90.0, urdf=None, params=None):
     """Run one fault scenario (see the module text); return its measurements.
+
+    ``urdf``: the mechanism (default the installed TAU), shared by the three nodes, the
+    wall at the TCP's home; ``params``: a controller parameter file, used by the scenarios
+    of its controller (the others take the installed file, with the URDF's joints).
 
     Returns
     -------
@@ -165,11 +185,8 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
     if bag_path.exists():
         shutil.rmtree(bag_path)
     env = ros_environment()
-    kind = 'pid' if scenario == 'controller_stall' else 'lqr'
-    watchdog = LOAD_STATE_TIMEOUT.get(scenario, STATE_TIMEOUT)
-    controller_args = [config_path(f'{kind}.yaml'), f'state_timeout:={watchdog}']
-    sim_args = [config_path('tau_sim.yaml'), *SIM_ARGS]
-    mech = Mechanism.from_urdf(urdf_path())
+    mech = Mechanism.from_urdf(urdf or urdf_path())
+    kind, controller_args, linearizer_args, sim_args, flat = _node_args(scenario, mech, params)
 
     with graph_node('fault_user', env) as (node, executor):
         recorder = Recorder(node)
@@ -196,7 +213,7 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
 
         try:
             if scenario != 'linearizer_late':
-                start('linearizer', 'linearizer', [])
+                start('linearizer', 'linearizer', linearizer_args)
             start('wall_controller', 'wall_controller', controller_args)
             start('tau_sim', 'tau_sim', sim_args)
             if scenario == 'linearizer_late':
@@ -211,7 +228,7 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
                 say(f'{scenario}: no linearizer for 2 s ({len(user.states)} states): controller '
                     f'mode {waiting.get("mode")}, largest deviation {before:.2e} rad')
                 fault_end = time.monotonic()
-                start('linearizer', 'linearizer', [])
+                start('linearizer', 'linearizer', linearizer_args)
                 spin_until(lambda: user.current('wall_controller').get('ready'), timeout,
                            'the LQR was not designed after the linearizer started')
                 ready_after = time.monotonic() - fault_end
@@ -248,7 +265,7 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0):
         'recovery_wall_s': wall_recovery, 'recovery_sim_s': sim_recovery,
         'max_deviation_rad': max(s[2] for s in user.states),
         'max_abs_torque': float(np.abs(torques).max()),
-        'torque_limit': float(load_params(controller_args[0])['torque_limit']),
+        'torque_limit': float(flat['torque_limit']),
         'first_answer_s': None if answered is None else answered - user.states[first][0],
         'commands': len(torques), 'states': len(user.states),
         'controller_status': status_held,
@@ -315,6 +332,7 @@ def _held_alone(user, began, ended):
     return {'held_steps': last['missed_steps'] - before, 'held_until_s': last_wall - ended}
 
 
-def run_faults(out_dir, scenarios=SCENARIOS, progress=None):
+def run_faults(out_dir, scenarios=SCENARIOS, progress=None, urdf=None, params=None):
     """Run several fault scenarios one after the other; return their results by name."""
-    return {name: run_fault(name, out_dir, progress) for name in scenarios}
+    return {name: run_fault(name, out_dir, progress, urdf=urdf, params=params)
+            for name in scenarios}
