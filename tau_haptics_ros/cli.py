@@ -337,14 +337,15 @@ def _cmd_schedule(args):
 
 
 def move_report(kinds, target, ros=False, out_dir='out', gain_schedule=None, progress=None,
-                urdf=None):
+                urdf=None, params=None):
     """Run the move experiment for each controller; the JSON ``experiment --move`` prints.
 
     The wall at the TCP's home, then at ``target`` (m, rad) from ``sim.move.MOVE_AT`` s on,
     pushed there (see :mod:`~tau_haptics_ros.sim.move`); offline, and with ``ros`` over ROS
     2 as well (the bag measured alone, beside the offline run). ``gain_schedule``: a gain
     schedule file for the LQR (else the LQR is re-designed on the model at the new pose,
-    the linearizer's over ROS).
+    the linearizer's over ROS). ``params``: one controller's parameter file (with one
+    controller in ``kinds``; default the installed ones).
     """
     import pathlib
     from .control.loop import WallLoop
@@ -353,18 +354,23 @@ def move_report(kinds, target, ros=False, out_dir='out', gain_schedule=None, pro
     from .sim import move, scenario
     if ros and urdf is not None:
         raise ValueError('--move --ros runs TAU (the installed URDF) only; drop --urdf')
+    if params is not None and len(kinds) != 1:
+        raise ValueError(f"--params is one controller's parameter file: choose --controller "
+                         f"(got {', '.join(kinds)})")
     say = progress or (lambda line: None)
     mech = Mechanism.from_urdf(urdf or urdf_path())
     target = mech.workspace.check(target)
     report = {'mode': 'ros' if ros else 'offline', 'urdf': str(mech.source),
               'target': target.tolist(), 'controllers': {}}
     for kind in kinds:
-        params = scenario.params_for(mech, kind)
+        flat = scenario.params_for(mech, kind, path=params)
+        if flat['controller'] != kind:
+            raise ValueError(f"--params {params}: a {flat['controller']} file, expected {kind}")
         gains, schedule = 'redesign', None
         if kind == 'lqr' and gain_schedule:
             gains = 'schedule'
-            schedule = WallLoop(mech, {**params, 'gain_schedule': str(gain_schedule)}).schedule
-        record, loop = move.run_move(mech, kind, target, params, gains, schedule)
+            schedule = WallLoop(mech, {**flat, 'gain_schedule': str(gain_schedule)}).schedule
+        record, loop = move.run_move(mech, kind, target, flat, gains, schedule)
         timeline = record['timeline']
         entry = {'gains': gains if kind == 'lqr' else 'designed at the set-point',
                  'timeline': timeline, 'offline': move.move_metrics(record, timeline),
@@ -375,7 +381,8 @@ def move_report(kinds, target, ros=False, out_dir='out', gain_schedule=None, pro
         if ros:
             from .ros.move import move_record_from_bag, run_ros_move
             run = run_ros_move(kind, pathlib.Path(out_dir), target, gains,
-                               gain_schedule and str(gain_schedule), progress=say)
+                               gain_schedule and str(gain_schedule), progress=say,
+                               controller_params=params)
             bag = move_record_from_bag(run['bag'], mech, timeline)
             metrics = move.move_metrics(bag, timeline)
             metrics['modes'] = [m for _, m in bag['modes']]
@@ -513,14 +520,12 @@ def _experiment_move(args, kinds, progress, start):
     other = [name for name, value in (('--sensing', args.sensing != 'ideal'),
                                       ('--wrench', args.wrench is not None),
                                       ('--pose', args.pose is not None),
-                                      ('--params', args.params is not None),
                                       ('--figure', args.figure is not None)) if value]
     if other:
         raise ValueError(f"--move starts at the TCP's home on the ideal device with the "
-                         f"paper's push and the installed parameter files; drop "
-                         f"{', '.join(other)}")
+                         f"paper's push; drop {', '.join(other)}")
     report = move_report(kinds, args.move, args.ros, args.out, args.gain_schedule, progress,
-                         args.urdf)
+                         args.urdf, args.params)
     report['wall_time_s'] = time.monotonic() - start
     if args.json:
         print(json.dumps(report, indent=2))

@@ -183,3 +183,38 @@ def test_ros_where_the_gains_at_the_new_pose_came_from(ros_moves, target):
     statuses = ros_moves['lqr', 'schedule'][1]['statuses']
     assert all(s['controller'] == 'lqr' for s in statuses)
     assert not any(s['mode'] == 'waiting_for_model' for s in statuses)
+
+
+#: the grid's hardest corner for the paper's LQR (1.30 mrad under the push: README)
+CORNER = np.array([0.025, 0.025, 0.025, -np.deg2rad(10), np.deg2rad(10), -np.deg2rad(10)])
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(600)
+def test_ros_the_workspace_lqr_holds_the_hardest_corner(tau, tmp_path):
+    """The far corner of the box with config/lqr_workspace.yaml, offline and over ROS.
+
+    The paper's LQR moved there turns the TCP by 1.30 mrad under the push (Table II: 1);
+    the workspace parameters (stiffer weights, the reference trajectory) hold it within.
+    """
+    from tau_haptics_ros.resources import config_path
+    from tau_haptics_ros.ros.move import move_record_from_bag, run_ros_move
+    corner = tau.workspace.check(tau.tcp_home + CORNER)
+    path = config_path('lqr_workspace.yaml')
+    metrics = {}
+    for name, params in (('paper', scenario.params_for(tau, 'lqr')),
+                         ('workspace', scenario.params_for(tau, 'lqr', path=path))):
+        record, _ = move.run_move(tau, 'lqr', corner, params)
+        metrics[name] = move.move_metrics(record, record['timeline'])
+    assert not metrics['paper']['push']['disturbance_checks']['tcp_orientation']
+    off = metrics['workspace']
+    assert off['meets_table_ii_push'] and off['tcp_error_before_push_rad'] < POSE_TOL
+    run = run_ros_move('lqr', tmp_path, corner, controller_params=path, name='move_corner')
+    record = move_record_from_bag(run['bag'], tau, run['timeline'])
+    m = move.move_metrics(record, run['timeline'])
+    assert run['missed_steps'] == 0 and not record['faults']
+    assert m['peak_joint_speed_rad_s'] < 0.2 * (1 + SPEED_MARGIN)
+    assert m['tcp_error_before_push_m'] < POSE_TOL and m['tcp_error_before_push_rad'] < POSE_TOL
+    assert m['meets_table_ii_push']
+    dev, dev_off = np.array(m['push']['max_dev_rad']), np.array(off['push']['max_dev_rad'])
+    assert np.all(np.abs(dev - dev_off) <= np.maximum(0.01 * dev_off, 1e-7)), (dev, dev_off)
