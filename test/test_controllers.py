@@ -180,7 +180,8 @@ def test_gains_report_the_design(model):
                           lqr.gain) and np.array_equal(g['K'], lqr.gain)
     g = pid.gains()
     assert g['targets'] == {'natural_frequency': 100.0, 'damping': 0.78, 'pole_ratio': 1.1,
-                            'b': 0.0, 'c': 0.0, 'filter_n': 20.0, 'tracking_ratio': 1.0}
+                            'b': 0.0, 'c': 0.0, 'filter_n': 20.0, 'tracking_ratio': 1.0,
+                            'reference_headroom': 0.0}
     assert list(g['joints']) == NAMES
     inertia, damping = siso_plants(model)
     for i, name in enumerate(NAMES):

@@ -1,12 +1,13 @@
-"""The LQR's reference trajectory: a set-point change the motors can follow.
+"""The reference trajectory: a set-point change the motors can follow (control/trajectory.py).
 
-With ``lqr.reference_headroom`` h > 0 the LQR regulates to r_f, which moves to the set-point
-along the fastest motion whose acceleration stays within h of each motor's torque headroom
-(control/lqr.py), with the feed-forward M r_f''. The trajectory keeps its bounds and ends
-exactly at the set-point; its mass matrix (from the linear model) is Pinocchio's; at rest
-on the set-point it changes nothing (the paper's push is bit-identical); and at the pose
-where the paper's law fails Table II's settling time, the workspace parameters
-(config/lqr_workspace.yaml: stiffer weights and the trajectory) meet every limit.
+With ``lqr.reference_headroom`` (``pid.reference_headroom``) h > 0 the LQR (each PID)
+regulates to r_f, which moves to the set-point along the fastest motion whose acceleration
+stays within h of the motors' torque headroom (each joint's own, for the PIDs), with the
+feed-forward M r_f'' (J_i r_f''). The trajectory keeps its bounds and ends exactly at the
+set-point; its mass matrix (from the linear model) is Pinocchio's; at rest on the
+set-point it changes nothing (the paper's push is bit-identical); and at the poses where
+the paper's laws fail Table II, the workspace parameters (config/lqr_workspace.yaml,
+config/pid_workspace.yaml: stiffer designs with the trajectory) meet every limit.
 """
 
 import numpy as np
@@ -16,6 +17,7 @@ from tau_haptics_ros import dynamics, kinematics
 from tau_haptics_ros.control.base import ControllerError
 from tau_haptics_ros.control.config import build_controller, load_params, validate_params
 from tau_haptics_ros.control.loop import WallLoop
+from tau_haptics_ros.control.pid import siso_plants
 from tau_haptics_ros.control.schedule import GainSchedule
 from tau_haptics_ros.linear import linearize
 from tau_haptics_ros.resources import config_path
@@ -23,6 +25,7 @@ from tau_haptics_ros.sim import scenario
 from tau_haptics_ros.studies.grid import pose_case
 
 PAPER = load_params(config_path('lqr.yaml'))
+PAPER_PID = load_params(config_path('pid.yaml'))
 WORKSPACE = config_path('lqr_workspace.yaml')
 #: the grid pose where the paper's LQR settles slowest (0.111 s > 0.1 s) and turns most
 HARDEST = [0.025, 0.025, 0.025, -np.radians(10), np.radians(10), -np.radians(10)]
@@ -39,13 +42,13 @@ def test_the_trajectory_keeps_its_bounds_and_ends_on_the_set_point(tau):
     q0 = q_full[tau.actuated_idx]
     step = np.array([0.01, -0.004, 0.0, 0.002, 0.0, -0.01])
     ctrl.reset(q0 + step, q=q0)
-    refs, rates = [ctrl.reference.copy()], [ctrl.reference_rate.copy()]
+    refs, rates = [ctrl.trajectory.position.copy()], [ctrl.trajectory.rate.copy()]
     for k in range(300):
         ctrl.law(q0, np.zeros(6), k * ctrl.period)     # the device held still: r_f alone
-        refs.append(ctrl.reference.copy())
-        rates.append(ctrl.reference_rate.copy())
+        refs.append(ctrl.trajectory.position.copy())
+        rates.append(ctrl.trajectory.rate.copy())
     refs, rates = np.array(refs), np.array(rates)
-    a, t = ctrl.reference_acceleration, ctrl.period
+    a, t = ctrl.trajectory.accel, ctrl.period
     assert np.all(np.abs(np.diff(rates, axis=0)) <= a * t * (1 + 1e-9))
     assert np.array_equal(refs[-1], q0 + step) and not rates[-1].any()
     # monotonic, no overshoot of the set-point; the fastest such motion takes 2 sqrt(d / a)
@@ -61,10 +64,10 @@ def test_the_trajectory_mass_matrix_is_pinocchios(tau):
     # inv(B's lower block) of the linearisation and S^T M S from the CRBA: two computations
     ctrl, q_full = _designed(tau, HARDEST, {**PAPER, 'lqr.reference_headroom': 0.5})
     crba = dynamics.reduced_mass_matrix(tau, q_full)
-    assert np.abs(ctrl._reference_mass - crba).max() < 1e-8 * np.abs(crba).max()
+    assert np.abs(ctrl.trajectory.mass - crba).max() < 1e-8 * np.abs(crba).max()
     spare = 2.0 - np.abs(dynamics.equilibrium_torque(tau, q_full))
     # joint i alone at a_i: no motor beyond half its headroom, one at exactly half
-    shares = np.abs(crba * ctrl.reference_acceleration[None, :]) / spare[:, None]
+    shares = np.abs(crba * ctrl.trajectory.accel[None, :]) / spare[:, None]
     assert np.allclose(shares.max(axis=0), 0.5, rtol=1e-12)
 
 
@@ -92,6 +95,8 @@ def test_a_headroom_outside_0_to_1_is_refused_by_name():
     for bad in (-0.1, 1.5, float('nan')):
         with pytest.raises(ControllerError, match='reference_headroom'):
             validate_params({**PAPER, 'lqr.reference_headroom': bad})
+        with pytest.raises(ControllerError, match='reference_headroom'):
+            validate_params({**PAPER_PID, 'pid.reference_headroom': bad})
     assert load_params(WORKSPACE)['lqr.reference_headroom'] > 0
 
 
@@ -104,6 +109,47 @@ def test_a_scheduled_set_point_gets_the_trajectory_of_a_design_at_the_pose(tau):
     loop.set_target_pose(HARDEST)
     designed, _ = _designed(tau, HARDEST, params)
     scheduled = loop.controller
-    assert np.allclose(scheduled.reference_acceleration, designed.reference_acceleration,
-                       rtol=1e-8)
+    assert np.allclose(scheduled.trajectory.accel, designed.trajectory.accel, rtol=1e-8)
     assert np.array_equal(scheduled.gain, schedule.gain_at(np.asarray(HARDEST)))
+
+
+#: a grid pose where the paper's PIDs turn the TCP by 1.94 mrad under the push (Table II: 1)
+PID_HARD = [0.025, 0.025, 0.0, 0.0, -np.radians(10), 0.0]
+
+
+def test_each_pid_accelerates_its_joint_within_its_own_motor(tau):
+    params = {**PAPER_PID, 'pid.reference_headroom': 0.5}
+    ctrl, q_full = _designed(tau, PID_HARD, params)
+    inertia, _ = siso_plants(linearize(tau, q_full))
+    spare = 2.0 - np.abs(dynamics.equilibrium_torque(tau, q_full))
+    # SISO: joint i's own inertia and motor only, a diagonal feed-forward
+    assert np.array_equal(ctrl.trajectory.mass, np.diag(inertia))
+    assert np.allclose(ctrl.trajectory.accel * inertia, 0.5 * spare, rtol=1e-12)
+    q0 = q_full[tau.actuated_idx]
+    ctrl.reset(q0 + 0.01, q=q0)
+    first = ctrl.law(q0, np.zeros(6), 0.0)      # on r_f at rest: the feed-forwards alone
+    assert np.allclose(first, ctrl.feedforward + ctrl.trajectory.torque, rtol=0, atol=1e-12)
+    assert np.allclose(ctrl.trajectory.torque, inertia * ctrl.trajectory.accel, rtol=1e-12)
+    for k in range(1, 200):
+        ctrl.law(q0, np.zeros(6), k * ctrl.period)
+    assert np.array_equal(ctrl.trajectory.position, q0 + 0.01)
+
+
+def test_at_rest_the_pid_trajectory_changes_nothing(tau):
+    paper, _ = scenario.run_experiment(tau, 'pid', params=PAPER_PID)
+    shaped, _ = scenario.run_experiment(tau, 'pid',
+                                        params={**PAPER_PID, 'pid.reference_headroom': 0.5})
+    assert np.array_equal(paper['q'], shaped['q']) and np.array_equal(paper['tau'],
+                                                                      shaped['tau'])
+
+
+@pytest.mark.parametrize('params, meets', [('pid.yaml', False), ('pid_workspace.yaml', True)])
+def test_the_workspace_pids_meet_table_ii_where_the_papers_do_not(tau, params, meets):
+    case = pose_case(str(tau.source), 'pid', PID_HARD, params=str(config_path(params)))
+    assert case['error'] is None
+    assert case['meets_table_ii'] is meets, case['checks']
+    if meets:
+        assert case['settling_s'] < 0.1 and case['overshoot_pct'] < 2.0
+        assert case['tcp_rot_rad'] < 1e-3
+    else:     # the paper's PIDs there: 1.94 mrad of rotation
+        assert not case['checks']['tcp_orientation']

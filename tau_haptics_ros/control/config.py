@@ -79,6 +79,7 @@ DEFAULTS = {
     'pid.setpoint_weight_c': 0.0,
     'pid.derivative_filter_n': 20.0,
     'pid.tracking_ratio': 1.0,
+    'pid.reference_headroom': 0.0,
     'state_timeout': 0.05,
     'setpoint_speed': 0.2,
     'workspace.half_side': 0.0,      # m; 0: the URDF's <workspace> (may only narrow it)
@@ -127,6 +128,7 @@ RANGES = {
     'pid.setpoint_weight_c': (0.0, 1.0),
     'pid.derivative_filter_n': (1.0, 1000.0),
     'pid.tracking_ratio': (0.01, 100.0),
+    'pid.reference_headroom': (0.0, 1.0),
     'state_timeout': (1e-3, 10.0),
     'setpoint_speed': (1e-3, 10.0),
     'workspace.half_side': (0.0, 0.2),
@@ -147,6 +149,8 @@ _UNITS = {
     'lqr.effort_weight': '1/(N m)^2 (R = effort_weight I must be positive definite)',
     'lqr.reference_headroom': "fraction of each motor's torque headroom a set-point change "
                               "may use (0: no reference trajectory, the paper's law)",
+    'pid.reference_headroom': "fraction of each joint's own motor headroom a set-point "
+                              "change may use (0: no reference trajectory, the paper's law)",
     'pid.natural_frequency': 'rad/s', 'state_timeout': 's', 'setpoint_speed': 'rad/s',
     'workspace.half_side': "m (0: the URDF's <workspace>)",
     'workspace.half_angle': "rad (0: the URDF's <workspace>)", 'loss.deviation': 'rad',
@@ -259,7 +263,8 @@ def pid_targets(params):
                       b=float(params['pid.setpoint_weight_b']),
                       c=float(params['pid.setpoint_weight_c']),
                       filter_n=float(params['pid.derivative_filter_n']),
-                      tracking_ratio=float(params['pid.tracking_ratio']))
+                      tracking_ratio=float(params['pid.tracking_ratio']),
+                      reference_headroom=float(params['pid.reference_headroom']))
 
 
 def kalman_settings(params):

@@ -29,10 +29,11 @@
 # each joint's acceleration bounded by a_i = h min_j (tau_lim_j - |tau0_j|) / |M_ji| (M the
 # model's mass matrix, inv(B's lower block); the torque joint i's acceleration alone takes
 # from every motor, within the headroom its gravity load leaves), and qd in z becomes
-# qd - r_f'. A set-point step then reaches the loop as a motion the motors can follow
-# instead of a step that saturates every motor (which distorts the MIMO law's torque
-# direction); the feedback K, hence the loop's stiffness and stability, is unchanged. At a
-# reset with q, r_f starts at q, at rest: nothing to make bumpless in the integral state.
+# qd - r_f', the feed-forward M r_f'' added (trajectory.py). A set-point step then reaches
+# the loop as a motion the motors can follow instead of a step that saturates every motor
+# (which distorts the MIMO law's torque direction); the feedback K, hence the loop's
+# stiffness and stability, is unchanged. At a reset with q, r_f starts at q, at rest:
+# nothing to make bumpless in the integral state.
 """LQR with integral action: design on a LinearModel and the discrete control law."""
 
 from dataclasses import asdict, dataclass
@@ -43,6 +44,7 @@ import numpy as np
 from .base import Controller, ControllerError, check_fields
 from .estimator import KalmanEstimator, KalmanSettings
 from .sampled import check_sampled_stability, discrete_plant
+from .trajectory import ReferenceTrajectory, mimo_accelerations
 
 __all__ = ['LqrWeights', 'LqrController', 'augmented_model', 'delay_integral_model',
            'DEADBEAT_FLOOR']
@@ -94,21 +96,6 @@ class LqrWeights:
         if not 0 <= self.reference_headroom <= 1:
             raise ControllerError(f'LQR reference_headroom: expected 0..1 (0: no reference '
                                   f'trajectory), got {self.reference_headroom!r}')
-
-
-def step_accelerations(mass, tau0, torque_limits, headroom):
-    """Return each joint's bounded reference acceleration a_i (rad/s^2).
-
-    ``mass``: the mass matrix in the actuated joints (n x n, kg m^2; a linear model's is
-    the inverse of its input matrix's lower block), ``tau0`` the torques holding the
-    operating point (N m), ``torque_limits`` (N m), ``headroom`` h: a_i = h min_j
-    (tau_lim_j - |tau0_j|) / |M_ji|, the largest acceleration of joint i alone (the others
-    held) for which no motor's share exceeds h of its headroom.
-    """
-    mass = np.abs(np.asarray(mass, float))
-    spare = np.maximum(np.asarray(torque_limits, float) - np.abs(tau0), 0.0)
-    with np.errstate(divide='ignore'):
-        return headroom * np.min(spare[:, None] / mass, axis=0)
 
 
 def augmented_model(a, b, period=None):
@@ -207,9 +194,7 @@ class LqrController(Controller):
         self.inflight = np.zeros((self.delay_samples, self.n))   # absolute torques, oldest first
         self._z = np.zeros(3 * self.n + self.n * self.delay_samples)
         self._trajectory = self.weights.reference_headroom > 0   # a reference trajectory
-        self.reference = None                 # r_f (rad) with the trajectory, else None
-        self.reference_rate = np.zeros(self.n)   # r_f' (rad/s)
-        self.reference_acceleration = None    # a_i (rad/s^2), set with the gains
+        self.trajectory = None                # its ReferenceTrajectory, set with the gains
         if model is not None:
             self.design(model)
 
@@ -406,11 +391,10 @@ class LqrController(Controller):
         self.setpoint = self.check('setpoint', setpoint)
         self.xi = np.zeros(self.n)
         if self._trajectory:
-            if self.reference_acceleration is None:
-                raise ControllerError('LQR reference trajectory: no accelerations yet '
+            if self.trajectory is None:
+                raise ControllerError('LQR reference trajectory: no mass matrix yet '
                                       '(design(model) or set_reference_dynamics)')
-            self.reference = self.setpoint.copy() if q is None else self.check('q', q).copy()
-            self.reference_rate = np.zeros(self.n)
+            self.trajectory.reset(self.setpoint if q is None else self.check('q', q))
         if not self.ideal:
             self._reset_augmented(q, qd, tau)
             return
@@ -471,50 +455,19 @@ class LqrController(Controller):
 
     def _target(self):
         # the r the loop regulates to: r_f with the prefilter, else the set-point
-        return self.setpoint if not self._trajectory else self.reference
+        return self.setpoint if not self._trajectory else self.trajectory.position
 
     def set_reference_dynamics(self, mass, tau0):
         """Set the reference trajectory's mass matrix and, from it, its acceleration bounds.
 
         ``mass``: n x n (kg m^2, actuated joints) at the set-point, for the feed-forward
-        M r_f'' that carries the trajectory's acceleration and for each joint's bound
-        (:func:`step_accelerations` with the weights' headroom); ``tau0``: the torques
-        holding the set-point (N m). :meth:`design` calls it with the model's.
+        M r_f'' and each joint's bound (:func:`~.trajectory.mimo_accelerations` with the
+        weights' headroom); ``tau0``: the torques holding the set-point (N m).
+        :meth:`design` calls it with the model's.
         """
-        mass = np.asarray(mass, dtype=float)
-        if mass.shape != (self.n, self.n) or not np.all(np.isfinite(mass)):
-            raise ControllerError(f'LQR reference trajectory: expected a finite {self.n} x '
-                                  f'{self.n} mass matrix, got shape {mass.shape}')
-        accel = step_accelerations(mass, self.check('tau0', tau0), self.torque_limits,
+        accel = mimo_accelerations(mass, self.check('tau0', tau0), self.torque_limits,
                                    self.weights.reference_headroom)
-        if not np.all(accel > 0):
-            raise ControllerError(f'LQR reference trajectory: no torque headroom to move a '
-                                  f'joint (accelerations {accel.tolist()} rad/s^2): gravity '
-                                  f'takes the motors\' whole torque at the set-point')
-        self.reference_acceleration = accel
-        self._reference_mass = mass
-        self._reference_torque = np.zeros(self.n)
-
-    def _advance_reference(self):
-        # one period of the fastest bounded-acceleration motion towards the set-point, the
-        # position integrated exactly (trapezoid: the acceleration is constant over the
-        # period): the speed v' after it is the braking curve's, on which the distance
-        # then left is v'^2 / (2 a), reached within a T; return r_f's move (rad)
-        a, t = self.reference_acceleration, self.period
-        rate = self.reference_rate
-        left = self.setpoint - self.reference
-        at = a * t
-        ahead = left - 0.5 * t * rate
-        brake = np.sign(ahead) * (np.sqrt(0.25 * at * at + 2.0 * a * np.abs(ahead)) - 0.5 * at)
-        new_rate = rate + np.clip(brake - rate, -at, at)
-        delta = 0.5 * (rate + new_rate) * t
-        arrived = (np.abs(left - delta) <= 0.5 * at * t) & (np.abs(rate) <= at)
-        delta = np.where(arrived, left, delta)
-        new_rate = np.where(arrived, 0.0, new_rate)
-        self._reference_torque = self._reference_mass @ ((new_rate - rate) / t)
-        self.reference_rate = new_rate
-        self.reference = self.reference + delta
-        return delta
+        self.trajectory = ReferenceTrajectory(mass, accel, self.period)
 
     def _law(self, q, qd, t):
         if not self.ideal:
@@ -524,13 +477,13 @@ class LqrController(Controller):
             e = q - self.setpoint
             z[:n], z[n:2 * n], z[2 * n:] = e, qd, self.xi   # z = [q - r; qd; xi], reused
         else:
-            e = q - self.reference
-            z[:n], z[n:2 * n], z[2 * n:] = e, qd - self.reference_rate, self.xi
+            e = q - self.trajectory.position
+            z[:n], z[n:2 * n], z[2 * n:] = e, qd - self.trajectory.rate, self.xi
         u = self.gain @ z
         np.negative(u, out=u)                           # u = -K z, exactly as (-K) z
         if self._trajectory:
-            self._advance_reference()
-            u += self._reference_torque                 # M r_f'' over this period
+            self.trajectory.advance(self.setpoint)
+            u += self.trajectory.torque                 # M r_f'' over this period
         tau = self.saturate(self.feedforward + u)
         if not (self.anti_windup and self.saturated.any()):
             self.xi = self.xi - self.period * e
@@ -543,7 +496,7 @@ class LqrController(Controller):
         n, z, ff = self.n, self._z, self.feedforward
         est = self.estimator
         w = None
-        rate = 0.0 if not self._trajectory else self.reference_rate
+        rate = 0.0 if not self._trajectory else self.trajectory.rate
         if est is None:
             z[:n], z[n:2 * n] = e, qd - rate
         else:
@@ -557,8 +510,8 @@ class LqrController(Controller):
         if w is not None:
             u = u - w
         if self._trajectory:
-            delta = self._advance_reference()
-            u = u + self._reference_torque              # M r_f'' over this period
+            delta = self.trajectory.advance(self.setpoint)
+            u = u + self.trajectory.torque              # M r_f'' over this period
         tau = self.saturate(ff + u)
         if not (self.anti_windup and self.saturated.any()):
             self.xi = self.xi - self.period * e

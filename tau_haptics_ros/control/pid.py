@@ -34,6 +34,7 @@ import numpy as np
 
 from .base import Controller, ControllerError, check_fields
 from .sampled import check_sampled_stability
+from .trajectory import ReferenceTrajectory, siso_accelerations
 
 __all__ = ['PidTargets', 'PidGains', 'PidController', 'siso_plants']
 
@@ -56,6 +57,11 @@ class PidTargets:
         Derivative filter: the D term's high-frequency gain is limited to N Kp.
     tracking_ratio : float
         Anti-windup tracking time Tt = tracking_ratio * sqrt(Ti Td).
+    reference_headroom : float
+        h in 0..1: with h > 0 each PID regulates to a reference trajectory towards its
+        set-point, accelerated within h of its own motor's torque headroom over its own
+        inertia (trajectory.py, :func:`~.trajectory.siso_accelerations`), with the
+        feed-forward J_i r_f''; 0 (default, the paper's law): the set-point as it is.
     """
 
     natural_frequency: float = 100.0
@@ -65,11 +71,12 @@ class PidTargets:
     c: float = 0.0
     filter_n: float = 10.0
     tracking_ratio: float = 1.0
+    reference_headroom: float = 0.0
 
     def __post_init__(self):
         check_fields(self, 'PID target', ('natural_frequency', 'damping', 'pole_ratio',
                                           'filter_n', 'tracking_ratio'), 'a positive number')
-        for name in ('b', 'c'):
+        for name in ('b', 'c', 'reference_headroom'):
             value = getattr(self, name)
             if not (np.isfinite(value) and 0 <= value <= 1):
                 raise ControllerError(f'PID set-point weight {name}: expected 0..1, got '
@@ -150,6 +157,7 @@ class PidController(Controller):
         self.prev_dy = None
         self.origin = None              # the operating point o (rad), set by reset()
         self._weighted_for = None
+        self.trajectory = None          # ReferenceTrajectory with reference_headroom > 0
         if model is not None:
             self.design(model)
 
@@ -173,6 +181,11 @@ class PidController(Controller):
             self.__dict__.update(previous)
             raise
         self.set_feedforward(model.tau0)
+        h = self.targets.reference_headroom
+        if h > 0:     # SISO: each joint's own inertia and motor
+            self.trajectory = ReferenceTrajectory(
+                np.diag(inertia), siso_accelerations(inertia, model.tau0, self.torque_limits, h),
+                self.period)
         return self.pids
 
     def _set_gains(self, pids):
@@ -243,6 +256,8 @@ class PidController(Controller):
         self.deriv = np.zeros(self.n)
         self.integral = np.zeros(self.n)
         self.prev_dy = None
+        if self.trajectory is not None:
+            self.trajectory.reset(self.setpoint if q is None else self.check('q', q))
         if q is None:
             return
         y = self.check('q', q)
@@ -257,7 +272,12 @@ class PidController(Controller):
 
     def _weighted_setpoints(self):
         # o + c (r - o) and o + b (r - o), recomputed when reset() or track() (or an
-        # assignment) replaces the set-point: P = Kp (b (r - o) - (y - o)) = Kp (br - y)
+        # assignment) replaces the set-point: P = Kp (b (r - o) - (y - o)) = Kp (br - y);
+        # with a trajectory r is r_f, moving every period
+        if self.trajectory is not None:
+            r, o = self.trajectory.position, self.origin
+            d = r - o
+            return o + self.c * d, o + self.b * d
         r, o = self.setpoint, self.origin
         if self._weighted_for is not r:
             if o is None:
@@ -275,8 +295,13 @@ class PidController(Controller):
         self.deriv = self.ad * self.deriv + self.bd * (dy - self.prev_dy)
         self.prev_dy = dy
         v = self.feedforward + self.kp * (br - q) + self.integral + self.deriv
+        r = self.setpoint
+        if self.trajectory is not None:
+            r = self.trajectory.position
+            self.trajectory.advance(self.setpoint)
+            v = v + self.trajectory.torque               # J_i r_f'' over this period
         u = self.saturate(v)
-        self.integral = self.integral + self._ki_t * (self.setpoint - q)
+        self.integral = self.integral + self._ki_t * (r - q)
         if self.anti_windup:
             self.integral = self.integral + self._t_tt * (u - v)
         return u
