@@ -71,26 +71,6 @@ def test_the_trajectory_mass_matrix_is_pinocchios(tau):
     assert np.allclose(shares.max(axis=0), 0.5, rtol=1e-12)
 
 
-def test_at_rest_on_the_set_point_the_trajectory_changes_nothing(tau):
-    paper, _ = scenario.run_experiment(tau, 'lqr', params=PAPER)
-    shaped, _ = scenario.run_experiment(tau, 'lqr',
-                                        params={**PAPER, 'lqr.reference_headroom': 0.5})
-    assert np.array_equal(paper['q'], shaped['q']) and np.array_equal(paper['tau'],
-                                                                      shaped['tau'])
-
-
-@pytest.mark.parametrize('params, meets', [('lqr.yaml', False), ('lqr_workspace.yaml', True)])
-def test_the_workspace_lqr_meets_table_ii_where_the_papers_does_not(tau, params, meets):
-    case = pose_case(str(tau.source), 'lqr', HARDEST, params=str(config_path(params)))
-    assert case['error'] is None
-    assert case['meets_table_ii'] is meets, case['checks']
-    if meets:
-        assert case['settling_s'] < 0.1 and case['tcp_rot_rad'] < 1e-3
-        assert case['overshoot_pct'] < 2.0 and case['rise_s'] < 0.05
-    else:     # the paper's law there: settling and orientation (grid study, README)
-        assert not case['checks']['settling'] and not case['checks']['tcp_orientation']
-
-
 def test_a_headroom_outside_0_to_1_is_refused_by_name():
     for bad in (-0.1, 1.5, float('nan')):
         with pytest.raises(ControllerError, match='reference_headroom'):
@@ -135,21 +115,31 @@ def test_each_pid_accelerates_its_joint_within_its_own_motor(tau):
     assert np.array_equal(ctrl.trajectory.position, q0 + 0.01)
 
 
-def test_at_rest_the_pid_trajectory_changes_nothing(tau):
-    paper, _ = scenario.run_experiment(tau, 'pid', params=PAPER_PID)
-    shaped, _ = scenario.run_experiment(tau, 'pid',
-                                        params={**PAPER_PID, 'pid.reference_headroom': 0.5})
+@pytest.mark.parametrize('kind', ['lqr', 'pid'])
+def test_at_rest_on_the_set_point_the_trajectory_changes_nothing(tau, kind):
+    paper_params = PAPER if kind == 'lqr' else PAPER_PID
+    paper, _ = scenario.run_experiment(tau, kind, params=paper_params)
+    shaped, _ = scenario.run_experiment(
+        tau, kind, params={**paper_params, f'{kind}.reference_headroom': 0.5})
     assert np.array_equal(paper['q'], shaped['q']) and np.array_equal(paper['tau'],
                                                                       shaped['tau'])
 
 
-@pytest.mark.parametrize('params, meets', [('pid.yaml', False), ('pid_workspace.yaml', True)])
-def test_the_workspace_pids_meet_table_ii_where_the_papers_do_not(tau, params, meets):
-    case = pose_case(str(tau.source), 'pid', PID_HARD, params=str(config_path(params)))
+#: (controller, pose, parameter file, Table II met, the checks the paper's design fails)
+CASES = [('lqr', HARDEST, 'lqr.yaml', False, ('settling', 'tcp_orientation')),
+         ('lqr', HARDEST, 'lqr_workspace.yaml', True, ()),
+         ('pid', PID_HARD, 'pid.yaml', False, ('tcp_orientation',)),
+         ('pid', PID_HARD, 'pid_workspace.yaml', True, ())]
+
+
+@pytest.mark.parametrize('kind, pose, params, meets, failing', CASES,
+                         ids=[c[2] for c in CASES])
+def test_the_workspace_designs_meet_table_ii_where_the_papers_do_not(tau, kind, pose, params,
+                                                                     meets, failing):
+    case = pose_case(str(tau.source), kind, pose, params=str(config_path(params)))
     assert case['error'] is None
     assert case['meets_table_ii'] is meets, case['checks']
+    assert [k for k, ok in case['checks'].items() if not ok] == list(failing)
     if meets:
-        assert case['settling_s'] < 0.1 and case['overshoot_pct'] < 2.0
-        assert case['tcp_rot_rad'] < 1e-3
-    else:     # the paper's PIDs there: 1.94 mrad of rotation
-        assert not case['checks']['tcp_orientation']
+        assert case['settling_s'] < 0.1 and case['tcp_rot_rad'] < 1e-3
+        assert case['overshoot_pct'] < 2.0 and case['rise_s'] < 0.05
