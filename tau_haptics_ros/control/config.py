@@ -1,8 +1,10 @@
 """Controller configuration: the ROS parameter files, read the same way offline and in nodes.
 
-The parameter files (config/lqr.yaml, config/pid.yaml; config/lqr_realistic.yaml and
-config/pid_realistic.yaml for the device with encoder counts and a torque delay) hold one
-node's ``ros__parameters``; nested keys become dotted parameter names
+The parameter files (config/lqr.yaml, config/pid.yaml: the paper's designs;
+config/lqr_realistic.yaml and config/pid_realistic.yaml for the device with encoder counts
+and a torque delay; config/lqr_workspace.yaml and config/pid_workspace.yaml: stiffer designs
+with a reference trajectory, for walls anywhere in the workspace) hold one node's
+``ros__parameters``; nested keys become dotted parameter names
 (``lqr.position_weight``), as in ROS 2.
 
 The parameters of the sampled-data designs (see control/lqr.py, estimator.py, sampled.py):
@@ -22,6 +24,10 @@ The parameters of the sampled-data designs (see control/lqr.py, estimator.py, sa
 ``lqr.disturbance_noise`` (N m, default 0)
     Kalman: standard deviation of the per-period change of a constant-disturbance torque
     state, estimated and cancelled; 0 leaves the state out.
+``lqr.reference_headroom``, ``pid.reference_headroom`` (0..1, default 0)
+    The fraction of the motors' torque headroom a set-point change may use to accelerate
+    the reference trajectory the controller regulates to (control/trajectory.py); 0 is the
+    paper's law, the set-point as it is.
 
 And of the gains over the workspace (control/schedule.py):
 
