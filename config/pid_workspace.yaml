@@ -1,6 +1,6 @@
 # wall_controller with six independent 2-DOF PIDs for the whole workspace: the paper's SISO
 # design (config/pid.yaml, pole placement on each joint's own inertia at the set-point)
-# with the closed loop at 200 rad/s instead of 100, so that the paper's push stays within
+# with the closed loop at 250 rad/s instead of 100, so that the paper's push stays within
 # Table II's orientation limit across the box, and each joint's set-point change made a
 # trajectory within half its motor's headroom (reference_headroom; the set-point weights
 # b = c = 1 then act on that smooth reference) so that the stiffer loop's steps do not
@@ -23,7 +23,7 @@ wall_controller:
       half_side: 0.0              # m per axis; 0: the URDF's <workspace> (TAU: 0.025)
       half_angle: 0.0             # rad per angle; 0: the URDF's (TAU: 10 deg); may only narrow it
     pid:
-      natural_frequency: 200.0    # rad/s, closed loop (the paper's 100 x 2)
+      natural_frequency: 250.0    # rad/s, closed loop (the paper's 100 x 2.5)
       damping: 0.78               # closed loop (paper)
       pole_ratio: 1.1             # third closed-loop pole at -1.1 * natural_frequency
       setpoint_weight_b: 1.0      # proportional set-point weight (on the trajectory)
