@@ -454,7 +454,7 @@ class LqrController(Controller):
         self.setpoint = new
 
     def _target(self):
-        # the r the loop regulates to: r_f with the prefilter, else the set-point
+        # the r the loop regulates to: r_f with the trajectory, else the set-point
         return self.setpoint if not self._trajectory else self.trajectory.position
 
     def set_reference_dynamics(self, mass, tau0):
@@ -496,14 +496,15 @@ class LqrController(Controller):
         n, z, ff = self.n, self._z, self.feedforward
         est = self.estimator
         w = None
-        rate = 0.0 if not self._trajectory else self.trajectory.rate
         if est is None:
-            z[:n], z[n:2 * n] = e, qd - rate
+            z[:n], z[n:2 * n] = e, qd
         else:
             s = est.update(e)
-            z[:n], z[n:2 * n] = s[:n], s[n:2 * n] - rate
+            z[:2 * n] = s[:2 * n]
             if est.nw:
                 w = s[2 * n:]
+        if self._trajectory:
+            z[n:2 * n] -= self.trajectory.rate          # the velocity error qd - r_f'
         z[2 * n:3 * n] = self.xi
         z[3 * n:] = (self.inflight - ff).reshape(-1)
         u = -(self.gain @ z)

@@ -79,8 +79,8 @@ class PidTargets:
         for name in ('b', 'c', 'reference_headroom'):
             value = getattr(self, name)
             if not (np.isfinite(value) and 0 <= value <= 1):
-                raise ControllerError(f'PID set-point weight {name}: expected 0..1, got '
-                                      f'{value!r}')
+                what = name if name == 'reference_headroom' else f'set-point weight {name}'
+                raise ControllerError(f'PID {what}: expected 0..1, got {value!r}')
 
 
 @dataclass(frozen=True)

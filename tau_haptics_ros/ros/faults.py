@@ -143,8 +143,9 @@ def _node_args(scenario, mech, params):
     # ``params`` (a parameter file) is the controller's where it is of the scenario's kind
     kind = 'pid' if scenario == 'controller_stall' else 'lqr'
     watchdog = LOAD_STATE_TIMEOUT.get(scenario, STATE_TIMEOUT)
-    if params is not None and load_params(params)['controller'] == kind:
-        path, flat = str(params), load_params(params)
+    given = None if params is None else load_params(params)
+    if given is not None and given['controller'] == kind:
+        path, flat = str(params), given
     else:
         path, flat = config_path(f'{kind}.yaml'), params_for(mech, kind)
     per_node = mechanism_args(mech, flat)
