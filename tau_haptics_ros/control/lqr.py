@@ -394,7 +394,10 @@ class LqrController(Controller):
             if self.trajectory is None:
                 raise ControllerError('LQR reference trajectory: no mass matrix yet '
                                       '(design(model) or set_reference_dynamics)')
-            self.trajectory.reset(self.setpoint if q is None else self.check('q', q))
+            # from the measured state: a controller taking over mid-approach continues
+            # the motion, not a trajectory restarted at rest that then catches up faster
+            moving = None if q is None or qd is None else self.check('qd', qd)
+            self.trajectory.reset(self.setpoint if q is None else self.check('q', q), moving)
         if not self.ideal:
             self._reset_augmented(q, qd, tau)
             return
@@ -404,7 +407,8 @@ class LqrController(Controller):
         kq, kv, ki = np.split(self.gain, 3, axis=1)
         if tau is not None:
             qd = np.zeros(self.n) if qd is None else self.check('qd', qd)
-            rhs = -kq @ e - kv @ qd + self.feedforward - self.check('tau', tau)
+            rhs = -kq @ e - kv @ (qd - self._target_rate()) + self.feedforward \
+                - self.check('tau', tau)
         else:
             rhs = -(1.0 - self.weights.setpoint_weight) * (kq @ e)
         self.xi = np.linalg.lstsq(ki, rhs, rcond=None)[0]
@@ -426,7 +430,8 @@ class LqrController(Controller):
             return
         u_line = (self.inflight - ff).reshape(-1)
         if tau is not None:
-            rhs = ff - tau - kq @ e - kv @ v - ku @ u_line - (0.0 if w is None else w)
+            rhs = (ff - tau - kq @ e - kv @ (v - self._target_rate()) - ku @ u_line
+                   - (0.0 if w is None else w))
         else:
             rhs = -(1.0 - self.weights.setpoint_weight) * (kq @ e)
         self.xi = np.linalg.lstsq(ki, rhs, rcond=None)[0]
@@ -456,6 +461,10 @@ class LqrController(Controller):
     def _target(self):
         # the r the loop regulates to: r_f with the trajectory, else the set-point
         return self.setpoint if not self._trajectory else self.trajectory.position
+
+    def _target_rate(self):
+        # r's rate (rad/s): r_f' with the trajectory, else 0 (a held set-point)
+        return 0.0 if not self._trajectory else self.trajectory.rate
 
     def set_reference_dynamics(self, mass, tau0):
         """Set the reference trajectory's mass matrix and, from it, its acceleration bounds.

@@ -256,8 +256,9 @@ class PidController(Controller):
         self.deriv = np.zeros(self.n)
         self.integral = np.zeros(self.n)
         self.prev_dy = None
-        if self.trajectory is not None:
-            self.trajectory.reset(self.setpoint if q is None else self.check('q', q))
+        if self.trajectory is not None:     # from the measured state, as the LQR's
+            moving = None if q is None or qd is None else self.check('qd', qd)
+            self.trajectory.reset(self.setpoint if q is None else self.check('q', q), moving)
         if q is None:
             return
         y = self.check('q', q)

@@ -75,10 +75,10 @@ class ReferenceTrajectory:
         self.rate = np.zeros(n)               # r_f' (rad/s)
         self.torque = np.zeros(n)             # M r_f'' over the last period (N m)
 
-    def reset(self, position):
-        """Start at rest at ``position`` (rad)."""
+    def reset(self, position, rate=None):
+        """Start at ``position`` (rad), moving at ``rate`` (rad/s; default at rest)."""
         self.position = np.array(position, dtype=float)
-        self.rate = np.zeros(len(self.accel))
+        self.rate = np.zeros(len(self.accel)) if rate is None else np.array(rate, dtype=float)
         self.torque = np.zeros(len(self.accel))
 
     def advance(self, setpoint):
