@@ -33,9 +33,9 @@ PYTEST_ARGS ?=
 TEST_ENV = ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_STATIC_PEERS= \
            ROS_DOMAIN_ID=$$(( $$$$ % 100 + 100 ))
 
-.PHONY: venv test demo mutants clean
+.PHONY: venv native test demo mutants clean
 
-venv: $(STAMP)
+venv: $(STAMP) native
 
 $(VENV_PY):
 	@if [ -z "$(PYTHON)" ]; then echo "error: neither python3.11 nor python3 found" >&2; exit 1; fi
@@ -56,13 +56,24 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml | $(VENV_PY)
 	@touch $(STAMP)
 	@echo "==> $(VENV) is ready"
 
-test: $(STAMP)
+# The simulator's C++ hot path (tau_haptics_ros/_physics.cpp; about 3 minutes of g++ on 2
+# cores), against the headers of the pinned pin, cmeel-eigen and pybind11 wheels. NATIVE=0
+# skips it: the simulator then runs its Python path (the same results, some 2-3x slower).
+NATIVE ?= 1
+
+native: $(STAMP)
+ifeq ($(NATIVE),1)
+	@echo "==> building the native physics (tau_haptics_ros/_physics.cpp; ~3 min the first time)"
+	$(VENV_PY) -m tau_haptics_ros.build_native
+endif
+
+test: $(STAMP) native
 	@export $(TEST_ENV); \
 	  echo "==> running tests (ROS_DOMAIN_ID=$$ROS_DOMAIN_ID," \
 	       "ROS_AUTOMATIC_DISCOVERY_RANGE=$$ROS_AUTOMATIC_DISCOVERY_RANGE)"; \
 	  $(VENV_PY) -m pytest -q test $(PYTEST_ARGS)
 
-demo: $(STAMP)
+demo: $(STAMP) native
 	@echo "==> python -m tau_haptics_ros model"
 	@$(VENV_PY) -m tau_haptics_ros model
 	@export $(TEST_ENV); \
@@ -83,5 +94,6 @@ mutants: $(STAMP) $(MUTANTS_STAMP)
 	@$(VENV_PY) test/mutants_report.py
 
 clean:
+	rm -f tau_haptics_ros/_physics*.so tau_haptics_ros/_physics*.partial
 	rm -rf $(VENV) build install log out .pytest_cache *.egg-info mutants mutants.log
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -37,7 +37,7 @@
 import numpy as np
 import pinocchio as pin
 
-from . import kinematics
+from . import kinematics, native
 
 __all__ = ['generalized_forces', 'forward_dynamics', 'equilibrium_torque',
            'reduced_mass_matrix', 'kinetic_energy', 'potential_energy', 'Simulator',
@@ -205,6 +205,14 @@ class Simulator:
     armature : array_like, optional
         Inertia (nv; kg m^2 or kg) added to each joint's armature, in a copy of the model
         that this simulator alone uses (the mechanism's model is left as it is).
+    engine : {'auto', 'native', 'python'}
+        Who integrates the common steps (RK4 without contacts, and the friction step with its
+        cache built): ``'native'`` the compiled ``_physics`` (native.py: Pinocchio's C++, the
+        model rebuilt and checked against the bindings), ``'python'`` this class's Python
+        path; ``'auto'`` (default) native where it is built and takes the model. Every other
+        case (stops near, steps in pieces, building the friction cache) is Python's in both.
+        The two agree to rounding (test_native). :attr:`engine` tells which runs,
+        :attr:`engine_note` why not native.
 
     Notes
     -----
@@ -229,9 +237,12 @@ class Simulator:
     """
 
     def __init__(self, mech, dt=2.5e-4, q0=None, v0=None, torque_limits=True,
-                 friction=None, joint_stops=False, armature=None):
+                 friction=None, joint_stops=False, armature=None, engine='auto'):
         if not dt > 0:
             raise ValueError(f'dt: expected a positive step in s, got {dt!r}')
+        if engine not in native.ENGINES:
+            raise ValueError(f'engine: expected one of {", ".join(map(repr, native.ENGINES))}, '
+                             f'got {engine!r}')
         self.mech = mech
         self.dt = float(dt)
         nv = mech.nv
@@ -268,6 +279,17 @@ class Simulator:
         self._acc = np.zeros(2 * nv)     # k1 + 2 k2 + 2 k3 + k4
         self._tmp = np.zeros(2 * nv)
         self._setup_contacts(friction, joint_stops)
+        self._plant, self.engine_note = None, 'engine python asked for'
+        if engine != 'python':
+            self._plant, self.engine_note = native.plant(
+                self._model, self._data, self._cmodels, self._cdatas, self._prox,
+                self._tcp_frame, self._x[:nv])
+            if self._plant is None and engine == 'native':
+                raise RuntimeError(f'engine native: not available: {self.engine_note}')
+        #: who integrates the common steps: 'native' or 'python'
+        self.engine = 'python' if self._plant is None else 'native'
+        self._no_wrench = np.zeros(0)
+        self._plant_cache = None         # the friction cache handed to the plant
 
     # -- friction and joint stops ----------------------------------------------------------
     def _setup_contacts(self, friction, joint_stops):
@@ -496,6 +518,11 @@ class Simulator:
     def _rk4(self, wrench, first_in_buffer=False):
         # first_in_buffer: the caller left k1's acceleration in the stage buffer (see
         # _contact_step)
+        if self._plant is not None and not first_in_buffer:
+            self._x = self._plant.rk4(self._x, self._tau_tree, self.dt,
+                                      self._no_wrench if wrench is None else wrench)
+            self.t += self.dt
+            return
         dt, x, acc, tmp = self.dt, self._x, self._acc, self._tmp
         xs, k = self._xs, self._k
         half = 0.5 * dt
@@ -562,9 +589,58 @@ class Simulator:
             for _ in range(int(steps)):
                 self._rk4(wrench)
             return tau
+        native = self._plant is not None and tcp_force is not None and wrench is None and \
+            self._fric_idx.size > 0
         for _ in range(int(steps)):
-            self._guarded_step(wrench, tcp_force)
+            if not (native and self._native_step(tcp_force)):
+                self._guarded_step(wrench, tcp_force)
         return tau
+
+    def _native_step(self, tcp_force):
+        """Take the common step with friction and the hand in the plant; False if not common.
+
+        Common: no joint near a stop nor fast (the scan), none stopped in the last step, the
+        friction cache built; the step is then ``_guarded_step``'s, in two native calls
+        (the TCP's state, then the friction step with the hand's force held), and a step that
+        ends fast is taken again from its start as there. Not common: nothing was done.
+        """
+        if self._scan() or self._stopped:
+            return False
+        cache = self._g_fric
+        if cache is None or cache[2] != self.dt or self._f_guess is None or \
+                self._g_age + 1 >= 8:          # (_g_valid would look at G this step)
+            return False
+        self._g_age += 1
+        plant, start, dt = self._plant, self._x, self.dt
+        if self._plant_cache is not cache:
+            _, gain, _, cols, guess_gain = cache
+            plant.set_friction(self._fric_idx.tolist(), gain, guess_gain, cols,
+                               self._fric_level)
+            self._plant_cache = cache
+        position, velocity = plant.tcp_start(start)
+        force = tcp_force(position, velocity, dt)
+        self._near = False
+        self._x, f = plant.friction_rk4(start, self._tau_tree, dt, self._f_guess, force)
+        t, self.t = self.t, self.t + dt
+        self._last_rows, self._last_f = self._fric_idx, f
+        self._f_guess = f
+        if not self._scan():
+            return True
+        # as _guarded_step: a step that ends fast again from its start, in pieces for the
+        # speed it reached, the hand's force of the start held; a non-finite one regularised
+        held = np.dot(force, plant.tcp(start)[2][:3])
+        try:
+            after = self._motion()
+            if after > MAX_STEP_MOTION and after > 2.0 * self._motion(start):
+                self._x, self.t = start, t
+                self._pieces(min(int(np.ceil(after / MAX_STEP_MOTION)), MAX_STEP_SPLIT),
+                             None, None, None, held)
+                after = self._motion()
+        except np.linalg.LinAlgError:
+            after = np.nan
+        if not after < np.inf:
+            self._retry_proximal(start, t, None, None, held)
+        return True
 
     def _motion(self, x=None):
         """Return the largest joint motion at the velocities of ``x`` over a step (rad, m)."""
@@ -598,13 +674,16 @@ class Simulator:
         jac, held = None, None
         if tcp_force is not None:
             nv = self.mech.nv
-            jac = pin.computeFrameJacobian(self._model, self._data, start[:nv],
-                                           self._tcp_frame,
-                                           pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-            linear = jac[:3]
-            position = self._data.oMf[self._tcp_frame].translation.tolist()
-            force = tcp_force(position, (linear @ start[nv:]).tolist(), self.dt)
-            held = np.dot(force, linear)        # J_v^T F, held over the step's pieces
+            if self._plant is not None:
+                position, velocity, jac = self._plant.tcp(start)
+                force = tcp_force(position.tolist(), velocity.tolist(), self.dt)
+            else:
+                jac = pin.computeFrameJacobian(self._model, self._data, start[:nv],
+                                               self._tcp_frame,
+                                               pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+                position = self._data.oMf[self._tcp_frame].translation.tolist()
+                force = tcp_force(position, (jac[:3] @ start[nv:]).tolist(), self.dt)
+            held = np.dot(force, jac[:3])       # J_v^T F, held over the step's pieces
         hot = self._scan()
         before = self._motion() if hot else 0.0
         pieces = 1 if before <= MAX_STEP_MOTION else \
@@ -621,27 +700,35 @@ class Simulator:
         except np.linalg.LinAlgError:       # a friction or stop solve on a non-finite state
             after = np.nan
         if not after < np.inf:
-            # NaN or inf: the closures' KKT system was singular on the way (the closure
-            # Jacobian lost rank at a singular configuration): again from the start, in the
-            # finest pieces, with Pinocchio's proximal (regularised) solve
-            self._x, self.t = start, t
-            prox = self._prox
-            self._prox = pin.ProximalSettings(1e-12, 1e-12, 1e-8, 50)
+            self._retry_proximal(start, t, wrench, jac, held)
+
+    def _retry_proximal(self, start, t, wrench, jac, held):
+        """Take a step that ended non-finite again from ``start``, regularised; or raise.
+
+        NaN or inf: the closures' KKT system was singular on the way (the closure Jacobian
+        lost rank at a singular configuration): again from the start, in the finest pieces,
+        with Pinocchio's proximal (regularised) solve, in Python (the native plant's solve is
+        the plain one).
+        """
+        self._x, self.t = start, t
+        prox, plant = self._prox, self._plant
+        self._prox = pin.ProximalSettings(1e-12, 1e-12, 1e-8, 50)
+        self._plant = None
+        self._g_cols, self._g_q, self._g_fric = {}, None, None
+        try:
+            self._pieces(MAX_STEP_SPLIT, wrench, jac, None, held)
+            after = self._motion()
+        except np.linalg.LinAlgError:
+            after = np.nan
+        finally:
+            self._prox, self._plant = prox, plant
             self._g_cols, self._g_q, self._g_fric = {}, None, None
-            try:
-                self._pieces(MAX_STEP_SPLIT, wrench, jac, None, held)
-                after = self._motion()
-            except np.linalg.LinAlgError:
-                after = np.nan
-            finally:
-                self._prox = prox
-                self._g_cols, self._g_q, self._g_fric = {}, None, None
-            if not after < np.inf:
-                raise FloatingPointError(
-                    f'simulation diverged at t = {t:.6f} s (a non-finite state from q = '
-                    f'{np.round(start[:self.mech.nv], 4).tolist()} rad): the closed chain '
-                    f'passed a singular configuration (TAU: the gimbal lock of a ball joint '
-                    f'modelled as three revolute joints with massless links between them)')
+        if not after < np.inf:
+            raise FloatingPointError(
+                f'simulation diverged at t = {t:.6f} s (a non-finite state from q = '
+                f'{np.round(start[:self.mech.nv], 4).tolist()} rad): the closed chain '
+                f'passed a singular configuration (TAU: the gimbal lock of a ball joint '
+                f'modelled as three revolute joints with massless links between them)')
 
     def _pieces(self, pieces, wrench, jac, near, held):
         # jac: the TCP Jacobian at the start of the first piece, if computed already; near:
@@ -714,6 +801,17 @@ class Simulator:
                 _, f, cols = self._contact_forces(None, False)
                 tau[fric] += f
                 self._stage_buf[self._a_start:] += cols @ f     # k1 = a0 + G f
+            elif self._plant is not None:
+                if self._plant_cache is not cache:
+                    _, gain, _, cols, guess_gain = cache
+                    self._plant.set_friction(fric.tolist(), gain, guess_gain, cols,
+                                             self._fric_level)
+                    self._plant_cache = cache
+                self._x, f = self._plant.friction_rk4(x, tau, self.dt, self._f_guess)
+                self.t += self.dt
+                self._last_rows, self._last_f = fric, f
+                self._f_guess = f
+                return
             else:
                 _, gain, _, cols, guess_gain = cache
                 guess = self._f_guess

@@ -107,6 +107,9 @@ class VirtualDevice:
     config : DeviceConfig or str, optional
         The sensing and actuation effects (:mod:`~tau_haptics_ros.sim.sensing`); a preset
         name ``'ideal'`` or ``'realistic'``; None: ideal.
+    engine : {'auto', 'native', 'python'}
+        Who integrates the physics' common steps (:class:`~tau_haptics_ros.dynamics.Simulator`);
+        default native where built.
 
     Attributes
     ----------
@@ -127,7 +130,7 @@ class VirtualDevice:
     """
 
     def __init__(self, mech, period=1e-3, substeps=SUBSTEPS, q0=None, profile=None,
-                 config=None):
+                 config=None, engine='auto'):
         if int(substeps) < 1:
             raise ValueError(f'substeps: expected an integer >= 1, got {substeps!r}')
         cfg = device_config(config)
@@ -146,7 +149,7 @@ class VirtualDevice:
             armature = mech.full_from_actuated(np.zeros(len(mech.actuated_idx)),
                                                fill=cfg.passive_armature)
         self.sim = Simulator(mech, dt=self.period / self.substeps, q0=q0, friction=friction,
-                             joint_stops=cfg.joint_stops, armature=armature)
+                             joint_stops=cfg.joint_stops, armature=armature, engine=engine)
         self.profile = WrenchProfile() if profile is None else profile
         self.steps = 0
         self.applied = np.zeros(len(mech.actuated_idx))

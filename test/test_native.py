@@ -1,0 +1,108 @@
+"""The native physics (``_physics.cpp``) against the Python path it replaces on the hot path.
+
+Two builds of Pinocchio's algorithms on two models built independently (the bindings' from the
+URDF, the module's from the joints handed over) must give the same accelerations; a run of the
+device on either engine must give the same trajectory, ideal and realistic.
+"""
+
+import pathlib
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from tau_haptics_ros import kinematics, native
+from tau_haptics_ros.dynamics import Simulator
+from tau_haptics_ros.mechanism import Mechanism
+from tau_haptics_ros.resources import urdf_path
+from tau_haptics_ros.sim.closed_loop import run_device
+from tau_haptics_ros.sim.device import VirtualDevice
+from tau_haptics_ros.sim.scenario import PUSH, PUSH_REALISTIC, paper_setup
+
+TEST_URDF_DIR = pathlib.Path(__file__).resolve().parent / 'urdf'
+
+
+def test_the_module_is_built():
+    """`make native` built it: the hot path the benchmark and the soak rely on is there."""
+    ok, why = native.available()
+    assert ok, why
+
+
+@pytest.mark.parametrize('name', ['tau', 'fivebar', 'fourbar6d', 'serial_arm', 'pendulum'])
+def test_accelerations_agree_with_the_bindings(name):
+    """Random states and forces: the constrained accelerations agree to 1e-12 (relative)."""
+    path = urdf_path() if name == 'tau' else TEST_URDF_DIR / f'{name}.urdf'
+    mech = Mechanism.from_urdf(path)
+    plant, why = native.plant(mech.model, mech.data, mech.constraint_models,
+                              mech.constraint_datas, mech.proximal_settings, mech.tcp_frame,
+                              mech.q_home)
+    assert plant is not None, why
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = mech.q_home + rng.uniform(-0.05, 0.05, mech.nv)
+        v = rng.uniform(-2, 2, mech.nv)
+        tau = rng.uniform(-2, 2, mech.nv)
+        reference = pin.constraintDynamics(mech.model, mech.data, q, v, tau,
+                                           mech.constraint_models, mech.constraint_datas,
+                                           mech.proximal_settings)
+        ours = plant.dynamics(q, v, tau)
+        assert np.abs(ours - reference).max() <= 1e-12 * max(1.0, np.abs(reference).max())
+        position, velocity, jac = plant.tcp(np.concatenate([q, v]))
+        assert np.allclose(position, kinematics.tcp_pose(mech, q)[:3], atol=1e-14, rtol=0)
+        full = np.asarray(kinematics.tcp_jacobian_full(mech, q)).reshape(6, mech.nv)
+        assert np.allclose(jac, full, atol=1e-13, rtol=0)
+        assert np.allclose(velocity, jac[:3] @ v, atol=1e-14, rtol=0)
+
+
+def test_bad_shapes_are_refused_with_the_expected_size():
+    mech = Mechanism.from_urdf(urdf_path())
+    sim = Simulator(mech, dt=1e-3, engine='native')
+    with pytest.raises(ValueError, match='q: expected 12 values, got 3'):
+        sim._plant.dynamics(np.zeros(3), np.zeros(12), np.zeros(12))
+    with pytest.raises(ValueError, match='wrench: expected 6 values or none'):
+        sim._plant.rk4(sim.state, np.zeros(12), 1e-3, np.zeros(4))
+
+
+def test_engine_is_checked():
+    mech = Mechanism.from_urdf(urdf_path())
+    with pytest.raises(ValueError, match="engine: expected one of 'auto', 'native', 'python', "
+                                         "got 'fast'"):
+        Simulator(mech, engine='fast')
+    assert Simulator(mech).engine == 'native'
+    assert Simulator(mech, engine='python').engine == 'python'
+
+
+def _runs(mech, kind, sensing, push):
+    out = {}
+    for engine in ('python', 'native'):
+        loop, device = paper_setup(mech, kind, sensing=sensing)
+        device = VirtualDevice(mech, device.period, device.substeps, q0=device.q,
+                               profile=device.profile, config=device.config, engine=engine)
+        assert device.sim.engine == engine
+        out[engine] = run_device(device, loop.command, push['duration_s'])
+    return out['python'], out['native']
+
+
+@pytest.mark.parametrize('kind', ['lqr', 'pid'])
+def test_ideal_run_is_the_same_on_both_engines(kind):
+    """The paper's experiment: every joint and torque of the record agree to 1e-12."""
+    mech = Mechanism.from_urdf(urdf_path())
+    python, ours = _runs(mech, kind, 'ideal', PUSH)
+    assert np.abs(ours['q'] - python['q']).max() <= 1e-12
+    assert np.abs(ours['tau'] - python['tau']).max() <= 1e-9
+    assert np.abs(python['q'] - python['q'][0]).max() > 1e-5      # the push moved it
+
+
+@pytest.mark.parametrize('kind', ['lqr', 'pid'])
+def test_realistic_run_is_the_same_on_both_engines(kind):
+    """Encoders, friction (the native friction step), the hand, the DAC: the same record.
+
+    Quantized readings and torques agree exactly unless rounding puts a joint on the other
+    side of a count edge; they did not here, and the joints agree to 1e-12 rad.
+    """
+    mech = Mechanism.from_urdf(urdf_path())
+    python, ours = _runs(mech, kind, 'realistic', PUSH_REALISTIC)
+    assert np.abs(ours['q'] - python['q']).max() <= 1e-12
+    assert np.array_equal(ours['q_meas'], python['q_meas'])
+    assert np.array_equal(ours['applied'], python['applied'])
+    assert np.abs(python['q'] - python['q'][0]).max() > 1e-5
