@@ -114,20 +114,29 @@ def realistic_benchmark(mech, kind='pid', repeat=3):
 
     Returns ``sim_rtf_realistic`` (simulated s per wall s, best of ``repeat``: encoders,
     the driver's velocity, the delay, friction, the DAC, stops, the hand; the controller of
-    ``config/<kind>_realistic.yaml``) and ``device_rtf_realistic`` / ``device_rtf_ideal``:
-    the bare device, a constant command, under each preset.
+    ``config/<kind>_realistic.yaml``; the physics on ``sim_engine``, native where built),
+    ``sim_rtf_realistic_python`` (the same on the Python physics, runs interleaved) and
+    ``native_speedup_realistic`` (their ratio), and ``device_rtf_realistic`` /
+    ``device_rtf_ideal``: the bare device, a constant command, under each preset.
     """
     from .sim.closed_loop import run_device
     from .sim.device import VirtualDevice
     from .sim.scenario import PUSH_REALISTIC, paper_profile, paper_setup
     from .sim.sensing import device_config
-    best = np.inf
+    best = {'auto': np.inf, 'python': np.inf}
+    engine = None
     for _ in range(repeat):
-        loop, device = paper_setup(mech, kind, sensing='realistic')
-        start = time.perf_counter()
-        run_device(device, loop.command, PUSH_REALISTIC['duration_s'])
-        best = min(best, time.perf_counter() - start)
-    out = {'sim_rtf_realistic': PUSH_REALISTIC['duration_s'] / best}
+        for which in best:                      # interleaved: the same load on both
+            loop, device = paper_setup(mech, kind, sensing='realistic', engine=which)
+            start = time.perf_counter()
+            run_device(device, loop.command, PUSH_REALISTIC['duration_s'])
+            best[which] = min(best[which], time.perf_counter() - start)
+            if which == 'auto':
+                engine = device.sim.engine
+    out = {'sim_rtf_realistic': PUSH_REALISTIC['duration_s'] / best['auto'],
+           'sim_engine': engine,
+           'sim_rtf_realistic_python': PUSH_REALISTIC['duration_s'] / best['python'],
+           'native_speedup_realistic': best['python'] / best['auto']}
     steps = 300
     for preset in ('ideal', 'realistic'):
         hold = np.zeros(len(mech.actuated_idx))

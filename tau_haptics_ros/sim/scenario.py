@@ -124,12 +124,12 @@ def wall_configuration(mech, pose=None):
 
 
 def paper_setup(mech, kind, params=None, model=None, push=None, substeps=SUBSTEPS,
-                sensing='ideal', pose=None, schedule=None):
+                sensing='ideal', pose=None, schedule=None, engine='auto'):
     """Return the experiment's wall loop, holding the wall, and its device with the push.
 
     Arguments as :func:`run_experiment`; nothing has run yet. The device rests at the
     wall's pose (``pose``, default the TCP's home), where the LQR's default model is
-    linearised.
+    linearised. ``engine``: the device's physics engine (``VirtualDevice``).
     """
     if params is None:
         params = params_for(mech, kind, sensing)
@@ -143,7 +143,8 @@ def paper_setup(mech, kind, params=None, model=None, push=None, substeps=SUBSTEP
     if push is None:
         push = push_of(sensing)
     return loop, VirtualDevice(mech, loop.controller.period, substeps, q0=q_full,
-                               profile=paper_profile(push), config=device_config(sensing))
+                               profile=paper_profile(push), config=device_config(sensing),
+                               engine=engine)
 
 
 def params_for(mech, kind, sensing='ideal', path=None):
