@@ -102,6 +102,7 @@ def test_free_running_on_its_own_defaults_is_the_realistic_device(tau, ros_node,
     assert probe.status['late_commands'] == 100
     assert probe.status['wall_time_s'] > 0
     assert probe.status['sensing'] == 'realistic' and probe.status['assembly_changed_s'] is None
+    assert probe.status['physics_engine'] == 'native'       # make native built it
     assert len(probe.states) == 101   # at wall-clock rate, the first state and one a step
     # no command: gravity pulls the device away from home
     q0, q1 = np.array(probe.states[0].position), np.array(probe.states[-1].position)

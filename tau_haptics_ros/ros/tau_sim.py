@@ -46,7 +46,8 @@ of delay, Coulomb friction, a 12-bit torque DAC, joint stops, assembly detection
 user's hand on the handle) or ``ideal`` (the paper's world: exact states, no delay). The
 actuated joints' ``joint_states`` are then what the device measures (counts, the driver's
 velocity); the passive joints', ``tcp_pose`` and the status are the simulation's truth, for
-analysis. The status adds ``sensing``, ``at_stops`` (joints at a URDF limit now),
+analysis. The status adds ``sensing``, ``physics_engine`` (``native``: the simulator's C++
+hot path, ``python`` where it is not built), ``at_stops`` (joints at a URDF limit now),
 ``stop_events`` and ``assembly_changed_s`` (simulated time the device left the assembly
 branch it started on, or null).
 
@@ -455,7 +456,8 @@ class TauSimNode(Node):
                             else (self.stopped_at or time.monotonic()) - self.started_at),
             'started': self.started, 'done': self.done, 'matched': self._matched_seen,
             'pid': self.pid, 'sensing': self.p['sensing'], 'scheduling': self.scheduling,
-            'at_stops': list(self.device.at_stops), 'stop_events': self.device.stop_events,
+            'physics_engine': self.device.sim.engine, 'at_stops': list(self.device.at_stops),
+            'stop_events': self.device.stop_events,
             'assembly_changed_s': self.device.assembly_changed_at})))
 
 
