@@ -71,7 +71,7 @@ test: $(STAMP) native
 	@export $(TEST_ENV); \
 	  echo "==> running tests (ROS_DOMAIN_ID=$$ROS_DOMAIN_ID," \
 	       "ROS_AUTOMATIC_DISCOVERY_RANGE=$$ROS_AUTOMATIC_DISCOVERY_RANGE)"; \
-	  $(VENV_PY) -m pytest -q test $(PYTEST_ARGS)
+	  TAU_HAPTICS_NATIVE=$(NATIVE) $(VENV_PY) -m pytest -q test $(PYTEST_ARGS)
 
 demo: $(STAMP) native
 	@echo "==> python -m tau_haptics_ros model"

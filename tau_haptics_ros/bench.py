@@ -156,7 +156,9 @@ def sim_breakdown(mech, kind, substeps, dynamics_s):
 
     The loop of ``run_device`` timed part by part (reading the state, the wall loop's
     command, recording the TCP pose and wrench, the device's step), with the bare dynamics
-    calls of the same run (``dynamics_s`` per period) split out of the device's step.
+    calls of the same run (``dynamics_s`` per period) split out of the device's step. The
+    split is by the Python calls' cost: on the native physics the device's stages are C++
+    calls, which cost about as much each (see the README's Benchmarks).
     """
     from .sim.scenario import PUSH, paper_setup
     loop, device = paper_setup(mech, kind, substeps=substeps)

@@ -3,8 +3,12 @@
 Two builds of Pinocchio's algorithms on two models built independently (the bindings' from the
 URDF, the module's from the joints handed over) must give the same accelerations; a run of the
 device on either engine must give the same trajectory, ideal and realistic.
+
+`make test` builds the module first and these tests then require it; with `make NATIVE=0
+test` (TAU_HAPTICS_NATIVE=0: no compiler) the ones that need it skip, saying why.
 """
 
+import os
 import pathlib
 
 import numpy as np
@@ -20,6 +24,10 @@ from tau_haptics_ros.sim.device import VirtualDevice
 from tau_haptics_ros.sim.scenario import PUSH, PUSH_REALISTIC, paper_setup
 
 TEST_URDF_DIR = pathlib.Path(__file__).resolve().parent / 'urdf'
+#: the run expects the native physics built (`make test`; 0 with `make NATIVE=0 test`)
+EXPECTED = os.environ.get('TAU_HAPTICS_NATIVE', '1') != '0'
+pytestmark = pytest.mark.skipif(not EXPECTED and not native.available()[0],
+                                reason='built without the native physics (make NATIVE=0)')
 
 
 def test_the_module_is_built():

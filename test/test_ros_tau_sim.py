@@ -1,6 +1,7 @@
 """The tau_sim node over real DDS: lockstep, missed steps, saturation, free-running mode."""
 
 import json
+import os
 
 import numpy as np
 import rclpy.executors
@@ -102,7 +103,9 @@ def test_free_running_on_its_own_defaults_is_the_realistic_device(tau, ros_node,
     assert probe.status['late_commands'] == 100
     assert probe.status['wall_time_s'] > 0
     assert probe.status['sensing'] == 'realistic' and probe.status['assembly_changed_s'] is None
-    assert probe.status['physics_engine'] == 'native'       # make native built it
+    # make native built the C++ hot path (make NATIVE=0 test: TAU_HAPTICS_NATIVE=0, either)
+    assert probe.status['physics_engine'] in (
+        ('native',) if os.environ.get('TAU_HAPTICS_NATIVE', '1') != '0' else ('native', 'python'))
     assert len(probe.states) == 101   # at wall-clock rate, the first state and one a step
     # no command: gravity pulls the device away from home
     q0, q1 = np.array(probe.states[0].position), np.array(probe.states[-1].position)
