@@ -125,8 +125,10 @@ def realistic_benchmark(mech, kind='pid', repeat=3):
     from .sim.sensing import device_config
     best = {'auto': np.inf, 'python': np.inf}
     engine = None
-    for _ in range(repeat):
-        for which in best:                      # interleaved: the same load on both
+    # interleaved, and at least 5 rounds unless quick: the two engines differ by less than
+    # the load of a shared machine moves one run
+    for _ in range(max(int(repeat), 5) if repeat > 1 else 1):
+        for which in best:
             loop, device = paper_setup(mech, kind, sensing='realistic', engine=which)
             start = time.perf_counter()
             run_device(device, loop.command, PUSH_REALISTIC['duration_s'])

@@ -62,7 +62,7 @@ def command(out):
     if compiler is None:
         raise FileNotFoundError('no C++ compiler: neither $CXX nor g++ nor c++ is on PATH '
                                 '(apt-get install g++)')
-    return ([compiler, '-O2', '-std=c++17', '-shared', '-fPIC', '-fvisibility=hidden',
+    return ([compiler, '-O3', '-std=c++17', '-shared', '-fPIC', '-fvisibility=hidden',
              '-Wno-deprecated-declarations']
             + [f'-D{d}' for d in DEFINES] + [f'-I{d}' for d in include_dirs()]
             + [str(SOURCE), '-o', str(out)])

@@ -46,14 +46,29 @@ def _skew(v):
 
 
 def _update(mech, q, jacobians):
+    # the joints' placements (and Jacobians): the closures' ends are joint placements times
+    # a fixed placement, so the frames are not updated (every reader of oMf updates its own)
     if jacobians:
         pin.computeJointJacobians(mech.model, mech.data, q)  # also the forward kinematics
     else:
         pin.forwardKinematics(mech.model, mech.data, q)
-    pin.updateFramePlacements(mech.model, mech.data)
 
 
 def _closure_terms(mech, q, with_jacobian):
+    # (c(q), dc/dq or None); with the Jacobian, the last result is kept for the same q (a
+    # closure solve's last iteration is the configuration's Jacobian: the assembly branch
+    # and the tangent basis at the solution reuse it), read-only
+    last = getattr(mech, '_closure_memo', None)
+    if with_jacobian and last is not None and np.array_equal(last[0], q):
+        return last[1], last[2]
+    r, jac = _closure_terms_at(mech, q, with_jacobian)
+    if with_jacobian:
+        r.flags.writeable = jac.flags.writeable = False
+        mech._closure_memo = (np.array(q, dtype=float), r, jac)
+    return r, jac
+
+
+def _closure_terms_at(mech, q, with_jacobian):
     _update(mech, q, with_jacobian)
     res, jac = [], []
     for spec, ends in zip(mech.closures, mech._closure_frames):
