@@ -57,9 +57,12 @@ def _update(mech, q, jacobians):
 def _closure_terms(mech, q, with_jacobian):
     # (c(q), dc/dq or None); with the Jacobian, the last result is kept for the same q (a
     # closure solve's last iteration is the configuration's Jacobian: the assembly branch
-    # and the tangent basis at the solution reuse it), read-only
+    # and the tangent basis at the solution reuse it), read-only. Either way mech.data is
+    # left updated at q (the joints' placements and Jacobians): callers read it after (the
+    # inverse kinematics' TCP pose and Jacobian)
     last = getattr(mech, '_closure_memo', None)
     if with_jacobian and last is not None and np.array_equal(last[0], q):
+        _update(mech, q, True)
         return last[1], last[2]
     r, jac = _closure_terms_at(mech, q, with_jacobian)
     if with_jacobian:

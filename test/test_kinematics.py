@@ -309,3 +309,21 @@ def test_forward_kinematics_keeps_the_guess_branch(fourbar_path):
     _, q_home_branch = K.forward_kinematics(fb, [1.2])
     _, q_other = K.forward_kinematics(fb, [1.2], q_guess=[1.2, -2.4, -2.2])
     assert abs(q_other[2] - q_home_branch[2]) > 0.5
+
+
+def test_a_kept_closure_jacobian_leaves_the_model_data_at_q(tau):
+    """The closure Jacobian kept for a configuration: callers after it still see q's data.
+
+    The inverse kinematics reads the TCP's pose and Jacobian from the model's data right
+    after the closure terms; a kept Jacobian at its starting configuration (the home) must
+    not leave that data at another configuration: the result is the same to the bit.
+    """
+    pose = np.array([0.01, -0.005, 0.008, 0.02, -0.03, 0.01])
+    first = K.inverse_kinematics(tau, pose)
+    K.closure_jacobian(tau, tau.q_home)          # kept for the IK's start
+    K.tcp_pose(tau, first)                       # and the data moved elsewhere
+    assert np.array_equal(K.inverse_kinematics(tau, pose), first)
+    q = K.solve_closure(tau, tau.q_home[tau.actuated_idx] + 0.01)
+    jac = K.closure_jacobian(tau, q)             # the solve's last: kept
+    assert not jac.flags.writeable
+    assert np.array_equal(jac, K._closure_terms_at(tau, q, True)[1])
