@@ -20,7 +20,7 @@ from tau_haptics_ros.dynamics import Simulator
 from tau_haptics_ros.mechanism import Mechanism
 from tau_haptics_ros.resources import urdf_path
 from tau_haptics_ros.sim.closed_loop import run_device
-from tau_haptics_ros.sim.device import VirtualDevice
+from tau_haptics_ros.sim.device import VirtualDevice, WrenchProfile
 from tau_haptics_ros.sim.scenario import PUSH, PUSH_REALISTIC, paper_setup
 
 TEST_URDF_DIR = pathlib.Path(__file__).resolve().parent / 'urdf'
@@ -114,3 +114,26 @@ def test_realistic_run_is_the_same_on_both_engines(kind):
     assert np.array_equal(ours['q_meas'], python['q_meas'])
     assert np.array_equal(ours['applied'], python['applied'])
     assert np.abs(python['q'] - python['q'][0]).max() > 1e-5
+
+
+def test_a_breakthrough_is_the_same_on_both_engines():
+    """A 40 N push through the LQR's wall: stops, steps in pieces, a change of assembly mode.
+
+    The steps near a stop and those taken in pieces are Python's on both engines, the rest
+    native on one: the hand-overs leave the two runs within 1e-12 rad over the whole 0.4 s
+    (measured 1.1e-15), through the impact and the change of branch.
+    """
+    mech = Mechanism.from_urdf(urdf_path())
+    runs = {}
+    for engine in ('python', 'native'):
+        loop, device = paper_setup(mech, 'lqr', sensing='realistic')
+        device = VirtualDevice(mech, device.period, device.substeps, q0=device.q,
+                               profile=WrenchProfile.step(40.0, 0.05, 0.3),
+                               config=device.config, engine=engine)
+        runs[engine] = run_device(device, loop.command, 0.4)
+    python, ours = runs['python'], runs['native']
+    assert python['stop_events'] >= 1 and python['assembly_changed'] is not None
+    assert np.abs(python['q'] - python['q'][0]).max() > 1.0          # the wall broke
+    assert ours['stop_events'] == python['stop_events']
+    assert ours['assembly_changed'] == python['assembly_changed']
+    assert np.abs(ours['q'] - python['q']).max() <= 1e-12
