@@ -611,36 +611,31 @@ class Simulator:
                 self._g_age + 1 >= 8:          # (_g_valid would look at G this step)
             return False
         self._g_age += 1
-        plant, start, dt = self._plant, self._x, self.dt
+        start, t = self._x, self.t
+        position, velocity = self._plant.tcp_start(start)
+        force = tcp_force(position, velocity, self.dt)
+        self._near = False
+        self._native_friction(cache, start, self._tau_tree, force)
+        if self._scan():        # as _guarded_step, the hand's force of the start held
+            held = np.dot(force, self._plant.tcp(start)[2][:3])
+            self._end_of_step(start, t, 1, None, None, None, held)
+        return True
+
+    def _native_friction(self, cache, x, tau, force=()):
+        """Take the friction step from ``x`` in the plant (``cache``: the friction cache).
+
+        ``tau``: the step's generalized forces (nv); ``force``: the hand's (3 values, N) held
+        at the TCP as J_v^T F (the plant's ``tcp_start`` at ``x`` first), or none.
+        """
         if self._plant_cache is not cache:
             _, gain, _, cols, guess_gain = cache
-            plant.set_friction(self._fric_idx.tolist(), gain, guess_gain, cols,
-                               self._fric_level)
+            self._plant.set_friction(self._fric_idx.tolist(), gain, guess_gain, cols,
+                                     self._fric_level)
             self._plant_cache = cache
-        position, velocity = plant.tcp_start(start)
-        force = tcp_force(position, velocity, dt)
-        self._near = False
-        self._x, f = plant.friction_rk4(start, self._tau_tree, dt, self._f_guess, force)
-        t, self.t = self.t, self.t + dt
+        self._x, f = self._plant.friction_rk4(x, tau, self.dt, self._f_guess, force)
+        self.t += self.dt
         self._last_rows, self._last_f = self._fric_idx, f
         self._f_guess = f
-        if not self._scan():
-            return True
-        # as _guarded_step: a step that ends fast again from its start, in pieces for the
-        # speed it reached, the hand's force of the start held; a non-finite one regularised
-        held = np.dot(force, plant.tcp(start)[2][:3])
-        try:
-            after = self._motion()
-            if after > MAX_STEP_MOTION and after > 2.0 * self._motion(start):
-                self._x, self.t = start, t
-                self._pieces(min(int(np.ceil(after / MAX_STEP_MOTION)), MAX_STEP_SPLIT),
-                             None, None, None, held)
-                after = self._motion()
-        except np.linalg.LinAlgError:
-            after = np.nan
-        if not after < np.inf:
-            self._retry_proximal(start, t, None, None, held)
-        return True
 
     def _motion(self, x=None):
         """Return the largest joint motion at the velocities of ``x`` over a step (rad, m)."""
@@ -690,9 +685,23 @@ class Simulator:
             min(int(np.ceil(before / MAX_STEP_MOTION)), MAX_STEP_SPLIT)
         try:
             self._pieces(pieces, wrench, jac, None if hot else False, held)
+        except np.linalg.LinAlgError:       # a friction or stop solve on a non-finite state
+            self._retry_proximal(start, t, wrench, jac, held)
+            return
+        self._end_of_step(start, t, pieces, before if hot else None, wrench, jac, held)
+
+    def _end_of_step(self, start, t, pieces, before, wrench, jac, held):
+        """Check a step just taken from ``start`` (at ``t``) in ``pieces``; retake it if need be.
+
+        A step that ends faster than MAX_STEP_MOTION, and more than twice as fast as it
+        started (``before``: the motion at its start, None: from ``start``), is taken again
+        from its start in pieces for the speed it reached; a non-finite one, regularised
+        (:meth:`_retry_proximal`). ``wrench``, ``jac``, ``held`` as for :meth:`_pieces`.
+        """
+        try:
             after = self._motion() if self._scan() else 0.0
             if after > MAX_STEP_MOTION and pieces < MAX_STEP_SPLIT and \
-                    after > 2.0 * (before if hot else self._motion(start)):
+                    after > 2.0 * (self._motion(start) if before is None else before):
                 self._x, self.t = start, t
                 self._pieces(min(int(np.ceil(after / MAX_STEP_MOTION)), MAX_STEP_SPLIT),
                              wrench, jac, None, held)
@@ -802,15 +811,7 @@ class Simulator:
                 tau[fric] += f
                 self._stage_buf[self._a_start:] += cols @ f     # k1 = a0 + G f
             elif self._plant is not None:
-                if self._plant_cache is not cache:
-                    _, gain, _, cols, guess_gain = cache
-                    self._plant.set_friction(fric.tolist(), gain, guess_gain, cols,
-                                             self._fric_level)
-                    self._plant_cache = cache
-                self._x, f = self._plant.friction_rk4(x, tau, self.dt, self._f_guess)
-                self.t += self.dt
-                self._last_rows, self._last_f = fric, f
-                self._f_guess = f
+                self._native_friction(cache, x, tau)
                 return
             else:
                 _, gain, _, cols, guess_gain = cache

@@ -80,14 +80,16 @@ def test_engine_is_checked():
     assert Simulator(mech, engine='python').engine == 'python'
 
 
-def _runs(mech, kind, sensing, push):
+def _runs(mech, kind, sensing, duration, profile=None):
+    """Return the records of the same run on the Python and on the native physics."""
     out = {}
     for engine in ('python', 'native'):
         loop, device = paper_setup(mech, kind, sensing=sensing)
         device = VirtualDevice(mech, device.period, device.substeps, q0=device.q,
-                               profile=device.profile, config=device.config, engine=engine)
+                               profile=device.profile if profile is None else profile,
+                               config=device.config, engine=engine)
         assert device.sim.engine == engine
-        out[engine] = run_device(device, loop.command, push['duration_s'])
+        out[engine] = run_device(device, loop.command, duration)
     return out['python'], out['native']
 
 
@@ -95,7 +97,7 @@ def _runs(mech, kind, sensing, push):
 def test_ideal_run_is_the_same_on_both_engines(kind):
     """The paper's experiment: every joint and torque of the record agree to 1e-12."""
     mech = Mechanism.from_urdf(urdf_path())
-    python, ours = _runs(mech, kind, 'ideal', PUSH)
+    python, ours = _runs(mech, kind, 'ideal', PUSH['duration_s'])
     assert np.abs(ours['q'] - python['q']).max() <= 1e-12
     assert np.abs(ours['tau'] - python['tau']).max() <= 1e-9
     assert np.abs(python['q'] - python['q'][0]).max() > 1e-5      # the push moved it
@@ -109,7 +111,7 @@ def test_realistic_run_is_the_same_on_both_engines(kind):
     side of a count edge; they did not here, and the joints agree to 1e-12 rad.
     """
     mech = Mechanism.from_urdf(urdf_path())
-    python, ours = _runs(mech, kind, 'realistic', PUSH_REALISTIC)
+    python, ours = _runs(mech, kind, 'realistic', PUSH_REALISTIC['duration_s'])
     assert np.abs(ours['q'] - python['q']).max() <= 1e-12
     assert np.array_equal(ours['q_meas'], python['q_meas'])
     assert np.array_equal(ours['applied'], python['applied'])
@@ -124,14 +126,7 @@ def test_a_breakthrough_is_the_same_on_both_engines():
     (measured 1.1e-15), through the impact and the change of branch.
     """
     mech = Mechanism.from_urdf(urdf_path())
-    runs = {}
-    for engine in ('python', 'native'):
-        loop, device = paper_setup(mech, 'lqr', sensing='realistic')
-        device = VirtualDevice(mech, device.period, device.substeps, q0=device.q,
-                               profile=WrenchProfile.step(40.0, 0.05, 0.3),
-                               config=device.config, engine=engine)
-        runs[engine] = run_device(device, loop.command, 0.4)
-    python, ours = runs['python'], runs['native']
+    python, ours = _runs(mech, 'lqr', 'realistic', 0.4, WrenchProfile.step(40.0, 0.05, 0.3))
     assert python['stop_events'] >= 1 and python['assembly_changed'] is not None
     assert np.abs(python['q'] - python['q'][0]).max() > 1.0          # the wall broke
     assert ours['stop_events'] == python['stop_events']
