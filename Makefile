@@ -58,7 +58,8 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml | $(VENV_PY)
 
 # The simulator's C++ hot path (tau_haptics_ros/_physics.cpp; about 3 minutes of g++ on 2
 # cores), against the headers of the pinned pin, cmeel-eigen and pybind11 wheels. NATIVE=0
-# skips it: the simulator then runs its Python path (the same results, some 2-3x slower).
+# skips it: the simulator then runs its Python path (the same results, 1.2-1.5x slower
+# offline here: README, Benchmarks).
 NATIVE ?= 1
 
 native: $(STAMP)
