@@ -147,9 +147,14 @@ def test_schedule_builds_a_file_the_wall_loop_accepts(tau, tmp_path):
     pid = _run('schedule', '--out', str(out), '--params', str(config_path('pid.yaml')),
                check=False)
     assert pid.returncode == 2 and "controller 'pid'" in pid.stderr
-    realistic = _run('schedule', '--out', str(out), '--params',
-                     str(config_path('lqr_realistic.yaml')), check=False)
-    assert realistic.returncode == 2 and 'delay_samples 1' in realistic.stderr
+    # the realistic LQR: its Kalman filter's terms beside K
+    realistic = tmp_path / 'lqr_realistic_schedule.npz'
+    data = json.loads(_run('schedule', '--out', str(realistic), '--params',
+                           str(config_path('lqr_realistic.yaml')), '--json').stdout)
+    loop = WallLoop(tau, {**load_params(config_path('lqr_realistic.yaml')),
+                          'gain_schedule': str(realistic)})
+    assert data['key'] == loop.schedule.key and sorted(loop.schedule.terms) == [
+        'ad', 'bd', 'kalman_gain']
 
 
 def test_experiment_move_offline(tmp_path):

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.interpolate import RegularGridInterpolator
 
+from tau_haptics_ros.control import sampled
 from tau_haptics_ros.control.base import ControllerError
 from tau_haptics_ros.control.config import build_controller, load_params
 from tau_haptics_ros.control.loop import WallLoop
@@ -19,6 +20,7 @@ from tau_haptics_ros.resources import config_path
 from tau_haptics_ros.sim import scenario
 
 PARAMS = load_params(config_path('lqr.yaml'))
+REALISTIC = load_params(config_path('lqr_realistic.yaml'))
 BETWEEN = np.array([0.01, -0.012, 0.007, 0.05, -0.08, 0.1])     # m, rad: not a node
 
 
@@ -54,9 +56,9 @@ def test_a_schedule_file_is_for_one_mechanism_and_one_set_of_weights(tau, schedu
         GainSchedule.load(path, other)
     with pytest.raises(ControllerError, match='not readable'):
         GainSchedule.load(tmp_path / 'missing.npz')
-    realistic = load_params(config_path('lqr_realistic.yaml'))
-    with pytest.raises(ControllerError, match='only the LQR without delay states'):
-        GainSchedule.build(tau, realistic, levels=2)
+    with pytest.raises(ControllerError, match="only the LQR is scheduled, got controller "
+                                              "'pid'"):
+        GainSchedule.build(tau, load_params(config_path('pid.yaml')), levels=2)
 
 
 def test_the_loop_holds_a_new_setpoint_with_scheduled_gains_at_once(tau, schedule):
@@ -65,7 +67,8 @@ def test_the_loop_holds_a_new_setpoint_with_scheduled_gains_at_once(tau, schedul
     loop.set_target_pose(BETWEEN)
     assert loop.designed and not loop.fallback
     assert np.array_equal(loop.controller.gain, schedule.gain_at(BETWEEN))
-    with pytest.raises(ControllerError, match='a gain schedule serves the LQR'):
+    with pytest.raises(ControllerError, match='a gain schedule serves the LQR; this loop runs '
+                                              'pid'):
         WallLoop(tau, load_params(config_path('pid.yaml'))).set_schedule(schedule)
 
 
@@ -155,3 +158,57 @@ def test_with_a_schedule_the_design_parameters_are_fixed(tau, schedule, tmp_path
     # still the scheduled LQR at the set-point, not stand-in PIDs waiting for a model
     assert loop.kind == 'lqr' and loop.designed and not loop.fallback
     assert np.array_equal(loop.controller.gain, gain)
+
+
+@pytest.fixture(scope='module')
+def realistic_schedule(tau):
+    return GainSchedule.build(tau, REALISTIC, levels=2)
+
+
+def test_the_realistic_lqr_schedules_its_kalman_filter_with_its_gains(
+        tau, realistic_schedule, tmp_path):
+    """The delay-augmented LQR: K, the Kalman gain M and the plant (Ad, Bd) it predicts with.
+
+    At a node every term is that node's design exactly; between nodes each is interpolated
+    (within 2.5 % of the design at the pose: the README's figures); the interpolated law is
+    stable on the model at the pose with one period of delay, its spectral radius within
+    0.002 of the design's; a file keeps all the terms.
+    """
+    schedule = realistic_schedule
+    assert sorted(schedule.terms) == ['ad', 'bd', 'kalman_gain']
+    corner = np.array([a[-1] for a in schedule.axes[:3]] + [a[0] for a in schedule.axes[3:]])
+    design = build_controller(REALISTIC, linearize(tau, corner))
+    terms = schedule.terms_at(corner)
+    assert np.array_equal(terms['gain'], design.gain)
+    assert np.array_equal(terms['kalman_gain'], design.estimator.M)
+    model = linearize(tau, BETWEEN)
+    design = build_controller(REALISTIC, model)
+    terms = schedule.terms_at(BETWEEN)
+    for name, value in (('gain', design.gain), ('kalman_gain', design.estimator.M),
+                        ('ad', design.estimator.ad), ('bd', design.estimator.bd)):
+        error = np.abs(terms[name] - value).max() / np.abs(value).max()
+        assert 1e-6 < error < 0.025, name
+    scheduled = build_controller(REALISTIC)
+    scheduled.set_schedule_terms(terms)
+    scheduled.set_feedforward(design.feedforward)
+    rho = sampled.spectral_radius(model, scheduled, 1)
+    assert rho < 1 and abs(rho - sampled.spectral_radius(model, design, 1)) < 0.002
+    loaded = GainSchedule.load(schedule.save(tmp_path / 's.npz'), schedule.key)
+    assert all(np.array_equal(loaded.terms_at(BETWEEN)[k], terms[k]) for k in terms)
+    with pytest.raises(ControllerError, match='the schedule gives no kalman_gain, ad, bd'):
+        build_controller(REALISTIC).set_schedule_terms({'gain': terms['gain']})
+
+
+def test_the_push_on_the_realistic_device_with_scheduled_gains_is_the_redesign_s(
+        tau, realistic_schedule):
+    """The paper's push on the realistic device, the LQR's terms from the schedule."""
+    scheduled, loop = scenario.run_experiment(tau, 'lqr', params=REALISTIC,
+                                              sensing='realistic', pose=BETWEEN,
+                                              schedule=realistic_schedule)
+    redesign, _ = scenario.run_experiment(tau, 'lqr', params=REALISTIC, sensing='realistic',
+                                          pose=BETWEEN)
+    assert not loop.faults and loop.mode == 'holding' and loop.controller.estimator is not None
+    for key in ('max_dev_rad', 'tcp_max_rot_rad'):
+        s = max(scenario.record_metrics(scheduled)[key])
+        r = max(scenario.record_metrics(redesign)[key])
+        assert abs(s - r) < 0.05 * r, key          # within 5 % of the redesign's

@@ -135,9 +135,13 @@ class KalmanEstimator:
         dlqe's a-priori steady-state error covariance.
     poles : numpy.ndarray
         Estimator error eigenvalues, eig(A - L C) (discrete).
+    gain : array_like, optional
+        A filter gain M designed elsewhere (a gain schedule's, interpolated between the
+        designs at its nodes): no Riccati equation is solved, and ``L``, ``P`` and
+        ``poles`` are None.
     """
 
-    def __init__(self, ad, bd, delay, settings, period):
+    def __init__(self, ad, bd, delay, settings, period, gain=None):
         self.settings = settings
         self.period = float(period)
         self.delay = int(delay)
@@ -146,6 +150,29 @@ class KalmanEstimator:
         self.n, self.nx = n, nx
         self.nw = n if settings.disturbance else 0
         self.ne = nx + self.nw
+        if gain is None:
+            self._solve()
+        else:
+            gain = np.asarray(gain, dtype=float)
+            if gain.shape != (self.ne, n) or not np.all(np.isfinite(gain)):
+                raise ControllerError(f'Kalman gain: expected {self.ne} x {n} finite values, '
+                                      f'got shape {gain.shape}')
+            self.M = gain.copy()
+            self.L = self.P = self.poles = self.inflight_gain = None
+        # predict: s_p' = Phi s_f + Gamma a,  Phi = [[Ad, Bd], [0, I]], Gamma = [Bd; 0]
+        self.phi = np.eye(self.ne)
+        self.phi[:nx, :nx] = self.ad
+        if self.nw:
+            self.phi[:nx, nx:] = self.bd
+        self.gamma = np.zeros((self.ne, n))
+        self.gamma[:nx] = self.bd
+        self.prior = np.zeros(self.ne)
+        self.current = np.zeros(self.ne)
+
+    def _solve(self):
+        """Solve dlqe for P and L; the filter gain M from them."""
+        settings, n = self.settings, self.n
+        period = self.period
         a, _, g, c = estimator_model(self.ad, self.bd, self.delay, settings.disturbance)
         qn = np.diag(np.concatenate([np.full(n, settings.process_noise ** 2),
                                      np.full(self.nw, settings.disturbance_noise ** 2)]))
@@ -170,15 +197,6 @@ class KalmanEstimator:
         full = self.P @ c.T @ np.linalg.inv(c @ self.P @ c.T + rn)
         self.M = full[:self.ne].copy()      # the torques in flight are known: rows of ~0
         self.inflight_gain = full[self.ne:].copy()
-        # predict: s_p' = Phi s_f + Gamma a,  Phi = [[Ad, Bd], [0, I]], Gamma = [Bd; 0]
-        self.phi = np.eye(self.ne)
-        self.phi[:nx, :nx] = self.ad
-        if self.nw:
-            self.phi[:nx, nx:] = self.bd
-        self.gamma = np.zeros((self.ne, n))
-        self.gamma[:nx] = self.bd
-        self.prior = np.zeros(self.ne)
-        self.current = np.zeros(self.ne)
 
     def reset(self, x=None, w=None):
         """Set the a-priori estimate: x = [q - r; qd] (rad, rad/s), w (N m); default 0."""

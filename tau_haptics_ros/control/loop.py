@@ -91,8 +91,8 @@ class WallLoop:
     ------
     ControllerError
         A parameter is invalid, ``joint_names`` are not the mechanism's actuated joints, or
-        the ``gain_schedule`` file is unreadable, not for the LQR of the paper's design, or
-        made for another URDF or other design parameters.
+        the ``gain_schedule`` file is unreadable, not for the LQR, or made for another URDF
+        or other design parameters.
     """
 
     def __init__(self, mech, params):
@@ -237,8 +237,7 @@ class WallLoop:
         ------
         ControllerError
             The file is unreadable, made for another URDF or other design parameters (the
-            message names those that differ), or the controller is not the LQR of the
-            paper's design.
+            message names those that differ), or the controller is not the LQR.
         """
         self._require_schedulable()
         schedule = GainSchedule.load(path, self.schedule_key(), design_params(self.params))
@@ -249,8 +248,8 @@ class WallLoop:
         try:
             require_schedulable(self.params)
         except ControllerError as err:
-            raise ControllerError('a gain schedule serves the LQR without delay states or '
-                                  f'estimator; this loop runs {self.kind}') from err
+            raise ControllerError(f'a gain schedule serves the LQR; this loop runs '
+                                  f'{self.kind}') from err
 
     def set_schedule(self, schedule):
         """Take the LQR's gains at each new set-point from a GainSchedule (control/schedule.py).
@@ -262,8 +261,8 @@ class WallLoop:
         Raises
         ------
         ControllerError
-            The controller is not the LQR of the paper's design (no delay, no estimator), or
-            the schedule's key is not this mechanism's and parameters' (:meth:`schedule_key`).
+            The controller is not the LQR, or the schedule's key is not this mechanism's and
+            parameters' (:meth:`schedule_key`).
         """
         self._require_schedulable()
         key = self.schedule_key()
@@ -280,7 +279,7 @@ class WallLoop:
 
     def _scheduled(self, pose, q_full, params=None):
         candidate = build_controller(self.params if params is None else params)
-        candidate.set_gain(self.schedule.gain_at(pose))
+        candidate.set_schedule_terms(self.schedule.terms_at(pose))
         if candidate.weights.reference_headroom > 0:    # the trajectory's M and headroom
             candidate.set_reference_dynamics(dynamics.reduced_mass_matrix(self.mech, q_full),
                                              dynamics.equilibrium_torque(self.mech, q_full))

@@ -244,26 +244,51 @@ class LqrController(Controller):
             self.set_reference_dynamics(np.linalg.inv(model.B[n:]), model.tau0)
         return self.gain
 
-    def set_gain(self, gain):
-        """Take a gain K designed elsewhere (a :class:`~.schedule.GainSchedule`'s), no design.
+    def schedule_terms(self):
+        """Return what a gain schedule keeps of this design, by name (arrays).
 
-        Only for the paper's design (no delay states, no estimator); the feed-forward is
-        set apart (:meth:`set_feedforward`). :meth:`closed_loop_poles` needs a design model
-        and is not available after this.
+        ``gain``: K. With the Kalman estimator also ``kalman_gain`` (its filter gain M) and
+        ``ad`` / ``bd`` (the ZOH plant it predicts with): all of it depends on the pose,
+        so all of it is interpolated between the schedule's nodes.
+        """
+        if self.gain is None:
+            raise ControllerError('LQR has no gain yet: design(model) first')
+        terms = {'gain': self.gain}
+        if self.estimator is not None:
+            terms.update(kalman_gain=self.estimator.M, ad=self.estimator.ad,
+                         bd=self.estimator.bd)
+        return terms
+
+    def set_schedule_terms(self, terms):
+        """Take a design made elsewhere (a :class:`~.schedule.GainSchedule`'s terms): no design.
+
+        ``terms`` as :meth:`schedule_terms` returns them. The feed-forward is set apart
+        (:meth:`set_feedforward`). :meth:`closed_loop_poles` needs a design model and is not
+        available after this.
 
         Raises
         ------
         ControllerError
-            Not the paper's design, or K not finite of shape (n, 3n).
+            A term missing, not finite or of the wrong shape (named); the gains stay.
         """
-        if not self.ideal:
-            raise ControllerError('LQR set_gain: the delay-augmented design with an '
-                                  'estimator has more than K; design it on a model')
-        gain = np.asarray(gain, dtype=float)
-        if gain.shape != (self.n, 3 * self.n) or not np.all(np.isfinite(gain)):
-            raise ControllerError(f'LQR gain: expected {self.n} x {3 * self.n} finite '
-                                  f'values, got shape {gain.shape}')
-        self.gain = gain.copy()
+        n, d = self.n, self.delay_samples
+        gain = np.asarray(terms.get('gain'), dtype=float)
+        if gain.shape != (n, 3 * n + n * d) or not np.all(np.isfinite(gain)):
+            raise ControllerError(f'LQR gain: expected {n} x {3 * n + n * d} finite values, '
+                                  f'got shape {gain.shape}')
+        estimator = None
+        if self.estimator_settings is not None:
+            missing = [k for k in ('kalman_gain', 'ad', 'bd') if k not in terms]
+            if missing:
+                raise ControllerError(f'LQR with the Kalman estimator: the schedule gives no '
+                                      f'{", ".join(missing)}')
+            ad, bd = (np.asarray(terms[k], dtype=float) for k in ('ad', 'bd'))
+            if ad.shape != (2 * n, 2 * n) or bd.shape != (2 * n, n):
+                raise ControllerError(f'LQR estimator model: expected ad {2 * n} x {2 * n} '
+                                      f'and bd {2 * n} x {n}, got {ad.shape} and {bd.shape}')
+            estimator = KalmanEstimator(ad, bd, d, self.estimator_settings, self.period,
+                                        gain=terms['kalman_gain'])
+        self.gain, self.estimator = gain.copy(), estimator
         self._aa = self._bb = None
         return self.gain
 

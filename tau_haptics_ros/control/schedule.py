@@ -14,8 +14,11 @@ torque limit, delay and every ``lqr.*`` parameter; not the URDF's path, the file
 the approach speed, time-outs, frames, the workspace narrowing, the wall-loss limits or the
 process's scheduling, which leave K as it is): a file made for another mechanism or other
 weights is refused, not used, and the message names the parameters that differ.
-Scheduling covers the LQR of the paper's design (no delay states, no estimator); a
-delay-augmented design with a Kalman estimator has more than K to schedule and is refused.
+The LQR of every design is scheduled. The delay-augmented design's K covers the torques in
+flight too; with its Kalman estimator the schedule also keeps, per node, the filter gain M
+and the ZOH plant (Ad, Bd) the filter predicts with, each interpolated like K (the
+estimator's terms depend on the pose as K does). The PIDs are not scheduled: the wall loop
+designs them at their set-point (a diagonal pole placement, no Riccati equation).
 """
 
 import hashlib
@@ -30,8 +33,10 @@ __all__ = ['GainSchedule', 'KEY_PARAMS', 'design_params', 'schedule_key',
            'require_schedulable']
 
 
-#: The flat parameters that shape the LQR's gain K, besides every ``lqr.*`` one.
-KEY_PARAMS = ('controller', 'joint_names', 'period', 'torque_limit', 'delay_samples')
+#: The flat parameters that shape the LQR's gain K and its estimator, besides every
+#: ``lqr.*`` one.
+KEY_PARAMS = ('controller', 'joint_names', 'period', 'torque_limit', 'delay_samples',
+              'encoder_resolution')
 
 
 def design_params(params):
@@ -63,21 +68,18 @@ def schedule_key(urdf_text, params):
 
 
 def require_schedulable(params):
-    """Refuse parameters whose controller is not the LQR of the paper's design.
+    """Refuse parameters whose controller is not the LQR.
 
     Raises
     ------
     ControllerError
-        Not the LQR, or an LQR with delay states or an estimator (more than K to schedule).
+        Not the LQR (the PIDs are designed at their set-point, not scheduled).
     """
     from .config import build_controller
     probe = build_controller(params)
-    if probe.kind != 'lqr' or not probe.ideal:
-        raise ControllerError('gain schedule: only the LQR without delay states or '
-                              'estimator is scheduled (delay_samples 0, lqr.estimator '
-                              f"none), got controller {probe.kind!r}, delay_samples "
-                              f"{getattr(probe, 'delay_samples', 0)}, lqr.estimator "
-                              f"{params.get('lqr.estimator', 'none')!r}")
+    if probe.kind != 'lqr':
+        raise ControllerError(f'gain schedule: only the LQR is scheduled, got controller '
+                              f'{probe.kind!r} (the PIDs are designed at their set-point)')
 
 
 class GainSchedule:
@@ -94,15 +96,21 @@ class GainSchedule:
         :func:`schedule_key` of the mechanism and parameters it was made for.
     design : dict, optional
         Their :func:`design_params`, kept to name what differs when a key does not match.
+    terms : dict, optional
+        The design's other terms by name, each a matrix at every node like ``gains``
+        (:meth:`~.lqr.LqrController.schedule_terms`: the Kalman estimator's ``kalman_gain``,
+        ``ad``, ``bd``).
     """
 
-    def __init__(self, axes, gains, key, design=None):
+    def __init__(self, axes, gains, key, design=None, terms=None):
         self.axes = [np.asarray(a, dtype=float) for a in axes]
         self.gains = np.asarray(gains, dtype=float)
+        self.terms = {name: np.asarray(t, dtype=float) for name, t in (terms or {}).items()}
         shape = tuple(len(a) for a in self.axes)
-        if len(self.axes) != 6 or self.gains.shape[:6] != shape or self.gains.ndim != 8:
-            raise ControllerError(f'gain schedule: gains of shape {self.gains.shape} do not '
-                                  f'fit a grid of {shape} nodes')
+        for name, table in {'gains': self.gains, **self.terms}.items():
+            if len(self.axes) != 6 or table.shape[:6] != shape or table.ndim != 8:
+                raise ControllerError(f'gain schedule: {name} of shape {table.shape} do not '
+                                      f'fit a grid of {shape} nodes')
         if any(len(a) < 2 or np.any(np.diff(a) <= 0) for a in self.axes):
             raise ControllerError('gain schedule: every axis needs two or more increasing '
                                   'levels')
@@ -118,15 +126,14 @@ class GainSchedule:
         Raises
         ------
         ControllerError
-            The parameters are not the paper's LQR design (delay states or an estimator),
-            or a design fails at a node (the node named).
+            The parameters are not the LQR's, or a design fails at a node (the node named).
         """
         from ..linear import linearize
         from .config import build_controller
         require_schedulable(params)
         ws = mech.workspace
         axes = [np.linspace(c - h, c + h, levels) for c, h in zip(ws.centre, ws.limits)]
-        gains = None
+        tables = None
         nodes = np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, 6)
         for i, pose in enumerate(nodes):
             try:
@@ -134,14 +141,17 @@ class GainSchedule:
             except (ControllerError, ValueError) as err:
                 raise ControllerError(f'gain schedule: no LQR design at node '
                                       f'{np.round(pose, 6).tolist()}: {err}') from err
-            if gains is None:
-                gains = np.zeros((len(nodes),) + controller.gain.shape)
-            gains[i] = controller.gain
+            terms = controller.schedule_terms()
+            if tables is None:
+                tables = {k: np.zeros((len(nodes),) + v.shape) for k, v in terms.items()}
+            for k, v in terms.items():
+                tables[k][i] = v
             if progress is not None:
                 progress(i + 1, len(nodes))
         text = pathlib.Path(mech.source).read_text()
-        return cls(axes, gains.reshape(tuple([levels] * 6) + gains.shape[1:]),
-                   schedule_key(text, params), design_params(params))
+        grid = {k: v.reshape(tuple([levels] * 6) + v.shape[1:]) for k, v in tables.items()}
+        gains = grid.pop('gain')
+        return cls(axes, gains, schedule_key(text, params), design_params(params), grid)
 
     @property
     def levels(self):
@@ -161,6 +171,24 @@ class GainSchedule:
         ValueError
             The pose lies outside the grid (named).
         """
+        return self.terms_at(pose)['gain']
+
+    def terms_at(self, pose):
+        """Return every term (``gain`` and :attr:`terms`) interpolated at ``pose``, by name.
+
+        What :meth:`~.lqr.LqrController.set_schedule_terms` takes.
+
+        Raises
+        ------
+        ValueError
+            The pose lies outside the grid (named).
+        """
+        weights, index = self._weights(pose)
+        return {name: np.tensordot(weights, table[index], axes=1)
+                for name, table in {'gain': self.gains, **self.terms}.items()}
+
+    def _weights(self, pose):
+        """Return the 64 corners' multilinear weights at ``pose`` and their grid indices."""
         pose = np.asarray(pose, dtype=float)
         lo = np.array([a[0] for a in self.axes])
         hi = np.array([a[-1] for a in self.axes])
@@ -178,14 +206,14 @@ class GainSchedule:
             cell[k], frac[k] = i, (pose[k] - a[i]) / (a[i + 1] - a[i])
         # multilinear weights of the 64 corners: prod over axes of t or 1 - t
         weights = np.prod(np.where(self._corners == 1, frac, 1.0 - frac), axis=1)
-        index = tuple((cell + self._corners).T)
-        return np.tensordot(weights, self.gains[index], axes=1)
+        return weights, tuple((cell + self._corners).T)
 
     def save(self, path):
         """Write the schedule to ``path`` (.npz)."""
         design = json.dumps(self.design, sort_keys=True, default=str)
         np.savez_compressed(path, gains=self.gains, key=self.key, design=design,
-                            **{f'axis{i}': a for i, a in enumerate(self.axes)})
+                            **{f'axis{i}': a for i, a in enumerate(self.axes)},
+                            **{f'term_{k}': v for k, v in self.terms.items()})
         return pathlib.Path(path)
 
     @classmethod
@@ -205,6 +233,8 @@ class GainSchedule:
                 axes = [data[f'axis{i}'] for i in range(6)]
                 gains, stored = data['gains'], str(data['key'])
                 built = json.loads(str(data['design'])) if 'design' in data.files else None
+                terms = {k[len('term_'):]: data[k] for k in data.files
+                         if k.startswith('term_')}
         except (OSError, KeyError, ValueError) as err:
             raise ControllerError(f'gain schedule {path}: not readable ({err})') from err
         if key is not None and stored != key:
@@ -212,7 +242,7 @@ class GainSchedule:
                                   f'other parameters (key {stored[:12]}..., expected '
                                   f'{key[:12]}...{_differences(built, design)}): build it '
                                   f'again (python -m tau_haptics_ros schedule)')
-        return cls(axes, gains, stored, built)
+        return cls(axes, gains, stored, built, terms)
 
 
 def _differences(built, design):
