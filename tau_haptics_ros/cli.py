@@ -337,20 +337,21 @@ def _cmd_schedule(args):
 
 
 def move_report(kinds, target, ros=False, out_dir='out', gain_schedule=None, progress=None,
-                urdf=None, params=None):
+                urdf=None, params=None, sensing='ideal', start=None):
     """Run the move experiment for each controller; the JSON ``experiment --move`` prints.
 
-    The wall at the TCP's home, then at ``target`` (m, rad) from ``sim.move.MOVE_AT`` s on,
-    pushed there (see :mod:`~tau_haptics_ros.sim.move`); offline, and with ``ros`` over ROS
-    2 as well (the bag measured alone, beside the offline run). ``gain_schedule``: a gain
-    schedule file for the LQR (else the LQR is re-designed on the model at the new pose,
-    the linearizer's over ROS). ``params``: one controller's parameter file (with one
-    controller in ``kinds``; default the installed ones).
+    The wall at ``start`` (m, rad; default the TCP's home), then at ``target`` from
+    ``sim.move.MOVE_AT`` s on, pushed there (see :mod:`~tau_haptics_ros.sim.move`), on the
+    ``sensing`` device; offline, and with ``ros`` over ROS 2 as well (the bag measured
+    alone, beside the offline run). ``gain_schedule``: a gain schedule file for the LQR
+    (else the LQR is re-designed on the model at the new pose, the linearizer's over ROS).
+    ``params``: one controller's parameter file (with one controller in ``kinds``; default
+    the installed ones for ``sensing``).
     """
     import pathlib
     from .control.loop import WallLoop
     from .mechanism import Mechanism
-    from .resources import urdf_path
+    from .resources import config_path, urdf_path
     from .sim import move, scenario
     if ros and urdf is not None:
         raise ValueError('--move --ros runs TAU (the installed URDF) only; drop --urdf')
@@ -360,17 +361,20 @@ def move_report(kinds, target, ros=False, out_dir='out', gain_schedule=None, pro
     say = progress or (lambda line: None)
     mech = Mechanism.from_urdf(urdf or urdf_path())
     target = mech.workspace.check(target)
+    start = mech.tcp_home.copy() if start is None else mech.workspace.check(start)
     report = {'mode': 'ros' if ros else 'offline', 'urdf': str(mech.source),
-              'target': target.tolist(), 'controllers': {}}
+              'sensing': sensing, 'start': start.tolist(), 'target': target.tolist(),
+              'controllers': {}}
     for kind in kinds:
-        flat = scenario.params_for(mech, kind, path=params)
+        flat = scenario.params_for(mech, kind, sensing, path=params)
         if flat['controller'] != kind:
             raise ValueError(f"--params {params}: a {flat['controller']} file, expected {kind}")
         gains, schedule = 'redesign', None
         if kind == 'lqr' and gain_schedule:
             gains = 'schedule'
             schedule = WallLoop(mech, {**flat, 'gain_schedule': str(gain_schedule)}).schedule
-        record, loop = move.run_move(mech, kind, target, flat, gains, schedule)
+        record, loop = move.run_move(mech, kind, target, flat, gains, schedule,
+                                     sensing=sensing, start=start)
         timeline = record['timeline']
         entry = {'gains': gains if kind == 'lqr' else 'designed at the set-point',
                  'timeline': timeline, 'offline': move.move_metrics(record, timeline),
@@ -382,11 +386,18 @@ def move_report(kinds, target, ros=False, out_dir='out', gain_schedule=None, pro
             from .ros.move import move_record_from_bag, run_ros_move
             run = run_ros_move(kind, pathlib.Path(out_dir), target, gains,
                                gain_schedule and str(gain_schedule), progress=say,
-                               controller_params=params)
+                               controller_params=params or config_path(
+                                   scenario.controller_file(kind, sensing)),
+                               sensing=sensing, start=start)
             bag = move_record_from_bag(run['bag'], mech, timeline)
             metrics = move.move_metrics(bag, timeline)
             metrics['modes'] = [m for _, m in bag['modes']]
             off, on = entry['offline'], metrics
+            if sensing != 'ideal':
+                # the bag holds the joints as the encoders report them: compare with the
+                # offline run's reports, not with its true joint positions
+                off = move.move_metrics({**record, 'q': record['q_meas'],
+                                         'qd': record['qd_meas']}, timeline)
             dev_off = np.array(off['push']['max_dev_rad'])
             dev_ros = np.array(on['push']['max_dev_rad'])
             entry['ros'] = {**{k: run[k] for k in ('bag', 'steps', 'missed_steps',
@@ -409,8 +420,9 @@ def _print_move(report):
     c = report['controllers']
     kinds = list(c)
     modes = ['offline'] + (['ros'] if report['mode'] == 'ros' else [])
-    print(f"The wall moved from the TCP's home to {np.round(report['target'], 6).tolist()} "
-          f"(m, rad) and pushed there ({report['mode']} run)")
+    print(f"The wall moved from {np.round(report['start'], 6).tolist()} to "
+          f"{np.round(report['target'], 6).tolist()} (m, rad) and pushed there, "
+          f"{report['sensing']} device ({report['mode']} run)")
     cols = [(k, m) for k in kinds for m in modes]
     print(f"  {'':40}" + ''.join(f'{k.upper() + " " + m:>14}' for k, m in cols))
     rows = [('set-point given (s)', lambda e, m: e['timeline']['t1_s'] if m == 'offline'
@@ -517,15 +529,14 @@ def _print_side_by_side(reports):
 
 def _experiment_move(args, kinds, progress, start):
     import time
-    other = [name for name, value in (('--sensing', args.sensing != 'ideal'),
+    other = [name for name, value in (('--sensing both', args.sensing == 'both'),
                                       ('--wrench', args.wrench is not None),
-                                      ('--pose', args.pose is not None),
                                       ('--figure', args.figure is not None)) if value]
     if other:
-        raise ValueError(f"--move starts at the TCP's home on the ideal device with the "
+        raise ValueError(f"--move runs one device (--sensing ideal or realistic) with the "
                          f"paper's push; drop {', '.join(other)}")
     report = move_report(kinds, args.move, args.ros, args.out, args.gain_schedule, progress,
-                         args.urdf, args.params)
+                         args.urdf, args.params, args.sensing, args.pose)
     report['wall_time_s'] = time.monotonic() - start
     if args.json:
         print(json.dumps(report, indent=2))
@@ -800,9 +811,10 @@ def build_parser():
                         "device at rest there (default the TCP's home)")
     exp.add_argument('--move', type=float, nargs=6,
                      metavar=('X', 'Y', 'Z', 'ALPHA', 'BETA', 'GAMMA'),
-                     help="the wall held at the TCP's home, then moved to this TCP pose "
-                          "(m, rad) at 0.1 s, approached at setpoint_speed, held and pushed "
-                          "there (exits 1 if it does not arrive or the push fails Table II)")
+                     help="the wall held at the TCP's home (or at --pose), then moved to "
+                          "this TCP pose (m, rad) at 0.1 s, approached at setpoint_speed, "
+                          "held and pushed there (exits 1 if it does not arrive or the push "
+                          "fails Table II)")
     exp.add_argument('--gain-schedule', help='with --move: a gain schedule file (the '
                                              "'schedule' verb's) for the LQR's gains at the "
                                              'new pose (default: re-designed there)')

@@ -218,3 +218,113 @@ def test_ros_the_workspace_lqr_holds_the_hardest_corner(tau, tmp_path):
     assert m['meets_table_ii_push']
     dev, dev_off = np.array(m['push']['max_dev_rad']), np.array(off['push']['max_dev_rad'])
     assert np.all(np.abs(dev - dev_off) <= np.maximum(0.01 * dev_off, 1e-7)), (dev, dev_off)
+
+
+#: the realistic device's runs start here, at rest, away from home (m, rad)
+START = np.array([-0.020, 0.010, -0.015, -0.10, 0.05, -0.08])
+
+
+@pytest.fixture(scope='module')
+def realistic_schedule_file(tau, tmp_path_factory):
+    schedule = GainSchedule.build(tau, scenario.params_for(tau, 'lqr', 'realistic'), levels=2)
+    assert sorted(schedule.terms) == ['ad', 'bd', 'kalman_gain']
+    return str(schedule.save(tmp_path_factory.mktemp('schedule') / 'lqr_realistic.npz'))
+
+
+@pytest.fixture(scope='module')
+def realistic(tau, target, realistic_schedule_file):
+    from tau_haptics_ros.control.loop import WallLoop
+    out = {}
+    start = tau.workspace.check(tau.tcp_home + START)
+    for kind, gains in RUNS:
+        params = scenario.params_for(tau, kind, 'realistic')
+        schedule = None
+        if gains == 'schedule':
+            schedule = WallLoop(tau, {**params, 'gain_schedule':
+                                      realistic_schedule_file}).schedule
+        record, loop = move.run_move(tau, kind, target, params, gains, schedule,
+                                     sensing='realistic', start=start)
+        out[kind, gains] = record, loop, move.move_metrics(record, record['timeline'])
+    return out
+
+
+@pytest.mark.parametrize('run', RUNS, ids=['-'.join(r) for r in RUNS])
+def test_on_the_realistic_device_from_a_start_away_from_home(realistic, run):
+    """The move on the realistic device (encoders, delay, friction, the hand), from rest away.
+
+    The wall at START, the device resting there with the encoder's limit cycle; at t1 the
+    far set-point: approached at the bounded speed, held, pushed through the hand. What the
+    encoders allow at the pose: the TCP within a tenth of Table II's limits (one count is up
+    to 0.33 mrad of TCP rotation at the box's corners), the push within Table II.
+    """
+    record, loop, m = realistic[run]
+    speed = loop.params['setpoint_speed']
+    timeline = record['timeline']
+    assert np.allclose(timeline['start'], record['tcp'][0], atol=1e-9)
+    assert m['peak_reference_speed_rad_s'] == pytest.approx(speed, rel=1e-9)
+    assert speed * (1 - SPEED_MARGIN) < m['peak_joint_speed_rad_s'] < speed * (1 + SPEED_MARGIN)
+    step = np.abs(timeline['joint_step_rad']).max()
+    assert step > 0.25                                      # farther than from home
+    assert m['moved_s'] > move.MOVE_AT and step / speed < m['move_s'] < step / speed + 0.06
+    modes = [mode for i, mode in enumerate(record['mode'])
+             if i == 0 or record['mode'][i - 1] != mode]
+    assert modes == ['holding', 'approaching', 'holding'] and not record['faults']
+    for when in ('before_push', 'final'):
+        assert m[f'tcp_error_{when}_m'] < 0.1 * TABLE_II['tcp_position_m']
+        assert m[f'tcp_error_{when}_rad'] < 0.2 * TABLE_II['tcp_orientation_rad']
+    assert max(m['push']['max_dev_rad']) > 1e-5 and m['meets_table_ii_push']
+
+
+def test_on_the_realistic_device_the_scheduled_kalman_lqr_holds_as_the_redesign(realistic):
+    redesign = np.array(realistic['lqr', 'redesign'][2]['push']['max_dev_rad'])
+    scheduled = np.array(realistic['lqr', 'schedule'][2]['push']['max_dev_rad'])
+    # the worst joint within 5 %, every joint within two encoder counts or 10 %
+    assert abs(scheduled.max() - redesign.max()) < 0.05 * redesign.max()
+    count = 2 * np.pi / (4096 * 80)
+    assert np.all(np.abs(scheduled - redesign) < np.maximum(0.1 * redesign, 2 * count))
+    assert realistic['lqr', 'schedule'][1].controller.estimator.L is None   # not designed
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(600)
+@pytest.mark.parametrize('run', [('lqr', 'schedule'), ('pid', 'redesign')],
+                         ids=['lqr-schedule', 'pid'])
+def test_ros_on_the_realistic_device_from_a_start_away_from_home(
+        tau, target, realistic_schedule_file, tmp_path, run):
+    """Over ROS the realistic move is the offline run with the set-point when it was heard.
+
+    The bag's joints are the offline run's encoder readings, count for count, and its
+    commands the offline torques: tau_sim in lockstep, the set-point reaching the wall
+    controller some periods after the driver sent it. The LQR's terms come
+    from the realistic schedule file (no linearizer), the PIDs are designed at their
+    set-point.
+    """
+    from tau_haptics_ros.resources import config_path
+    from tau_haptics_ros.ros.move import move_record_from_bag, run_ros_move
+    kind, gains = run
+    start = tau.workspace.check(tau.tcp_home + START)
+    ros = run_ros_move(kind, tmp_path, target, gains, realistic_schedule_file,
+                       controller_params=config_path(f'{kind}_realistic.yaml'),
+                       sensing='realistic', start=start)
+    record = move_record_from_bag(ros['bag'], tau, ros['timeline'])
+    assert ros['missed_steps'] == 0 and not record['faults']
+    m = move.move_metrics(record, ros['timeline'])
+    assert m['arrival_s'] is not None and m['meets_table_ii_push']
+    params = scenario.params_for(tau, kind, 'realistic')
+    schedule = None
+    if gains == 'schedule':
+        from tau_haptics_ros.control.loop import WallLoop
+        schedule = WallLoop(tau, {**params, 'gain_schedule': realistic_schedule_file}).schedule
+    # the set-point reaches the wall controller a period or two after the driver published
+    # it (DDS on a loaded machine); the offline run with it at that period is the bag's
+    period = float(params['period'])
+    for lag in range(6):
+        heard = round(ros['sent_at_s'] + lag * period, 9)
+        offline, _ = move.run_move(tau, kind, target, params, gains, schedule,
+                                   sensing='realistic', start=start, t1=heard)
+        if np.array_equal(record['q'], offline['q_meas']):
+            break
+    else:
+        raise AssertionError(f"no offline run with the set-point 0..5 periods after it was "
+                             f"sent ({ros['sent_at_s']} s) is the bag's")
+    assert np.allclose(record['tau'], offline['tau'], atol=1e-9, rtol=0)

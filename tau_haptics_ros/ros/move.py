@@ -1,7 +1,8 @@
 """The move experiment over ROS 2: a far wall set-point approached, held and pushed.
 
 The three nodes run as processes on loopback as in :func:`.experiment.run_ros_experiment`
-(tau_sim in lockstep, ideal sensing, the wall at home and the device at rest there), with
+(tau_sim in lockstep on the ideal or the realistic device, the wall at home or at another
+start pose and the device at rest there), with
 tau_sim's push moved to ``t2`` (:func:`~tau_haptics_ros.sim.move.move_timeline`). This
 process is the driver: once the simulated time on ``/clock`` passes ``t1`` it publishes the
 far set-point on ``wall_setpoint``, once. Where the LQR's gains at the new pose come from:
@@ -75,7 +76,8 @@ class SetpointDriver:
 
 
 def run_ros_move(kind, out_dir, target, gains='redesign', schedule=None, timeout=120.0,
-                 progress=None, controller_params=None, name=None):
+                 progress=None, controller_params=None, name=None, sensing='ideal',
+                 start=None):
     """Run the move experiment for one controller over ROS 2; return a summary.
 
     Parameters
@@ -90,6 +92,11 @@ def run_ros_move(kind, out_dir, target, gains='redesign', schedule=None, timeout
         The wall controller's parameter file (default the installed config/<kind>.yaml).
     name : str, optional
         Name of the bag (``<out_dir>/<name>_bag``) and logs (default ``move_<kind>[_<gains>]``).
+    sensing : {'ideal', 'realistic'}
+        tau_sim's device preset (the controller file should be designed for it).
+    start : array_like, optional
+        The pose the wall is held at first, tau_sim's device at rest there (m, rad; default
+        the TCP's home).
 
     Returns
     -------
@@ -107,7 +114,7 @@ def run_ros_move(kind, out_dir, target, gains='redesign', schedule=None, timeout
     controller_params = controller_params or config_path(f'{kind}.yaml')
     params = load_params(controller_params)
     mech = Mechanism.from_urdf(params['urdf'] or urdf_path())
-    timeline = move_timeline(mech, target, float(params['setpoint_speed']),
+    timeline = move_timeline(mech, target, float(params['setpoint_speed']), start=start,
                              period=float(params['period']))
     driver = SetpointDriver(timeline['target'], timeline['t1_s'], params['world_frame'])
     extra = {}
@@ -116,7 +123,8 @@ def run_ros_move(kind, out_dir, target, gains='redesign', schedule=None, timeout
     name = name or (f'move_{kind}' + (f'_{gains}' if kind == 'lqr' else ''))
     run = run_ros_experiment(kind, out_dir, controller_params, timeout=timeout,
                              progress=progress,
-                             sim_args=sim_push_args(move_push(timeline), 'ideal'),
+                             sim_args=sim_push_args(move_push(timeline), sensing),
+                             pose=None if start is None else timeline['start'],
                              node_args=extra, name=name,
                              linearizer=kind == 'lqr' and gains == 'redesign', during=driver)
     if driver.sent_at_s is None:

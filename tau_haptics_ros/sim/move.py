@@ -1,8 +1,9 @@
 """The wall moved across the workspace: approached at the bounded speed, held, then pushed.
 
-The "move" experiment (issue 13): the wall is held at the TCP's home, the device at rest
-there; at ``t1`` (:data:`MOVE_AT`) a set-point at another pose of the workspace is given;
-the wall loop approaches it along a straight line in joint space with the fastest joint at
+The "move" experiment (issue 13): the wall is held at the TCP's home (or at another start
+pose), the device at rest there, ideal or realistic (``sensing``); at ``t1``
+(:data:`MOVE_AT`) a set-point at another pose of the workspace is given; the wall loop
+approaches it along a straight line in joint space with the fastest joint at
 ``setpoint_speed`` (rad/s); ``SETTLE`` s after the approach is planned to end, the paper's
 push (5 N along z for 0.25 s, :data:`~tau_haptics_ros.sim.scenario.PUSH`) starts at ``t2``.
 The push's window, 0.05 s at rest before it to 0.3 s after it, is the paper's experiment at
@@ -92,14 +93,18 @@ def move_timeline(mech, target, speed, start=None, t1=MOVE_AT, settle=SETTLE, pe
 
 
 def move_push(timeline):
-    """Return the push (a dict like PUSH) of a move: the paper's, starting at ``t2``."""
+    """Return the push (a dict like PUSH) of a move: the paper's, starting at ``t2``.
+
+    On the realistic device the same force pushes the hand model (``sim/hand.py``), which
+    pushes the handle: the device config, not the push, says so.
+    """
     t2 = timeline['t2_s']
     return {**PUSH, 'start_s': t2, 'stop_s': round(t2 + PUSH['stop_s'] - PUSH['start_s'], 9),
             'duration_s': timeline['duration_s']}
 
 
 def run_move(mech, kind, target, params=None, gains='redesign', schedule=None, t1=MOVE_AT,
-             settle=SETTLE, substeps=SUBSTEPS):
+             settle=SETTLE, substeps=SUBSTEPS, sensing='ideal', start=None):
     """Run the move experiment offline for one controller; return its record and loop.
 
     Parameters
@@ -108,10 +113,16 @@ def run_move(mech, kind, target, params=None, gains='redesign', schedule=None, t
     target : array_like
         The far wall pose [px, py, pz, alpha, beta, gamma] (m, rad), in the workspace.
     params : dict, optional
-        Flat controller parameters (default :func:`~tau_haptics_ros.sim.scenario.params_for`).
+        Flat controller parameters (default :func:`~tau_haptics_ros.sim.scenario.params_for`
+        for ``sensing``).
     gains : {'redesign', 'schedule'}
         The LQR's gains at the new pose: designed on the model there, given at once (what
         the linearizer serves), or interpolated from ``schedule`` (a GainSchedule).
+    sensing : {'ideal', 'realistic'} or DeviceConfig
+        The device (``sim/sensing.py``); on the realistic one the push goes through the hand.
+    start : array_like, optional
+        The pose the wall is held at, the device at rest there, before the move (m, rad;
+        default the TCP's home); the LQR's first model is linearised there.
 
     Returns
     -------
@@ -125,12 +136,13 @@ def run_move(mech, kind, target, params=None, gains='redesign', schedule=None, t
         raise ValueError(f'gains: {gains!r}, expected one of {GAINS}')
     if gains == 'schedule' and (schedule is None or kind != 'lqr'):
         raise ValueError("gains 'schedule': the LQR with a GainSchedule (schedule=...)")
-    params = params_for(mech, kind) if params is None else params
-    timeline = move_timeline(mech, target, float(params['setpoint_speed']), t1=t1,
-                             settle=settle, period=float(params['period']))
+    params = params_for(mech, kind, sensing) if params is None else params
+    timeline = move_timeline(mech, target, float(params['setpoint_speed']), start=start,
+                             t1=t1, settle=settle, period=float(params['period']))
     target = np.array(timeline['target'])
     push = move_push(timeline)
     loop, device = paper_setup(mech, kind, params, push=push, substeps=substeps,
+                               sensing=sensing, pose=np.array(timeline['start']),
                                schedule=schedule if gains == 'schedule' else None)
     steps = int(round(timeline['duration_s'] / loop.period))
     reference = np.zeros((steps + 1, len(mech.actuated_idx)))
@@ -175,7 +187,8 @@ def move_metrics(record, timeline, torque_limit=2.0):
     dict
         ``peak_joint_speed_rad_s`` (largest measured |qd| of any joint before the push),
         ``peak_reference_speed_rad_s`` (largest |change of the reference| / period, or None),
-        ``moved_s`` (first sample with a joint ``MOVE_TOL`` from where it rested),
+        ``moved_s`` (first sample from t1 on with a joint ``MOVE_TOL``, or twice as far as
+        it moved at rest before t1 if that is more, from where it rested),
         ``reference_arrival_s`` (first sample the reference is at the set-point after t1, or
         None), ``arrival_s`` (first sample from which every joint stays within
         ``ARRIVE_TOL`` of the set-point until the push; None if never), ``move_s``
@@ -201,7 +214,12 @@ def move_metrics(record, timeline, torque_limit=2.0):
             (np.abs(np.diff(ref[before], axis=0)).max(axis=1) / np.diff(t[before])).max())
         at = np.nonzero((t >= t1 - eps) & (np.abs(ref - setpoint).max(axis=1) == 0.0))[0]
         out['reference_arrival_s'] = float(t[at[0]]) if len(at) else None
-    away = np.nonzero(np.abs(q - q[0]).max(axis=1) > MOVE_TOL)[0]
+    # the first motion after t1 beyond the rest's own (the realistic device's encoder limit
+    # cycle moves a joint by about a count at rest; the ideal device not at all)
+    rest = t < t1 - eps
+    jitter = float(np.abs(q[rest] - q[0]).max()) if rest.any() else 0.0
+    away = np.nonzero((t >= t1 - eps)
+                      & (np.abs(q - q[0]).max(axis=1) > max(MOVE_TOL, 2.0 * jitter)))[0]
     out['moved_s'] = float(t[away[0]]) if len(away) else None
     off = np.abs(q - setpoint).max(axis=1) > ARRIVE_TOL
     outside = np.nonzero(off & before)[0]
