@@ -231,7 +231,7 @@ def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=Non
         kind_params = scenario.params_for(mech, kind, sensing, params)
         offline, loop = scenario.run_experiment(mech, kind, params=kind_params, push=push,
                                                 sensing=sensing, pose=pose)
-        steps, step_checks = scenario.step_compliance(mech, loop)
+        steps, step_checks = scenario.step_compliance(mech, loop, sensing)
         entry = {'params': str(params) if params else scenario.controller_file(kind, sensing)}
         if ros:
             from .bag import bag_summary, record_from_bag

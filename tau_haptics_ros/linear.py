@@ -52,6 +52,10 @@ class LinearModel:
         Every joint's position at the operating point (rad).
     pose : numpy.ndarray
         TCP pose at the operating point [px, py, pz, alpha, beta, gamma] (m, rad).
+    tcp_jacobian : numpy.ndarray or None
+        6 x n: the actuated joints' velocities (rad/s) to the TCP's twist [v; w] (m/s,
+        rad/s, world axes) at the operating point; None when not known (a model rebuilt
+        from ROS messages: the wall loop computes it from its mechanism).
     """
 
     sys: control.StateSpace
@@ -61,6 +65,7 @@ class LinearModel:
     q_full: np.ndarray
     pose: np.ndarray
     info: dict = field(default_factory=dict)
+    tcp_jacobian: np.ndarray = None
 
     @property
     def A(self):  # noqa: N802 (the control literature's name)
@@ -335,7 +340,8 @@ def linearize(mech, operating_point=None, method='auto', check=False):
     n2 = a.shape[0]
     sys = control.ss(a, b, np.eye(n2), np.zeros((n2, b.shape[1])))
     return LinearModel(sys, list(mech.actuated_joints), q[mech.actuated_idx].copy(), tau0,
-                       q.copy(), kinematics.tcp_pose(mech, q), info)
+                       q.copy(), kinematics.tcp_pose(mech, q), info,
+                       kinematics.tcp_jacobian(mech, q, basis))
 
 
 def simulate_linear(model, x0, u, duration, dt):

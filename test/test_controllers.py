@@ -175,7 +175,7 @@ def test_gains_report_the_design(model):
     g = lqr.gains()
     assert g['weights'] == {'position': 1e8, 'velocity': 1e4, 'integral': 1e12, 'effort': 1.0,
                             'setpoint_weight': 0.0, 'discrete': True,
-                            'reference_headroom': 0.0}
+                            'reference_headroom': 0.0, 'tcp_weight': 0.0, 'tcp_length': 1.0}
     assert np.array_equal(np.hstack([g['K_position'], g['K_velocity'], g['K_integral']]),
                           lqr.gain) and np.array_equal(g['K'], lqr.gain)
     g = pid.gains()

@@ -28,6 +28,10 @@ The parameters of the sampled-data designs (see control/lqr.py, estimator.py, sa
     The fraction of the motors' torque headroom a set-point change may use to accelerate
     the reference trajectory the controller regulates to (control/trajectory.py); 0 is the
     paper's law, the set-point as it is.
+``lqr.tcp_weight`` (>= 0, default 0), ``lqr.tcp_length`` (m/rad, default 1)
+    The TCP's deviation weighed beside the joints' in the position and integral weights,
+    through its Jacobian at the operating point, a translation of l theta weighing as a
+    rotation of theta (control/lqr.py); 0 is the paper's, the joints alone.
 
 And of the gains over the workspace (control/schedule.py):
 
@@ -74,6 +78,8 @@ DEFAULTS = {
     'lqr.effort_weight': 1.0,
     'lqr.setpoint_weight': 0.0,
     'lqr.reference_headroom': 0.0,
+    'lqr.tcp_weight': 0.0,
+    'lqr.tcp_length': 1.0,
     'lqr.discrete': True,
     'lqr.estimator': 'none',
     'lqr.process_noise': 0.1,
@@ -125,6 +131,8 @@ RANGES = {
     'lqr.effort_weight': (1e-12, 1e20),
     'lqr.setpoint_weight': (0.0, 1.0),
     'lqr.reference_headroom': (0.0, 1.0),
+    'lqr.tcp_weight': (0.0, 1e6),
+    'lqr.tcp_length': (1e-6, 1e6),
     'lqr.process_noise': (1e-9, 1e3),
     'lqr.disturbance_noise': (0.0, 1e3),
     'pid.natural_frequency': (1.0, 1000.0),
@@ -155,6 +163,11 @@ _UNITS = {
     'lqr.effort_weight': '1/(N m)^2 (R = effort_weight I must be positive definite)',
     'lqr.reference_headroom': "fraction of each motor's torque headroom a set-point change "
                               "may use (0: no reference trajectory, the paper's law)",
+    'lqr.tcp_weight': "beta: the position and integral weights times (I + beta Jl^T Jl), Jl "
+                      "the TCP Jacobian at the operating point, translations over "
+                      "lqr.tcp_length (0: the joints alone, the paper's)",
+    'lqr.tcp_length': "m/rad: in the TCP term a translation of l theta weighs as a rotation "
+                      "of theta (1: Table II's 1 mm against 1 mrad)",
     'pid.reference_headroom': "fraction of each joint's own motor headroom a set-point "
                               "change may use (0: no reference trajectory, the paper's law)",
     'pid.natural_frequency': 'rad/s', 'state_timeout': 's', 'setpoint_speed': 'rad/s',
@@ -258,7 +271,9 @@ def lqr_weights(params):
                       effort=float(params['lqr.effort_weight']),
                       setpoint_weight=float(params['lqr.setpoint_weight']),
                       discrete=bool(params['lqr.discrete']),
-                      reference_headroom=float(params['lqr.reference_headroom']))
+                      reference_headroom=float(params['lqr.reference_headroom']),
+                      tcp_weight=float(params['lqr.tcp_weight']),
+                      tcp_length=float(params['lqr.tcp_length']))
 
 
 def pid_targets(params):

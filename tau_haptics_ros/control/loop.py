@@ -49,6 +49,7 @@ offline and in the node. A haptic device holds a person's hand, so the loop trus
 Every torque returned is finite and within the torque limits.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -199,6 +200,7 @@ class WallLoop:
             candidate = build_controller(self.params)
             candidate.check_model(model)
             if self.kind == 'lqr':
+                model = self._with_jacobian(model, candidate)
                 candidate.design(model)
                 _check_stable(candidate)
         except (ControllerError, ValueError, np.linalg.LinAlgError) as err:
@@ -214,6 +216,23 @@ class WallLoop:
             self.mode = 'approaching' if self._ramp is not None else 'holding'
             self.fault = None
         return True
+
+    def _with_jacobian(self, model, controller):
+        """The model with its TCP Jacobian, if the LQR's weights need it and it has none.
+
+        A model rebuilt from the linearizer's messages holds the actuated joints' positions
+        only: the configuration is solved from them (the closure, from the last one) and
+        the Jacobian computed there, on this loop's mechanism.
+        """
+        if model.tcp_jacobian is not None or controller.weights.tcp_weight == 0:
+            return model
+        try:
+            q = kinematics.solve_closure(self.mech, model.q0, self.q_full)
+            jacobian = kinematics.tcp_jacobian(self.mech, q)
+        except kinematics.KinematicsError as err:
+            raise ControllerError(f'linear model at {np.round(model.q0, 6).tolist()} rad: no '
+                                  f'TCP Jacobian for lqr.tcp_weight ({err})') from err
+        return dataclasses.replace(model, tcp_jacobian=jacobian)
 
     def schedule_key(self, params=None):
         """Return the key a gain schedule for this mechanism and ``params`` has (hex).
@@ -351,7 +370,7 @@ class WallLoop:
                 # the set-point's K comes from the schedule (no model there, or a stale one)
                 candidate = self._scheduled(self.setpoint_pose, self.q_full, params)
             elif candidate.kind == 'lqr' and self.model is not None:
-                candidate.design(self.model)
+                candidate.design(self._with_jacobian(self.model, candidate))
                 _check_stable(candidate)
             elif candidate.kind == 'pid' and self.setpoint is not None:
                 candidate.design(linearize(self.mech, self.q_full))

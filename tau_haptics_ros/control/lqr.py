@@ -9,8 +9,15 @@
 #     tau = tau0 + u   (tau0: the torque holding the set-point against gravity),
 #
 # K minimising sum z^T Q z + u^T R u with Q = diag(w_q I, w_v I, w_i I), R = w_r I
-# (control.dlqr). The continuous design (control.lqr on the continuous augmented model) is
-# available too. Saturated outputs freeze the integrator (conditional integration).
+# (control.dlqr). With a TCP weight beta > 0 the position and integral blocks also weigh the
+# TCP's deviation: w_q (I + beta Jt^T Jt) and w_i (I + beta Jt^T Jt), Jt = diag(I/l, I) J
+# (J the TCP Jacobian at the operating point, 6 x n; l in m/rad: a translation of l theta
+# weighs as a rotation of theta, 1 m/rad by default, Table II's 1 mm against its 1 mrad).
+# Where the mechanism turns the TCP most per joint radian (the workspace's corners), the
+# loop's bandwidth then goes into holding the TCP's orientation; the joint-space term keeps
+# every joint's own step fast (Table II's step tests are per joint). The continuous design
+# (control.lqr on the continuous augmented model) is available too. Saturated outputs
+# freeze the integrator (conditional integration).
 #
 # Delay-augmented design (delay_samples = d >= 1 and/or the Kalman estimator): the torques
 # in flight are states, s = [q - r; qd; xi; u_{k-d}; ...; u_{k-1}] (3n + n d),
@@ -75,6 +82,13 @@ class LqrWeights:
         h in 0..1: the fraction of each motor's torque headroom a set-point change may take
         to accelerate the reference trajectory (module header); 0 (the default, the
         paper's law): no trajectory, the set-point reaches the loop as it is.
+    tcp_weight : float
+        beta >= 0 (module header): the weight of the TCP's deviation beside the joints'
+        in the position and integral blocks, through the TCP Jacobian at the operating
+        point; 0 (the default, the paper's) weighs the joints alone.
+    tcp_length : float
+        l (m/rad, > 0) of the TCP term: a translation of l theta weighs as a rotation of
+        theta (default 1: Table II's 1 mm against 1 mrad).
     """
 
     position: float = 1.0e6
@@ -84,6 +98,8 @@ class LqrWeights:
     setpoint_weight: float = 1.0
     discrete: bool = True
     reference_headroom: float = 0.0
+    tcp_weight: float = 0.0
+    tcp_length: float = 1.0
 
     def __post_init__(self):
         check_fields(self, 'LQR weight', ('position', 'velocity', 'integral', 'effort'),
@@ -96,6 +112,37 @@ class LqrWeights:
         if not 0 <= self.reference_headroom <= 1:
             raise ControllerError(f'LQR reference_headroom: expected 0..1 (0: no reference '
                                   f'trajectory), got {self.reference_headroom!r}')
+        if not (isinstance(self.tcp_weight, (int, float)) and np.isfinite(self.tcp_weight)
+                and self.tcp_weight >= 0):
+            raise ControllerError(f'LQR tcp_weight: expected a number >= 0, got '
+                                  f'{self.tcp_weight!r}')
+        if not (isinstance(self.tcp_length, (int, float)) and np.isfinite(self.tcp_length)
+                and self.tcp_length > 0):
+            raise ControllerError(f'LQR tcp_length: expected a positive number of m/rad, got '
+                                  f'{self.tcp_length!r}')
+
+    def position_blocks(self, n, jacobian=None):
+        """Return the (position, integral) blocks of Q (n x n each) for n joints.
+
+        ``jacobian``: the TCP Jacobian at the operating point (6 x n), needed with a
+        ``tcp_weight`` above 0.
+
+        Raises
+        ------
+        ControllerError
+            A TCP weight without a finite Jacobian of shape 6 x n.
+        """
+        if self.tcp_weight == 0:
+            return self.position * np.eye(n), self.integral * np.eye(n)
+        jac = None if jacobian is None else np.asarray(jacobian, dtype=float)
+        if jac is None or jac.shape != (6, n) or not np.all(np.isfinite(jac)):
+            raise ControllerError(f'LQR tcp_weight {self.tcp_weight!r}: the model needs a '
+                                  f'finite TCP Jacobian of 6 x {n}, got '
+                                  f"{None if jac is None else jac.shape}")
+        scaled = np.vstack([jac[:3] / self.tcp_length, jac[3:]])
+        shape = np.eye(n) + self.tcp_weight * (scaled.T @ scaled)
+        shape = 0.5 * (shape + shape.T)          # exactly symmetric, as the Riccati solver wants
+        return self.position * shape, self.integral * shape
 
 
 def augmented_model(a, b, period=None):
@@ -135,6 +182,17 @@ def delay_integral_model(ad, bd, period, delay):
         a[line:size - n, line + n:] = np.eye(n * (delay - 1))
         b[size - n:] = np.eye(n)
     return a, b
+
+
+def _block_diag(blocks):
+    """Square blocks on the diagonal of one matrix, zeros elsewhere."""
+    size = sum(b.shape[0] for b in blocks)
+    out = np.zeros((size, size))
+    i = 0
+    for b in blocks:
+        out[i:i + b.shape[0], i:i + b.shape[0]] = b
+        i += b.shape[0]
+    return out
 
 
 def _continuous_equivalent(eig, period):
@@ -211,11 +269,12 @@ class LqrController(Controller):
         self.check_model(model)
         w = self.weights
         n, d = self.n, self.delay_samples
-        diag = [np.full(n, w.position), np.full(n, w.velocity), np.full(n, w.integral)]
+        q_pos, q_int = w.position_blocks(n, model.tcp_jacobian)
+        blocks = [q_pos, w.velocity * np.eye(n), q_int]
         r = w.effort * np.eye(n)
         estimator = None
         if self.ideal:
-            q = np.diag(np.concatenate(diag))
+            q = _block_diag(blocks)
             if w.discrete:
                 aa, bb = augmented_model(model.A, model.B, self.period)
                 gain, _, _ = control.dlqr(aa, bb, q, r)
@@ -225,7 +284,7 @@ class LqrController(Controller):
         else:
             ad, bd = discrete_plant(model, self.period)
             aa, bb = delay_integral_model(ad, bd, self.period, d)
-            q = np.diag(np.concatenate(diag + [np.zeros(n * d)]))
+            q = _block_diag(blocks + [np.zeros((n * d, n * d))])
             gain, _, _ = control.dlqr(aa, bb, q, r)
             if self.estimator_settings is not None:
                 estimator = KalmanEstimator(ad, bd, d, self.estimator_settings, self.period)

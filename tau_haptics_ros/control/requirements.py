@@ -65,10 +65,11 @@ def _hold(mech, controller, q_act, start=None):
 
 
 def step_tests(mech, controller, step=STEP_RAD, duration=STEP_DURATION, substeps=SUBSTEPS,
-               q_full=None):
+               q_full=None, config=None):
     """Step of each joint's set-point alone by ``step`` rad, on the nonlinear plant.
 
-    From rest at ``q_full`` (every joint, rad; default home), the operating point.
+    From rest at ``q_full`` (every joint, rad; default home), the operating point, on the
+    device ``config`` (a DeviceConfig or preset name; None: ideal).
     """
     q_full = mech.q_home if q_full is None else np.asarray(q_full, float)
     q0 = q_full[mech.actuated_idx]
@@ -77,7 +78,8 @@ def step_tests(mech, controller, step=STEP_RAD, duration=STEP_DURATION, substeps
     for i, name in enumerate(controller.joint_names):
         target = q0 + step * np.eye(controller.n)[i]
         _hold(mech, controller, target, q_full)
-        run = run_closed_loop(mech, controller, duration, q0=q_full, substeps=substeps)
+        run = run_closed_loop(mech, controller, duration, q0=q_full, substeps=substeps,
+                              config=config)
         metrics = step_metrics(run['t'], run['q'][:, i], q0[i], target[i])
         metrics['joint'] = name
         metrics['max_torque_nm'] = float(np.abs(run['tau']).max())

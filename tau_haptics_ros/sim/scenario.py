@@ -243,12 +243,14 @@ def realism_metrics(record, loop, torque_limit=2.0):
             'assembly_changed_s': record.get('assembly_changed')}
 
 
-def step_compliance(mech, loop):
+def step_compliance(mech, loop, sensing='ideal'):
     """Table II's step-reference part for the loop's controller (offline, nonlinear plant).
 
-    The steps start at rest at the loop's wall (its set-point's configuration).
+    The steps start at rest at the loop's wall (its set-point's configuration), on the
+    ``sensing`` device (a preset name or DeviceConfig): the one the push ran on.
     """
-    steps = step_tests(mech, loop.controller, q_full=loop.q_full)
+    steps = step_tests(mech, loop.controller, q_full=loop.q_full,
+                       config=device_config(sensing))
     return steps, step_checks(steps)
 
 

@@ -103,7 +103,7 @@ def pose_case(urdf, kind, pose, sensing='ideal', policy='redesign', params=None)
         record, loop = scenario.run_experiment(
             mech, kind, params=scenario.params_for(mech, kind, sensing, params), model=model,
             sensing=sensing, pose=np.asarray(pose, float), schedule=schedule)
-        steps, step_checks = scenario.step_compliance(mech, loop)
+        steps, step_checks = scenario.step_compliance(mech, loop, sensing)
     except (ValueError, np.linalg.LinAlgError) as err:    # ControllerError, KinematicsError
         out.update({'meets_table_ii': False, 'checks': {}, 'ratios': {}, 'faults': 0,
                     'error': f'{type(err).__name__}: {err}'})
