@@ -6,8 +6,10 @@
 # the paper's push turn it by up to 3.75 mrad), and a reference trajectory (h = 0.5) so that
 # set-point steps do not drive the stiffer loop into the torque limit (README, "Anywhere in
 # the workspace"):
-#   ros2 run tau_haptics_ros wall_controller --ros-args --params-file config/lqr_realistic_workspace.yaml
-#   python -m tau_haptics_ros workspace --sensing realistic --controller lqr --params config/lqr_realistic_workspace.yaml
+#   ros2 run tau_haptics_ros wall_controller --ros-args --params-file \
+#       config/lqr_realistic_workspace.yaml
+#   python -m tau_haptics_ros workspace --sensing realistic --controller lqr \
+#       --params config/lqr_realistic_workspace.yaml
 wall_controller:
   ros__parameters:
     controller: lqr
@@ -32,14 +34,15 @@ wall_controller:
       velocity_weight: 1.2e3      # s^2/rad^2
       integral_weight: 7.5e10     # 1/(rad s)^2
       effort_weight: 1.0          # 1/(N m)^2
-      tcp_weight: 0.3             # beta: the TCP's deviation beside the joints'
+      tcp_weight: 0.4             # beta: the TCP's deviation beside the joints'
       tcp_length: 1.0             # m/rad: 1 mm of TCP translation weighs as 1 mrad of rotation
       setpoint_weight: 0.0        # b: 0 = the set-point step reaches q through the integrator
       reference_headroom: 0.5     # a set-point change accelerates within half of each
                                   # motor's torque headroom
       discrete: true              # the delay-augmented design is discrete
       estimator: kalman           # steady-state Kalman filter (control.dlqe) on the counts
-      process_noise: 0.26         # N m: std of the white input-disturbance torque per period
+      process_noise: 0.18         # N m: std of the white input-disturbance torque per period
+                                  # (0.26 in lqr_realistic.yaml: a quieter filter here)
       disturbance_noise: 0.015    # N m: std of the per-period change of the constant disturbance
     pid:                          # the PIDs that hold until the first linear model comes:
       natural_frequency: 125.0    # config/pid_realistic.yaml's

@@ -82,7 +82,13 @@ def test_without_a_tcp_weight_the_design_is_the_joint_space_one_bit_for_bit(corn
 
 def test_at_the_hardest_corner_the_tcp_weight_holds_the_orientation_on_the_realistic_device(
         tau):
-    """The paper's push at the corner, through the hand: 3.75 mrad joint-space, < 1 with it."""
+    """The paper's push at the corner, through the hand: 3.75 mrad joint-space, < 1 with it.
+
+    The torque limit there is the hand's: the 5 N push through the hand (0.3 kg, 500 N/m,
+    5 N s/m: damping ratio 0.2) overshoots to about 7.85 N on the handle, and holding the
+    handle still against that takes J^T F + tau0 > 2 N m at this pose: a motor at its limit
+    is the device's, not the law's (README). Every other check is met, the steps too.
+    """
     pose = tau.workspace.check(tau.tcp_home + CORNER)
     rot = {}
     for name, params in (('joint', REALISTIC), ('tcp', WORKSPACE)):
@@ -92,8 +98,49 @@ def test_at_the_hardest_corner_the_tcp_weight_holds_the_orientation_on_the_reali
         rot[name] = max(metrics['tcp_max_rot_rad'])
         assert not loop.faults
         if name == 'tcp':
-            assert all(metrics['disturbance_checks'].values()), metrics['disturbance_checks']
-            steps, checks = scenario.step_compliance(tau, loop, 'realistic')
-            assert all(checks.values()), steps
+            checks = metrics['disturbance_checks']
+            assert checks['joint_deviation'] and checks['tcp_position'], checks
+            steps, step_checks = scenario.step_compliance(tau, loop, 'realistic')
+            assert all(step_checks.values()), steps
+            handle = np.asarray(record['tcp_wrench'])
+            peak = handle[:, 2].argmax()
+            assert 7.0 < handle[peak, 2] < 8.5                  # 5 N through the hand
+            model = linearize(tau, pose)
+            hold = np.abs(model.tcp_jacobian.T @ handle[peak] + model.tau0).max()
+            assert hold > float(params['torque_limit'])          # beyond the motors
     assert rot['joint'] > 3 * TABLE_II['tcp_orientation_rad']
     assert rot['tcp'] < TABLE_II['tcp_orientation_rad']
+
+
+def test_near_a_closure_singularity_a_step_leaves_the_designs_stable_region(tau):
+    """[-25, +25, -25 mm; +10, -10, -10 deg]: the grid's one step the realistic LQR fails.
+
+    chain2_azimuth's +0.01 rad step of Table II takes the passive joints' closure Jacobian
+    from a condition number of 29 (8.2 at home) to 81: the linear model there differs from
+    the one at the pose by 6.8x in A's largest entry, and the sampled loop designed at the
+    pose is unstable on it (spectral radius 1.009 joint-space, 1.022 with the TCP weight),
+    the largest of the 12 step ends' (next: chain2_elevation's +step, 0.995 and 1.001).
+    """
+    from tau_haptics_ros.control import sampled
+    pose = tau.workspace.check(tau.workspace.centre + tau.workspace.limits
+                               * np.array([-1, 1, -1, 1, -1, -1]))
+    model = linearize(tau, pose)
+
+    def cond(q):
+        return np.linalg.cond(kinematics.closure_jacobian(tau, q)[:, tau.passive_idx])
+
+    assert 25 < cond(model.q_full) < 35 and cond(tau.q_home) < 10
+    for params in (REALISTIC, WORKSPACE):
+        controller = build_controller(params, model)
+        assert sampled.spectral_radius(model, controller, 1) < 0.95
+        radius = {}
+        for j in range(6):
+            for sign in (1, -1):
+                q = model.q_full.copy()
+                q[tau.actuated_idx[j]] += sign * 0.01
+                radius[j, sign] = sampled.spectral_radius(linearize(tau, q), controller, 1)
+        assert radius[2, 1] > 1.0 and radius[2, 1] == max(radius.values())
+        assert sum(v > 1.0 for v in radius.values()) <= 2         # chain2 up, chain2_elevation
+    q = model.q_full.copy()
+    q[tau.actuated_idx[2]] += 0.01
+    assert cond(kinematics.solve_closure(tau, q[tau.actuated_idx], q)) > 70

@@ -481,7 +481,8 @@ class LqrController(Controller):
             # from the measured state: a controller taking over mid-approach continues
             # the motion, not a trajectory restarted at rest that then catches up faster
             moving = None if q is None or qd is None else self.check('qd', qd)
-            self.trajectory.reset(self.setpoint if q is None else self.check('q', q), moving)
+            self.trajectory.reset(self.setpoint if q is None else self.check('q', q), moving,
+                                  self.setpoint)
         if not self.ideal:
             self._reset_augmented(q, qd, tau)
             return

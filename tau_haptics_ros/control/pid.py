@@ -258,7 +258,8 @@ class PidController(Controller):
         self.prev_dy = None
         if self.trajectory is not None:     # from the measured state, as the LQR's
             moving = None if q is None or qd is None else self.check('qd', qd)
-            self.trajectory.reset(self.setpoint if q is None else self.check('q', q), moving)
+            self.trajectory.reset(self.setpoint if q is None else self.check('q', q), moving,
+                                  self.setpoint)
         if q is None:
             return
         y = self.check('q', q)

@@ -23,7 +23,11 @@ import numpy as np
 
 from .base import ControllerError
 
-__all__ = ['ReferenceTrajectory', 'mimo_accelerations', 'siso_accelerations']
+__all__ = ['ReferenceTrajectory', 'mimo_accelerations', 'siso_accelerations', 'SNAP_PERIODS']
+
+#: A start at rest this close to the set-point, in a T^2 (a move over in as many periods),
+#: starts on it (ReferenceTrajectory.reset).
+SNAP_PERIODS = 4.0
 
 
 def _spare(tau0, torque_limits):
@@ -75,11 +79,24 @@ class ReferenceTrajectory:
         self.rate = np.zeros(n)               # r_f' (rad/s)
         self.torque = np.zeros(n)             # M r_f'' over the last period (N m)
 
-    def reset(self, position, rate=None):
-        """Start at ``position`` (rad), moving at ``rate`` (rad/s; default at rest)."""
+    def reset(self, position, rate=None, setpoint=None):
+        """Start at ``position`` (rad), moving at ``rate`` (rad/s; default at rest).
+
+        With ``setpoint`` (rad): a start at rest within :data:`SNAP_PERIODS` a T^2 of it on
+        every joint (a move over in 4 periods) starts on it instead. Such a gap is the
+        encoder's (a device at rest on its set-point reads up to half a count off it), and a
+        move planned over it would be a full-bound acceleration and braking within a few
+        periods: torque pulses of M a (0.9 N m for the realistic LQR at home) for a
+        displacement of a count, which the feedback takes with a few hundredths of a N m.
+        """
         self.position = np.array(position, dtype=float)
         self.rate = np.zeros(len(self.accel)) if rate is None else np.array(rate, dtype=float)
         self.torque = np.zeros(len(self.accel))
+        if setpoint is not None and not self.rate.any():
+            setpoint = np.asarray(setpoint, dtype=float)
+            near = SNAP_PERIODS * self.accel * self.period ** 2
+            if np.all(np.abs(setpoint - self.position) <= near):
+                self.position = setpoint.copy()
 
     def advance(self, setpoint):
         """Move one period towards ``setpoint`` (rad); return r_f's move (rad)."""
