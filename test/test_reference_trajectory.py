@@ -19,6 +19,7 @@ from tau_haptics_ros.control.config import build_controller, load_params, valida
 from tau_haptics_ros.control.loop import WallLoop
 from tau_haptics_ros.control.pid import siso_plants
 from tau_haptics_ros.control.schedule import GainSchedule
+from tau_haptics_ros.control.trajectory import SNAP_PERIODS, ReferenceTrajectory
 from tau_haptics_ros.linear import linearize
 from tau_haptics_ros.resources import config_path
 from tau_haptics_ros.sim import scenario
@@ -143,3 +144,30 @@ def test_the_workspace_designs_meet_table_ii_where_the_papers_do_not(tau, kind, 
     if meets:
         assert case['settling_s'] < 0.1 and case['tcp_rot_rad'] < 1e-3
         assert case['overshoot_pct'] < 2.0 and case['rise_s'] < 0.05
+
+
+def test_a_start_within_a_few_periods_move_of_the_setpoint_starts_on_it():
+    """An encoder's gap (half a count) is not planned as a move: no torque pulse."""
+    accel, period = np.array([9.55, 9.55]), 1e-3
+    near = SNAP_PERIODS * accel * period ** 2           # 3.8e-5 rad: two counts
+    for gap, snapped in ((0.5 * 1.917e-5, True), (0.99 * near[0], True), (1.01 * near[0], False)):
+        traj = ReferenceTrajectory(0.1 * np.eye(2), accel, period)
+        traj.reset([gap, 0.0], setpoint=[0.0, 0.0])
+        assert np.array_equal(traj.position, [0.0, 0.0]) is snapped
+        traj.advance(np.zeros(2))
+        assert bool(np.abs(traj.torque).max() == 0.0) is snapped
+    moving = ReferenceTrajectory(0.1 * np.eye(2), accel, period)
+    moving.reset([1e-6, 0.0], rate=[0.01, 0.0], setpoint=[0.0, 0.0])    # moving: continued
+    assert moving.position[0] == 1e-6
+
+
+def test_the_realistic_lqr_with_a_trajectory_takes_over_at_rest_without_a_kick(tau):
+    """At rest on the realistic device the counts read half a count off the set-point."""
+    params = scenario.params_for(tau, 'lqr', 'realistic',
+                                 config_path('lqr_realistic_workspace.yaml'))
+    loop, device = scenario.paper_setup(tau, 'lqr', params, sensing='realistic')
+    q, qd = device.measured_state()
+    assert 0 < np.abs(q - loop.setpoint).max() <= 0.5 * 1.92e-5
+    tau_first = loop.command(q, qd, 0.0)
+    # within 0.05 N m of the torque that holds the set-point (it was 1.3 N m off before)
+    assert np.abs(tau_first - loop.controller.feedforward).max() < 0.05
