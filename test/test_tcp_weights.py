@@ -144,3 +144,28 @@ def test_near_a_closure_singularity_a_step_leaves_the_designs_stable_region(tau)
     q = model.q_full.copy()
     q[tau.actuated_idx[2]] += 0.01
     assert cond(kinematics.solve_closure(tau, q[tau.actuated_idx], q)) > 70
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(600)
+def test_over_ros_the_tcp_weighted_lqr_at_the_corner_is_the_offline_one(tau, tmp_path):
+    """The three nodes at the corner: the linearizer's model has no Jacobian, the node's
+    loop computes it, and the bag is the offline run's encoder readings count for count.
+
+    The torques agree within 1e-6 N m, not to the bit: the node's Jacobian comes from its own
+    closure solve of the model's joint positions (and the LQR's design from it), the offline
+    one from the linearisation's configuration.
+    """
+    from tau_haptics_ros.bag import record_from_bag
+    from tau_haptics_ros.ros.experiment import run_ros_experiment, sim_push_args
+    pose = tau.workspace.check(tau.tcp_home + CORNER)
+    push = scenario.push_of('realistic')
+    run = run_ros_experiment('lqr', tmp_path, config_path('lqr_realistic_workspace.yaml'),
+                             sim_args=sim_push_args(push, 'realistic'), pose=pose)
+    assert run['missed_steps'] == 0
+    record = record_from_bag(run['bag'], tau)
+    offline, _ = scenario.run_experiment(tau, 'lqr', params=WORKSPACE, sensing='realistic',
+                                         pose=pose)
+    assert np.array_equal(record['q'], offline['q_meas'])
+    diff = np.abs(record['tau'] - offline['tau']).max(axis=1)
+    assert diff.max() < 1e-6, (np.nonzero(diff > 1e-9)[0][:5], diff.max())
