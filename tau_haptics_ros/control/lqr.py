@@ -47,6 +47,7 @@ from dataclasses import asdict, dataclass
 
 import control
 import numpy as np
+from scipy.linalg import block_diag
 
 from .base import Controller, ControllerError, check_fields
 from .estimator import KalmanEstimator, KalmanSettings
@@ -184,17 +185,6 @@ def delay_integral_model(ad, bd, period, delay):
     return a, b
 
 
-def _block_diag(blocks):
-    """Square blocks on the diagonal of one matrix, zeros elsewhere."""
-    size = sum(b.shape[0] for b in blocks)
-    out = np.zeros((size, size))
-    i = 0
-    for b in blocks:
-        out[i:i + b.shape[0], i:i + b.shape[0]] = b
-        i += b.shape[0]
-    return out
-
-
 def _continuous_equivalent(eig, period):
     """log(z) / T with |z| floored at :data:`DEADBEAT_FLOOR` (finite for z = 0)."""
     eig = np.asarray(eig, dtype=complex)
@@ -274,7 +264,7 @@ class LqrController(Controller):
         r = w.effort * np.eye(n)
         estimator = None
         if self.ideal:
-            q = _block_diag(blocks)
+            q = block_diag(*blocks)
             if w.discrete:
                 aa, bb = augmented_model(model.A, model.B, self.period)
                 gain, _, _ = control.dlqr(aa, bb, q, r)
@@ -284,7 +274,7 @@ class LqrController(Controller):
         else:
             ad, bd = discrete_plant(model, self.period)
             aa, bb = delay_integral_model(ad, bd, self.period, d)
-            q = _block_diag(blocks + [np.zeros((n * d, n * d))])
+            q = block_diag(*blocks, np.zeros((n * d, n * d)))
             gain, _, _ = control.dlqr(aa, bb, q, r)
             if self.estimator_settings is not None:
                 estimator = KalmanEstimator(ad, bd, d, self.estimator_settings, self.period)
