@@ -338,8 +338,10 @@ def tangent_basis(mech, q, closure_jacobian=None):
 
 def tcp_jacobian_full(mech, q):
     """TCP Jacobian of the tree (6 x nv): twist [v; w] in world axes at the TCP."""
-    return pin.computeFrameJacobian(mech.model, mech.data, np.asarray(q, float),
-                                    mech.tcp_frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    jac = pin.computeFrameJacobian(mech.model, mech.data, np.asarray(q, float),
+                                   mech.tcp_frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    # the bindings hand a 6 x 1 Jacobian (a one-joint tree) back as a vector of 6
+    return np.reshape(jac, (6, mech.model.nv))
 
 
 def tcp_jacobian(mech, q, basis=None):

@@ -149,12 +149,12 @@ def test_near_a_closure_singularity_a_step_leaves_the_designs_stable_region(tau)
 @pytest.mark.ros
 @pytest.mark.timeout(600)
 def test_over_ros_the_tcp_weighted_lqr_at_the_corner_is_the_offline_one(tau, tmp_path):
-    """The three nodes at the corner: the linearizer's model has no Jacobian, the node's
-    loop computes it, and the bag is the offline run's encoder readings count for count.
+    """Run the three nodes at the corner: the bag is the offline run, count for count.
 
-    The torques agree within 1e-6 N m, not to the bit: the node's Jacobian comes from its own
-    closure solve of the model's joint positions (and the LQR's design from it), the offline
-    one from the linearisation's configuration.
+    The linearizer's model has no Jacobian; the node's loop computes it. The torques agree
+    within 1e-6 N m, not to the bit: the node's Jacobian comes from its own closure solve of
+    the model's joint positions (and the LQR's design from it), the offline one from the
+    linearisation's configuration.
     """
     from tau_haptics_ros.bag import record_from_bag
     from tau_haptics_ros.ros.experiment import run_ros_experiment, sim_push_args

@@ -218,7 +218,7 @@ class WallLoop:
         return True
 
     def _with_jacobian(self, model, controller):
-        """The model with its TCP Jacobian, if the LQR's weights need it and it has none.
+        """Return the model with its TCP Jacobian, if the LQR's weights need it and lack it.
 
         A model rebuilt from the linearizer's messages holds the actuated joints' positions
         only: the configuration is solved from them (the closure, from the last one) and
