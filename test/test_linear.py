@@ -101,6 +101,13 @@ def test_pendulum_by_hand():
         assert np.abs(model.B - [[0.0], [1.0 / inertia]]).max() < 1e-9
         assert model.tau0[0] == pytest.approx(m * g * l * np.sin(q0), rel=1e-12)
         assert model.info['fd_vs_analytic_rel_err'] < 1e-6
+        # the TCP Jacobian of a one-joint tree is 6 x 1 (the bindings give a vector of 6):
+        # its translation part is the TCP position's derivative, by central differences
+        h = 1e-6
+        fd = (K.tcp_pose(pend, np.array([q0 + h]))[:3]
+              - K.tcp_pose(pend, np.array([q0 - h]))[:3]) / (2 * h)
+        assert model.tcp_jacobian.shape == (6, 1)
+        assert np.abs(model.tcp_jacobian[:3, 0] - fd).max() < 1e-8
 
 
 def test_fourbar_analytic_matches_fd(fourbar_path):
