@@ -471,8 +471,11 @@ class LqrController(Controller):
             # from the measured state: a controller taking over mid-approach continues
             # the motion, not a trajectory restarted at rest that then catches up faster
             moving = None if q is None or qd is None else self.check('qd', qd)
+            # a start from rest (no velocity given: a take-over) near a held set-point
+            # starts on it; a hand-over with the measured velocity (a re-design during an
+            # approach, whose set-point is the moving ramp) continues from q as it was
             self.trajectory.reset(self.setpoint if q is None else self.check('q', q), moving,
-                                  self.setpoint)
+                                  self.setpoint if moving is None else None)
         if not self.ideal:
             self._reset_augmented(q, qd, tau)
             return

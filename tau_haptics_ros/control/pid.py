@@ -258,8 +258,11 @@ class PidController(Controller):
         self.prev_dy = None
         if self.trajectory is not None:     # from the measured state, as the LQR's
             moving = None if q is None or qd is None else self.check('qd', qd)
+            # a start from rest (no velocity given: a take-over) near a held set-point
+            # starts on it; a hand-over with the measured velocity (a re-design during an
+            # approach, whose set-point is the moving ramp) continues from q as it was
             self.trajectory.reset(self.setpoint if q is None else self.check('q', q), moving,
-                                  self.setpoint)
+                                  self.setpoint if moving is None else None)
         if q is None:
             return
         y = self.check('q', q)
