@@ -179,7 +179,10 @@ def test_ros_where_the_gains_at_the_new_pose_came_from(ros_moves, target):
     served = [pose_to_array(msg.pose) for _, _, msg in read_messages(bag, ['/linear_model/pose'])]
     assert len(served) >= 2 and np.abs(served[0]).max() < 1e-9
     assert np.allclose(served[-1], target, atol=1e-9)
-    assert bag_summary(bag)['/linear_model/A'][1] == len(served)
+    # one /linear_model/A per model served; the linearizer serves home twice at start-up
+    # (its operating point, then the home set-point), and a recorder whose /pose
+    # subscription matched after both (latched, depth 1) holds only the second pose
+    assert len(served) <= bag_summary(bag)['/linear_model/A'][1] <= len(served) + 1
     # with the schedule file there is no linearizer, and no model: the schedule alone held
     assert not any(topic.startswith('/linear_model/') for topic in scheduled)
     statuses = ros_moves['lqr', 'schedule'][1]['statuses']
