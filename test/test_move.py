@@ -48,18 +48,27 @@ def schedule_file(tau, tmp_path_factory):
     return str(schedule.save(tmp_path_factory.mktemp('schedule') / 'lqr_schedule.npz'))
 
 
-@pytest.fixture(scope='module')
-def offline(tau, target, schedule_file):
+def _schedule(tau, params, schedule_file):
+    """Return the GainSchedule a wall loop with these parameters loads from the file."""
     from tau_haptics_ros.control.loop import WallLoop
+    return WallLoop(tau, {**params, 'gain_schedule': schedule_file}).schedule
+
+
+def _offline_moves(tau, target, schedule_file, sensing='ideal', start=None):
+    """Move each of RUNS offline; return (record, loop, move_metrics) by (controller, gains)."""
     out = {}
     for kind, gains in RUNS:
-        params = scenario.params_for(tau, kind)
-        schedule = None
-        if gains == 'schedule':
-            schedule = WallLoop(tau, {**params, 'gain_schedule': schedule_file}).schedule
-        record, loop = move.run_move(tau, kind, target, params, gains, schedule)
+        params = scenario.params_for(tau, kind, sensing)
+        schedule = _schedule(tau, params, schedule_file) if gains == 'schedule' else None
+        record, loop = move.run_move(tau, kind, target, params, gains, schedule,
+                                     sensing=sensing, start=start)
         out[kind, gains] = record, loop, move.move_metrics(record, record['timeline'])
     return out
+
+
+@pytest.fixture(scope='module')
+def offline(tau, target, schedule_file):
+    return _offline_moves(tau, target, schedule_file)
 
 
 def test_the_move_timeline(tau, target):
@@ -243,19 +252,8 @@ def realistic_schedule_file(tau, tmp_path_factory):
 
 @pytest.fixture(scope='module')
 def realistic(tau, target, realistic_schedule_file):
-    from tau_haptics_ros.control.loop import WallLoop
-    out = {}
-    start = tau.workspace.check(tau.tcp_home + START)
-    for kind, gains in RUNS:
-        params = scenario.params_for(tau, kind, 'realistic')
-        schedule = None
-        if gains == 'schedule':
-            schedule = WallLoop(tau, {**params, 'gain_schedule':
-                                      realistic_schedule_file}).schedule
-        record, loop = move.run_move(tau, kind, target, params, gains, schedule,
-                                     sensing='realistic', start=start)
-        out[kind, gains] = record, loop, move.move_metrics(record, record['timeline'])
-    return out
+    return _offline_moves(tau, target, realistic_schedule_file, 'realistic',
+                          tau.workspace.check(tau.tcp_home + START))
 
 
 @pytest.mark.parametrize('run', RUNS, ids=['-'.join(r) for r in RUNS])
@@ -321,10 +319,7 @@ def test_ros_on_the_realistic_device_from_a_start_away_from_home(
     m = move.move_metrics(record, ros['timeline'])
     assert m['arrival_s'] is not None and m['meets_table_ii_push']
     params = scenario.params_for(tau, kind, 'realistic')
-    schedule = None
-    if gains == 'schedule':
-        from tau_haptics_ros.control.loop import WallLoop
-        schedule = WallLoop(tau, {**params, 'gain_schedule': realistic_schedule_file}).schedule
+    schedule = _schedule(tau, params, realistic_schedule_file) if gains == 'schedule' else None
     # the set-point reaches the wall controller a period or two after the driver published
     # it (DDS on a loaded machine); the offline run with it at that period is the bag's
     period = float(params['period'])
