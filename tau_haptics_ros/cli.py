@@ -221,11 +221,13 @@ def experiment_report(kinds, ros=False, out_dir='out', progress=None, figure=Non
         raise ValueError(f'--params is one controller\'s file: choose --controller lqr or '
                          f'pid, not {kinds}')
     mech = Mechanism.from_urdf(urdf or urdf_path())
-    wall_pose, _ = scenario.wall_configuration(mech, pose)
+    wall_pose, q_wall = scenario.wall_configuration(mech, pose)
     push = scenario.push_of(sensing, wrench)
     w = scenario.push_wrench(push)
     report = {'mode': 'ros' if ros else 'offline', 'sensing': sensing, 'push': push,
-              'urdf': str(mech.source), 'pose': wall_pose.tolist(), 'controllers': {}}
+              'urdf': str(mech.source), 'pose': wall_pose.tolist(),
+              'torque_floor_nm': scenario.torque_floor(mech, q_wall, push, sensing).tolist(),
+              'controllers': {}}
     records = {}
     for kind in kinds:
         kind_params = scenario.params_for(mech, kind, sensing, params)
@@ -692,13 +694,15 @@ def _cmd_workspace(args):
         worst = e['worst']
         print(f"  {kind.upper()}: Table II met at {e['meets']} of {report['poses']} "
               f"({100 * e['meets_table_ii_fraction']:.1f} %); failures by check "
-              f"{e['failures'] or 'none'}; {e['errors']} not run")
+              f"{e['failures'] or 'none'}; {e['errors']} not run; "
+              f"{e['physics_limited']} beyond any controller's torque limit")
         if worst:
             print(f"    worst: {worst['check']} {worst['value']:.4g} (limit {worst['limit']:g})"
                   f" at {np.round(worst['pose'], 4).tolist()}")
         print(f"    worst joint deviation {e['worst_joint_dev_rad']:.3g} rad, TCP "
               f"{e['worst_tcp_dev_mm']:.3g} mm / {e['worst_tcp_rot_rad']:.3g} rad, settling "
-              f"{e['worst_settling_s']:.3g} s, overshoot {e['worst_overshoot_pct']:.3g} %")
+              f"{e['worst_settling_s']:.3g} s, overshoot {e['worst_overshoot_pct']:.3g} %, "
+              f"torque floor {e['worst_torque_floor_nm']:.3g} N m")
     if args.figure:
         print(f"Figure: {report['figure']}")
     return 0

@@ -84,10 +84,11 @@ def test_at_the_hardest_corner_the_tcp_weight_holds_the_orientation_on_the_reali
         tau):
     """The paper's push at the corner, through the hand: 3.75 mrad joint-space, < 1 with it.
 
-    The torque limit there is the hand's: the 5 N push through the hand (0.3 kg, 500 N/m,
-    5 N s/m: damping ratio 0.2) overshoots to about 7.85 N on the handle, and holding the
-    handle still against that takes J^T F + tau0 > 2 N m at this pose: a motor at its limit
-    is the device's, not the law's (README). Every other check is met, the steps too.
+    The 5 N push through the hand (0.3 kg, 500 N/m, 5 N s/m: damping ratio 0.2) overshoots
+    to about 7.85 N on the handle; holding the handle still against that takes
+    tau0 - J^T F = 1.43 N m of chain1_azimuth (1.37 beyond its friction: the torque floor),
+    within the 2 N m motors. Every check but the torque limit is met, the steps too; the
+    limit is the controller's (its rest noise on that load), not the device's (README).
     """
     pose = tau.workspace.check(tau.tcp_home + CORNER)
     rot = {}
@@ -106,8 +107,12 @@ def test_at_the_hardest_corner_the_tcp_weight_holds_the_orientation_on_the_reali
             peak = handle[:, 2].argmax()
             assert 7.0 < handle[peak, 2] < 8.5                  # 5 N through the hand
             model = linearize(tau, pose)
-            hold = np.abs(model.tcp_jacobian.T @ handle[peak] + model.tau0).max()
-            assert hold > float(params['torque_limit'])          # beyond the motors
+            hold = np.abs(model.tau0 - model.tcp_jacobian.T @ handle[peak])
+            floor = scenario.torque_floor(tau, loop.q_full, sensing='realistic')
+            # the floor's largest joint is the peak's (the hand's force against the handle)
+            assert floor.max() == pytest.approx(hold.max() - tau.friction.max(), abs=0.02)
+            assert floor.max() < 0.75 * float(params['torque_limit'])   # within the motors
+            assert (np.abs(record['tau']).max(axis=0) >= floor).all()
     assert rot['joint'] > 3 * TABLE_II['tcp_orientation_rad']
     assert rot['tcp'] < TABLE_II['tcp_orientation_rad']
 

@@ -27,6 +27,8 @@ def test_a_case_is_the_experiment_at_the_pose(tau):
     assert case['checks'] == {**checks, **metrics['disturbance_checks']}
     assert case['meets_table_ii'] == all(case['checks'].values())
     assert case['ratios']['tcp_rot_rad'] == case['tcp_rot_rad'] / LIMITS['tcp_rot_rad']
+    assert case['torque_floor_nm'] == max(scenario.torque_floor(tau, loop.q_full))
+    assert case['torque_floor_nm'] <= case['torque_nm'] and not case['physics_limited']
 
 
 def test_the_policy_is_where_the_lqr_model_comes_from(tau):
@@ -49,8 +51,16 @@ def test_a_case_that_cannot_run_is_counted_not_raised():
     summary = summarize([case, {**case, 'error': None, 'meets_table_ii': True, 'checks': {},
                                 'ratios': {'settling_s': 0.5}, 'settling_s': 0.05,
                                 **{k: 0.0 for k in ('joint_dev_rad', 'tcp_dev_mm',
-                                                    'tcp_rot_rad', 'overshoot_pct')}}])
-    assert summary['errors'] == 1 and summary['meets'] == 1
+                                                    'tcp_rot_rad', 'overshoot_pct',
+                                                    'torque_floor_nm')}}])
+    assert summary['errors'] == 1 and summary['meets'] == 1 and summary['physics_limited'] == 0
+    beyond = {**case, 'error': None, 'checks': {'torque_limit': False}, 'physics_limited': True,
+              'ratios': {'torque_nm': 1.0}, 'torque_nm': 2.0,
+              **{k: 0.0 for k in ('joint_dev_rad', 'tcp_dev_mm', 'tcp_rot_rad', 'settling_s',
+                                  'overshoot_pct')}, 'torque_floor_nm': 2.1}
+    beyond = summarize([case, beyond])
+    assert beyond['physics_limited'] == 1 and beyond['failures'] == {'torque_limit': 1}
+    assert beyond['worst_torque_floor_nm'] == 2.1
     assert summary['meets_table_ii_fraction'] == 0.5
     assert summary['worst']['check'] == 'settling_s' and summary['worst']['value'] == 0.05
 

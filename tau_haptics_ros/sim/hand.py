@@ -42,7 +42,7 @@ import math
 
 import numpy as np
 
-__all__ = ['HandModel', 'Hand']
+__all__ = ['HandModel', 'Hand', 'held_handle_force']
 
 
 def _positive(name, value):
@@ -154,3 +154,26 @@ class Hand:
         total[1] += force[1]
         total[2] += force[2]
         return force
+
+
+def held_handle_force(model, push, steps, period, substeps):
+    """Return the force (N, (steps + 1, 3), world axes) a hand puts on a handle held still.
+
+    The hand of ``model`` starts relaxed at the handle; ``push(t)`` is the user's force on it
+    (N, 3 values) over the period from t = k ``period``, k = 0..steps, integrated in
+    ``substeps`` physics steps per period as the device does it. Row k is the mean coupling
+    force over period k: what the device's wrench record holds. Against a handle held still
+    an underdamped hand overshoots the user's force step (the preset's damping ratio,
+    b / (2 sqrt(k m)) = 0.20, gives a peak 1.5 times the push).
+    """
+    hand = Hand(model, np.zeros(3))
+    still = [0.0, 0.0, 0.0]
+    h = period / substeps
+    out = np.zeros((steps + 1, 3))
+    for k in range(steps + 1):
+        hand.push = [float(f) for f in np.asarray(push(k * period), dtype=float)[:3]]
+        hand.total = [0.0, 0.0, 0.0]
+        for _ in range(substeps):
+            hand.coupling(still, still, h)
+        out[k] = hand.total
+    return out / substeps

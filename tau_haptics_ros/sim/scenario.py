@@ -16,7 +16,7 @@ record (arrays of samples), however it was obtained: offline here, or read from 
 
 import numpy as np
 
-from .. import kinematics
+from .. import dynamics, kinematics
 from ..control.config import load_params
 from ..control.loop import WallLoop
 from ..control.requirements import (PUSH_END, PUSH_N, PUSH_START, PUSH_STOP,
@@ -25,12 +25,14 @@ from ..linear import linearize
 from ..resources import config_path
 from .closed_loop import run_device
 from .device import SUBSTEPS, VirtualDevice, WrenchProfile
+from .hand import held_handle_force
 from .sensing import device_config
 
 __all__ = ['PAPER_TABLE_III', 'PUSH', 'PUSH_REALISTIC', 'SENSING', 'paper_profile',
            'paper_setup', 'run_experiment', 'record_metrics', 'realism_metrics',
            'controller_file', 'sensing_name', 'push_of', 'push_wrench', 'step_compliance',
-           'table_iii', 'format_table_iii', 'HOME_POSE', 'wall_configuration', 'params_for']
+           'table_iii', 'format_table_iii', 'HOME_POSE', 'wall_configuration', 'params_for',
+           'torque_floor']
 
 #: The paper's disturbance: 5 N along z at the TCP from 0.05 s to 0.30 s; 0.6 s simulated.
 PUSH = {'force_n': PUSH_N, 'start_s': PUSH_START, 'stop_s': PUSH_STOP, 'duration_s': PUSH_END,
@@ -241,6 +243,41 @@ def realism_metrics(record, loop, torque_limit=2.0):
             'rest_torque_rms_per_joint_nm': rms.tolist(), 'saturated_fraction': saturated,
             'final_deviation_rad': settled, 'faults': faults,
             'assembly_changed_s': record.get('assembly_changed')}
+
+
+def torque_floor(mech, q_full, push=None, sensing='ideal', period=1e-3):
+    """Return the smallest largest torque (N m, per actuated joint) that holds the wall still.
+
+    Holding the device at rest at ``q_full`` (every joint, rad) through the push takes, at
+    each period, the equilibrium torque tau_g - (J S)^T w(t)
+    (:func:`~tau_haptics_ros.dynamics.equilibrium_torque`), ``w`` the push as it reaches
+    the TCP: on a device with a hand (``sensing``) the hand's force on a handle held still
+    (:func:`~tau_haptics_ros.sim.hand.held_handle_force`: the preset's underdamped hand
+    peaks at 1.5 times the user's force step), with the push's moments; else the push itself.
+    The device's Coulomb friction, where simulated, can hold up to its level (N m) of it.
+    Per joint, the largest remaining magnitude over the push is what any controller that
+    keeps the TCP still must command at least: above the torque limit, no controller can
+    hold the wall there within it. (A controller that meets Table II lets the TCP move
+    less than 1 mm: the hand's spring then pushes at most k x 1 mm = 0.5 N less.)
+
+    ``push`` as :func:`push_of` returns it (default the sensing's paper push).
+    """
+    config = device_config(sensing)
+    push = push_of(sensing) if push is None else push
+    profile = paper_profile(push)
+    steps = int(round(push['duration_s'] / period))
+    wrench = np.array([profile(k * period) for k in range(steps + 1)], dtype=float)
+    if config.hand is not None:
+        substeps = SUBSTEPS if config.physics_substeps is None else config.physics_substeps
+        wrench[:, :3] = held_handle_force(config.hand, profile, steps, period, substeps)
+    q_full = np.asarray(q_full, dtype=float)
+    basis = kinematics.tangent_basis(mech, q_full)
+    hold = dynamics.equilibrium_torque(mech, q_full, basis=basis)
+    transpose = (kinematics.tcp_jacobian_full(mech, q_full) @ basis).T
+    need = np.abs(hold[None, :] - wrench @ transpose.T)
+    if config.coulomb_friction:
+        need = np.maximum(need - mech.friction[None, :], 0.0)
+    return need.max(axis=0)
 
 
 def step_compliance(mech, loop, sensing='ideal'):

@@ -88,8 +88,12 @@ def pose_case(urdf, kind, pose, sensing='ideal', policy='redesign', params=None)
         ``pose``, ``kind``, ``meets_table_ii``, ``checks`` (per Table II check), the worst
         joint's ``overshoot_pct``, ``rise_s``, ``settling_s``, ``joint_dev_rad``, the worst
         axis' ``tcp_dev_mm`` and ``tcp_rot_rad``, ``torque_nm``, ``ratios`` (each / its
-        limit), ``faults`` (count), and ``error`` (None, or why the case could not run:
-        an unreachable pose, a design refused).
+        limit), ``faults`` (count), ``torque_floor_nm`` (the largest torque any controller
+        that holds the TCP still through the push needs there:
+        :func:`~tau_haptics_ros.sim.scenario.torque_floor`), ``physics_limited`` (the
+        torque limit failed and that floor is at or above it: no controller meets it), and
+        ``error`` (None, or why the case could not run: an unreachable pose, a design
+        refused).
     """
     from ..sim import scenario
     if policy not in POLICIES:
@@ -117,7 +121,11 @@ def pose_case(urdf, kind, pose, sensing='ideal', policy='redesign', params=None)
               'tcp_rot_rad': float(max(metrics['tcp_max_rot_rad'])),
               'torque_nm': float(max(metrics['max_torque_nm']))}
     checks = {**step_checks, **metrics['disturbance_checks']}
+    floor = float(scenario.torque_floor(mech, loop.q_full, sensing=sensing).max())
     out.update(values)
+    out['torque_floor_nm'] = floor
+    out['physics_limited'] = bool(not checks['torque_limit'] and
+                                  floor >= float(loop.controller.torque_limits.min()))
     out.update({'checks': checks, 'meets_table_ii': bool(all(checks.values())),
                 'ratios': {k: float(v) / LIMITS[k] for k, v in values.items()},
                 'faults': len(loop.faults)})
@@ -132,9 +140,11 @@ def summarize(cases):
     """Per-controller summary of a grid's cases (the JSON ``workspace`` prints).
 
     Returns ``{'meets_table_ii_fraction', 'meets', 'failures' (per check: count),
-    'errors', 'worst' ({pose, check, value, limit}: the largest value / limit of any case),
+    'physics_limited' (cases whose torque limit no controller can meet: see
+    :func:`pose_case`), 'errors', 'worst' ({pose, check, value, limit}: the largest value /
+    limit of any case),
     'worst_joint_dev_rad', 'worst_tcp_dev_mm', 'worst_tcp_rot_rad', 'worst_settling_s',
-    'worst_overshoot_pct'}``.
+    'worst_overshoot_pct', 'worst_torque_floor_nm'}``.
     """
     met = sum(c['meets_table_ii'] for c in cases)
     failures = {}
@@ -149,11 +159,14 @@ def summarize(cases):
         if worst is None or ratio > worst[0]:
             worst = (ratio, c, name)
     out = {'meets_table_ii_fraction': met / len(cases) if cases else None, 'meets': met,
-           'failures': failures, 'errors': len(cases) - len(ran),
+           'failures': failures,
+           'physics_limited': sum(bool(c.get('physics_limited')) for c in cases),
+           'errors': len(cases) - len(ran),
            'worst': None if worst is None else {
                'pose': worst[1]['pose'], 'check': worst[2],
                'value': worst[1][worst[2]], 'limit': LIMITS[worst[2]]}}
-    for key in ('joint_dev_rad', 'tcp_dev_mm', 'tcp_rot_rad', 'settling_s', 'overshoot_pct'):
+    for key in ('joint_dev_rad', 'tcp_dev_mm', 'tcp_rot_rad', 'settling_s', 'overshoot_pct',
+                'torque_floor_nm'):
         out[f'worst_{key}'] = max((c[key] for c in ran), default=None)
     return out
 
