@@ -286,9 +286,10 @@ def test_on_the_realistic_device_from_a_start_away_from_home(realistic, run):
 def test_on_the_realistic_device_the_scheduled_kalman_lqr_holds_as_the_redesign(realistic):
     redesign = np.array(realistic['lqr', 'redesign'][2]['push']['max_dev_rad'])
     scheduled = np.array(realistic['lqr', 'schedule'][2]['push']['max_dev_rad'])
-    # the worst joint within 5 %, every joint within two encoder counts or 10 %
-    assert abs(scheduled.max() - redesign.max()) < 0.05 * redesign.max()
+    # the worst joint within 5 % or an encoder count (the integral counts whole counts),
+    # every joint within two counts or 10 %
     count = 2 * np.pi / (4096 * 80)
+    assert abs(scheduled.max() - redesign.max()) < max(0.05 * redesign.max(), count)
     assert np.all(np.abs(scheduled - redesign) < np.maximum(0.1 * redesign, 2 * count))
     assert realistic['lqr', 'schedule'][1].controller.estimator.L is None   # not designed
 

@@ -146,8 +146,13 @@ CASES = [
 
 @pytest.mark.parametrize('name, changes', CASES)
 def test_linear_law_is_the_law_the_controller_runs(model, name, changes):
-    """Off saturation, step() and the (Ac, Bc, Cc, Dc) of linear_law() give the same torques."""
-    c = _controller(name, model, **changes)
+    """Off saturation, step() and the (Ac, Bc, Cc, Dc) of linear_law() give the same torques.
+
+    The realistic files' ``integral_in_counts`` rounds the integral's input to whole counts:
+    a quantizer (within half a count of the identity) outside the linear law, as the
+    encoder's is, so it is off here.
+    """
+    c = _controller(name, model, **{'integral_in_counts': False, **changes})
     r = model.q0
     c.reset(r, q=r)
     ac, bc, cc, dc = c.linear_law()

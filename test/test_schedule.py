@@ -208,7 +208,10 @@ def test_the_push_on_the_realistic_device_with_scheduled_gains_is_the_redesign_s
     redesign, _ = scenario.run_experiment(tau, 'lqr', params=REALISTIC, sensing='realistic',
                                           pose=BETWEEN)
     assert not loop.faults and loop.mode == 'holding' and loop.controller.estimator is not None
-    for key in ('max_dev_rad', 'tcp_max_rot_rad'):
+    # within 5 % of the redesign's, or (the integral counts whole encoder counts) a count
+    # at the joints and 5 % of Table II's limit on the TCP's rotation
+    count = 2 * np.pi / (4096 * 80)
+    for key, resolution in (('max_dev_rad', count), ('tcp_max_rot_rad', 5e-5)):
         s = max(scenario.record_metrics(scheduled)[key])
         r = max(scenario.record_metrics(redesign)[key])
-        assert abs(s - r) < 0.05 * r, key          # within 5 % of the redesign's
+        assert abs(s - r) < max(0.05 * r, resolution), key

@@ -69,6 +69,25 @@ class Controller:
         self.feedforward = np.zeros(n)
         self.fault = None
         self.saturated = np.zeros(n, dtype=bool)
+        #: one encoder count (rad) when the integral action counts whole counts (see
+        #: :meth:`integral_error`); None: the error as measured (the paper's law)
+        self.integral_quantum = None
+
+    def integral_error(self, e):
+        """Return the position error (rad) the integral action integrates.
+
+        With :attr:`integral_quantum` (one encoder count, the ``integral_in_counts``
+        parameter), ``e`` rounded to whole counts: measured positions lie on the encoder's
+        counts, so a set-point between two of them leaves an error the integral would wind
+        up forever, until the joint steps to the next count and back (the encoder limit
+        cycle at rest). Rounded, the error is zero within half a count of the set-point and
+        the loop comes to rest there; beyond that it is the measured error to within half a
+        count. Without it, ``e`` as it is.
+        """
+        quantum = self.integral_quantum
+        if quantum is None:
+            return e
+        return quantum * np.round(e / quantum)
 
     def check(self, name, value):
         """Return ``value`` as n finite floats, else raise ValueError naming it."""

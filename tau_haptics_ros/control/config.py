@@ -16,6 +16,11 @@ The parameters of the sampled-data designs (see control/lqr.py, estimator.py, sa
     ``lqr.estimator: none`` is the paper's ideal design.
 ``encoder_resolution`` (rad at the joint, default 2 pi / (4096 * 80))
     One encoder count; the Kalman filter's measurement noise variance is its square / 12.
+``integral_in_counts`` (bool, default false)
+    The integral action (LQR and PIDs) integrates the position error rounded to whole
+    counts of ``encoder_resolution`` (:meth:`~.base.Controller.integral_error`): on an
+    encoder a set-point between two counts otherwise winds the integral up until the joint
+    dithers between them (the torque noise at rest); false is the paper's law.
 ``lqr.estimator`` ('none' | 'kalman', default 'none')
     'none' feeds back the measured q and the reported qd; 'kalman' a steady-state Kalman
     estimate from the positions alone (the reported velocity is never used).
@@ -72,6 +77,7 @@ DEFAULTS = {
     'world_frame': 'world',
     'delay_samples': 0,
     'encoder_resolution': ENCODER_RESOLUTION,
+    'integral_in_counts': False,
     'lqr.position_weight': 1.0e8,
     'lqr.velocity_weight': 1.0e4,
     'lqr.integral_weight': 1.0e12,
@@ -112,6 +118,10 @@ READ_ONLY = ('urdf', 'gain_schedule')
 #: parameter descriptions; the others say where they are documented).
 DESCRIPTIONS = {
     'urdf': 'URDF with loop closures; empty: the installed urdf/tau.urdf',
+    'integral_in_counts': ('true: the integral action integrates the position error rounded '
+                           'to whole counts of encoder_resolution (rad), so the loop comes to '
+                           'rest between two counts instead of dithering; false: the '
+                           "paper's law"),
     'gain_schedule': ("path of a gain schedule file (python -m tau_haptics_ros schedule); "
                       "empty: none. The LQR takes K interpolated at each new set-point from "
                       "it at once; refused at start-up if built for another URDF or other "
@@ -242,6 +252,9 @@ def validate_params(params):
         lo, hi = RANGES['delay_samples']
         raise ControllerError(f'delay_samples: {delay!r} is not a whole number, expected '
                               f'{lo}..{hi} control periods')
+    if not isinstance(out['integral_in_counts'], bool):
+        raise ControllerError(f"integral_in_counts: {out['integral_in_counts']!r}, expected "
+                              f"true or false")
     for name in READ_ONLY:
         if not isinstance(out[name], str):
             raise ControllerError(f'{name}: {out[name]!r} is not a path (a string; empty: '
@@ -313,7 +326,12 @@ def build_controller(params, model=None, anti_windup=True):
     names = list(params['joint_names'])
     delay = int(params['delay_samples'])
     if kind == 'lqr':
-        return LqrController(names, period, limit, lqr_weights(params), model, anti_windup,
-                             delay_samples=delay, estimator=kalman_settings(params))
-    return PidController(names, period, limit, pid_targets(params), model, anti_windup,
-                         delay_samples=delay)
+        controller = LqrController(names, period, limit, lqr_weights(params), model,
+                                   anti_windup, delay_samples=delay,
+                                   estimator=kalman_settings(params))
+    else:
+        controller = PidController(names, period, limit, pid_targets(params), model,
+                                   anti_windup, delay_samples=delay)
+    if params['integral_in_counts']:
+        controller.integral_quantum = float(params['encoder_resolution'])
+    return controller

@@ -573,7 +573,7 @@ class LqrController(Controller):
             u += self.trajectory.torque                 # M r_f'' over this period
         tau = self.saturate(self.feedforward + u)
         if not (self.anti_windup and self.saturated.any()):
-            self.xi = self.xi - self.period * e
+            self.xi = self.xi - self.period * self.integral_error(e)
         return tau
 
     def _law_augmented(self, q, qd):
@@ -602,7 +602,7 @@ class LqrController(Controller):
             u = u + self.trajectory.torque              # M r_f'' over this period
         tau = self.saturate(ff + u)
         if not (self.anti_windup and self.saturated.any()):
-            self.xi = self.xi - self.period * e
+            self.xi = self.xi - self.period * self.integral_error(e)
         if self.delay_samples:
             applied = self.inflight[0] - ff
             self.inflight[:-1] = self.inflight[1:]

@@ -306,7 +306,7 @@ class PidController(Controller):
             self.trajectory.advance(self.setpoint)
             v = v + self.trajectory.torque               # J_i r_f'' over this period
         u = self.saturate(v)
-        self.integral = self.integral + self._ki_t * (r - q)
+        self.integral = self.integral + self._ki_t * self.integral_error(r - q)
         if self.anti_windup:
             self.integral = self.integral + self._t_tt * (u - v)
         return u
