@@ -43,8 +43,9 @@ wall_controller:
                                   # motor's torque headroom
       discrete: true              # the delay-augmented design is discrete
       estimator: kalman           # steady-state Kalman filter (control.dlqe) on the counts
-      process_noise: 0.18         # N m: std of the white input-disturbance torque per period
-                                  # (0.26 in lqr_realistic.yaml: a quieter filter here)
+      process_noise: 0.12         # N m: std of the white input-disturbance torque per period
+                                  # (0.26 in lqr_realistic.yaml: a quieter filter here,
+                                  # off the torque limit at the box's corners)
       disturbance_noise: 0.015    # N m: std of the per-period change of the constant disturbance
     pid:                          # the PIDs that hold until the first linear model comes:
       natural_frequency: 125.0    # config/pid_realistic.yaml's

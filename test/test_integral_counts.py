@@ -1,10 +1,10 @@
-"""The integral in whole encoder counts: the loop comes to rest between two counts.
+"""The integral in encoder counts: the loop comes to rest between two counts.
 
 On the realistic device the set-point lies between two encoder counts (offset 0.5): the
 integral of the measured error never settles, the joint steps to the next count and back,
 and the motors chatter at rest (the torque noise issue 12 measures). With
-``integral_in_counts`` the integral integrates the error rounded to whole counts and the
-loop stops still, with the wall as stiff.
+``integral_in_counts`` the integral rests while the joint reads a count next to the
+set-point, and the loop stops still, with the wall as stiff.
 """
 
 import numpy as np
@@ -18,13 +18,13 @@ from tau_haptics_ros.sim.sensing import device_config
 COUNT = 2 * np.pi / (4096 * 80)
 
 
-def test_the_error_rounds_to_whole_counts():
-    c = Controller(['a', 'b', 'c'], 1e-3, 2.0)
-    e = np.array([0.49, -0.51, 2.4]) * COUNT
+def test_the_integral_rests_within_half_a_count_of_the_setpoint():
+    c = Controller(['a', 'b', 'c', 'd'], 1e-3, 2.0)
+    e = np.array([0.49, -0.5, -0.51, 2.4]) * COUNT
     assert c.integral_error(e) is e                       # the paper's law: as measured
     c.integral_quantum = COUNT
-    assert np.allclose(c.integral_error(e), np.array([0.0, -1.0, 2.0]) * COUNT, rtol=0,
-                       atol=1e-18)
+    # the neighbours of a set-point half-way between two counts read +-0.5: both at rest
+    assert np.array_equal(c.integral_error(e), np.array([0.0, 0.0, -0.51, 2.4]) * COUNT)
 
 
 def test_the_parameter_is_a_bool_and_reaches_both_controllers(tau):

@@ -18,6 +18,8 @@ import numpy as np
 __all__ = ['Controller', 'ControllerError', 'check_fields']
 
 _add_reduce = np.add.reduce
+#: the integral's dead zone around the set-point, in counts (Controller.integral_error)
+_HALF_COUNT = 0.5 * (1 + 1e-6)
 
 
 class ControllerError(ValueError):
@@ -77,17 +79,18 @@ class Controller:
         """Return the position error (rad) the integral action integrates.
 
         With :attr:`integral_quantum` (one encoder count, the ``integral_in_counts``
-        parameter), ``e`` rounded to whole counts: measured positions lie on the encoder's
+        parameter), zero where the measured position is on a count next to the set-point
+        (within half a count of it), else ``e``: measured positions lie on the encoder's
         counts, so a set-point between two of them leaves an error the integral would wind
         up forever, until the joint steps to the next count and back (the encoder limit
-        cycle at rest). Rounded, the error is zero within half a count of the set-point and
-        the loop comes to rest there; beyond that it is the measured error to within half a
-        count. Without it, ``e`` as it is.
+        cycle at rest). The integral then rests on either neighbour of the set-point, and
+        acts on the whole measured error beyond them. Without it, ``e`` as it is.
         """
         quantum = self.integral_quantum
         if quantum is None:
             return e
-        return quantum * np.round(e / quantum)
+        # readings are offset + n counts in floating point: half a count, give or take 1e-6
+        return np.where(np.abs(e) <= _HALF_COUNT * quantum, 0.0, e)
 
     def check(self, name, value):
         """Return ``value`` as n finite floats, else raise ValueError naming it."""
