@@ -23,8 +23,6 @@ RUNS = (('lqr', 'redesign'), ('lqr', 'schedule'), ('pid', 'redesign'))
 #: the fastest joint may exceed setpoint_speed by this fraction (the loop lags the ramp's
 #: start and catches up: 0.43 % LQR, 1.4 % PIDs measured)
 SPEED_MARGIN = 0.05
-#: the same over ROS when the LQR is re-designed during the approach (the corner's test)
-SPEED_MARGIN_REDESIGNED = 0.08
 #: m and rad: "at the pose": a thousandth of Table II's 1 mm and 1e-3 rad. Integral action
 #: holds the inverse kinematics' joint solution (solved to 1e-9), so what remains is
 #: round-off: 1e-16..2e-13 m measured offline and over ROS
@@ -229,14 +227,30 @@ def test_ros_the_workspace_lqr_holds_the_hardest_corner(tau, tmp_path):
     assert run['missed_steps'] == 0 and not record['faults']
     # over ROS the linearizer's model at the corner reaches the LQR 1-4 periods into the
     # approach; the re-designed loop takes over from the measured state, behind the ramp,
-    # and its trajectory catches the lag up: 0.2081, 0.2103 and 0.2087 rad/s at t = 0.125 s
-    # in three runs (offline, with the model at once, 0.2009). Not yet bounded by the law
-    # (the trajectory has no speed limit of its own): README, "Not done yet"
-    assert m['peak_joint_speed_rad_s'] < 0.2 * (1 + SPEED_MARGIN_REDESIGNED)
+    # and its trajectory follows on at setpoint_speed (before the bound: 0.2081-0.2103 rad/s)
+    assert m['peak_joint_speed_rad_s'] < 0.2 * (1 + SPEED_MARGIN)
     assert m['tcp_error_before_push_m'] < POSE_TOL and m['tcp_error_before_push_rad'] < POSE_TOL
     assert m['meets_table_ii_push']
     dev, dev_off = np.array(m['push']['max_dev_rad']), np.array(off['push']['max_dev_rad'])
     assert np.all(np.abs(dev - dev_off) <= np.maximum(0.01 * dev_off, 1e-7)), (dev, dev_off)
+
+
+@pytest.mark.parametrize('delay', [0.001, 0.004, 0.05])
+def test_a_model_that_comes_mid_approach_keeps_the_approach_at_its_speed(tau, delay):
+    """The corner's model 1 or 4 periods (as over ROS) or 50 ms after its set-point.
+
+    The LQR re-designed mid-approach restarts its trajectory from the measured state, behind
+    the ramp; bounded at setpoint_speed until it arrives, it follows on instead of catching
+    up: 0.2075-0.2092 rad/s without the bound (offline here, 0.2081-0.2103 over ROS).
+    """
+    from tau_haptics_ros.resources import config_path
+    corner = tau.workspace.check(tau.tcp_home + CORNER)
+    params = scenario.params_for(tau, 'lqr', path=config_path('lqr_workspace.yaml'))
+    record, loop = move.run_move(tau, 'lqr', corner, params, model_delay=delay)
+    m = move.move_metrics(record, record['timeline'])
+    assert m['peak_joint_speed_rad_s'] < params['setpoint_speed'] * 1.01
+    assert m['meets_table_ii_push'] and m['tcp_error_before_push_rad'] < POSE_TOL
+    assert loop.controller.trajectory.max_rate is None          # arrived: steps unbounded
 
 
 #: the realistic device's runs start here, at rest, away from home (m, rad)

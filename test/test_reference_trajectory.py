@@ -61,6 +61,23 @@ def test_the_trajectory_keeps_its_bounds_and_ends_on_the_set_point(tau):
     assert fastest <= arrival <= fastest + 4 * t
 
 
+def test_a_speed_bound_caps_the_rate_and_still_ends_on_the_set_point():
+    a, t, vmax = np.array([40.0, 10.0]), 1e-3, 0.05
+    free, bounded = (ReferenceTrajectory(np.eye(2), a, t) for _ in range(2))
+    bounded.max_rate = vmax
+    step = np.array([0.01, -0.006])
+    for traj in (free, bounded):
+        traj.reset(np.zeros(2))
+        rates = [traj.rate.copy()]
+        for _ in range(400):
+            traj.advance(step)
+            rates.append(traj.rate.copy())
+        traj.peak = np.abs(rates).max(axis=0)
+        assert np.array_equal(traj.position, step) and not traj.rate.any()
+    assert free.peak.max() > 10 * vmax                       # sqrt(a d): 0.63 rad/s
+    assert np.all(bounded.peak <= vmax * (1 + 1e-12))
+
+
 def test_the_trajectory_mass_matrix_is_pinocchios(tau):
     # inv(B's lower block) of the linearisation and S^T M S from the CRBA: two computations
     ctrl, q_full = _designed(tau, HARDEST, {**PAPER, 'lqr.reference_headroom': 0.5})

@@ -462,6 +462,7 @@ class WallLoop:
         else:
             if self._ramp is not None:
                 self._advance_reference()
+            self._bound_reference_speed()
             tau = self.controller.law(q, qd, t)      # q, qd checked above
             self.fault = self.controller.fault
             if not math.isfinite(np.add.reduce(tau)):
@@ -690,6 +691,20 @@ class WallLoop:
 
     def _max_step(self):
         return self.params['setpoint_speed'] * self.controller.period
+
+    def _bound_reference_speed(self):
+        """Bound the controller's trajectory at ``setpoint_speed`` from an approach to arrival.
+
+        A controller re-designed mid-approach restarts its trajectory from the measured
+        state, behind the ramp: unbounded, it would catch up faster than the ramp moves.
+        """
+        trajectory = getattr(self.controller, 'trajectory', None)
+        if trajectory is None:
+            return
+        if self._ramp is not None:
+            trajectory.max_rate = self.params['setpoint_speed']
+        elif trajectory.max_rate is not None and not trajectory.rate.any():
+            trajectory.max_rate = None      # arrived: steps are the acceleration's alone
 
     def _advance_reference(self):
         if self._ramp is None:

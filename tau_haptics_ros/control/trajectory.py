@@ -11,7 +11,10 @@ a_i per joint, and the feed-forward M r_f'' carries that acceleration. Each peri
 
 the speed v' that of the braking curve (the distance left after the period is then
 v'^2 / (2 a)), the position integrated exactly for the constant acceleration of the period;
-within half a period's acceleration of the set-point, at rest, r_f snaps onto it.
+within half a period's acceleration of the set-point, at rest, r_f snaps onto it. With a
+speed bound (``max_rate``, rad/s: the wall loop's ``setpoint_speed`` while it approaches a
+new set-point) v' is clipped to it, so that r_f, lagging behind a ramp after a re-design
+mid-approach, follows on at the ramp's speed instead of catching up faster.
 
 The bound: a_i = h min_j (tau_lim_j - |tau0_j|) / |M_ji| for the MIMO law (joint i
 accelerated alone, the others held, no motor's share beyond h of the headroom its gravity
@@ -78,6 +81,8 @@ class ReferenceTrajectory:
         self.position = None                  # r_f (rad)
         self.rate = np.zeros(n)               # r_f' (rad/s)
         self.torque = np.zeros(n)             # M r_f'' over the last period (N m)
+        #: speed bound of r_f' per joint (rad/s), or None (the acceleration bound alone)
+        self.max_rate = None
 
     def reset(self, position, rate=None, setpoint=None):
         """Start at ``position`` (rad), moving at ``rate`` (rad/s; default at rest).
@@ -106,6 +111,8 @@ class ReferenceTrajectory:
         at = a * t
         ahead = left - 0.5 * t * rate
         brake = np.sign(ahead) * (np.sqrt(0.25 * at * at + 2.0 * a * np.abs(ahead)) - 0.5 * at)
+        if self.max_rate is not None:
+            brake = np.clip(brake, -self.max_rate, self.max_rate)
         new_rate = rate + np.clip(brake - rate, -at, at)
         delta = 0.5 * (rate + new_rate) * t
         arrived = (np.abs(left - delta) <= 0.5 * at * t) & (np.abs(rate) <= at)

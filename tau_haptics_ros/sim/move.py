@@ -104,7 +104,7 @@ def move_push(timeline):
 
 
 def run_move(mech, kind, target, params=None, gains='redesign', schedule=None, t1=MOVE_AT,
-             settle=SETTLE, substeps=SUBSTEPS, sensing='ideal', start=None):
+             settle=SETTLE, substeps=SUBSTEPS, sensing='ideal', start=None, model_delay=0.0):
     """Run the move experiment offline for one controller; return its record and loop.
 
     Parameters
@@ -123,6 +123,10 @@ def run_move(mech, kind, target, params=None, gains='redesign', schedule=None, t
     start : array_like, optional
         The pose the wall is held at, the device at rest there, before the move (m, rad;
         default the TCP's home); the LQR's first model is linearised there.
+    model_delay : float
+        With ``gains='redesign'``, the new pose's model reaches the LQR this long (s) after
+        the set-point (over ROS the linearizer's answer comes 1-4 periods after it; default
+        0, at once). The LQR is re-designed mid-approach then.
 
     Returns
     -------
@@ -147,14 +151,15 @@ def run_move(mech, kind, target, params=None, gains='redesign', schedule=None, t
     steps = int(round(timeline['duration_s'] / loop.period))
     reference = np.zeros((steps + 1, len(mech.actuated_idx)))
     modes = []
-    moved = [False]
+    moved, modelled = [False], [kind != 'lqr' or gains != 'redesign']
 
     def command(q, qd, t):
         if not moved[0] and t >= timeline['t1_s'] - 1e-12:
             moved[0] = True
             loop.set_target_pose(target)
-            if kind == 'lqr' and gains == 'redesign':
-                loop.set_model(linearize(mech, target))    # the linearizer's model
+        if moved[0] and not modelled[0] and t >= timeline['t1_s'] + model_delay - 1e-12:
+            modelled[0] = True
+            loop.set_model(linearize(mech, target))        # the linearizer's model
         tau = loop.command(q, qd, t)
         reference[len(modes)] = loop.reference
         modes.append(loop.mode)
