@@ -29,8 +29,12 @@ __all__ = [
     'tcp_pose', 'pose_to_se3', 'se3_to_pose', 'forward_kinematics', 'inverse_kinematics',
     'tangent_basis', 'tcp_jacobian_full', 'tcp_jacobian', 'condition_number',
     'workspace_grid', 'check_workspace', 'Workspace', 'assembly_branch',
-    'WORKSPACE_TOL', 'DEFAULT_HALF_SIDE', 'DEFAULT_HALF_ANGLE',
+    'WORKSPACE_TOL', 'DEFAULT_HALF_SIDE', 'DEFAULT_HALF_ANGLE', 'pose_rate_jacobian',
+    'task_axes', 'solve_task_pose', 'workspace_poses', 'POSE_AXES',
 ]
+
+#: The pose coordinates, in order: [px, py, pz] (m) and roll-pitch-yaw [alpha, beta, gamma]
+POSE_AXES = ('px', 'py', 'pz', 'alpha', 'beta', 'gamma')
 
 #: m, rad: how far a pose may lie past the workspace box's boundary and still be inside (a
 #: grid pose computed around a TCP home 1e-13 off the origin lies on the boundary)
@@ -294,7 +298,14 @@ def inverse_kinematics(mech, pose, q_guess=None, tol=1e-10, max_iter=60):
     ------
     KinematicsError
         The pose is not reached to ``tol`` (outside the workspace or at a singularity).
+
+    A mechanism of mobility below six reaches its :attr:`task_axes` of the pose
+    (:func:`solve_task_pose`); its other coordinates are where the mechanism takes them.
     """
+    axes = getattr(mech, 'task_axes', None)
+    if axes is not None and len(axes) < 6:      # lower mobility: the coordinates it sets
+        pose = se3_to_pose(pose) if isinstance(pose, pin.SE3) else pose
+        return solve_task_pose(mech, pose, axes, q_guess, tol, max_iter)
     target = pose if isinstance(pose, pin.SE3) else pose_to_se3(pose)
     q = np.array(mech.q_home if q_guess is None else q_guess, dtype=float)
     err = np.inf
@@ -351,6 +362,105 @@ def tcp_jacobian(mech, q, basis=None):
     """
     s = tangent_basis(mech, q) if basis is None else basis
     return tcp_jacobian_full(mech, q) @ s
+
+
+def pose_rate_jacobian(mech, q):
+    """Jacobian (6 x n_act) from actuated joint velocities to the pose's rates.
+
+    The pose [px, py, pz, alpha, beta, gamma]: its rates in m/s and in roll-pitch-yaw
+    rad/s (the TCP twist's angular part mapped through pinocchio's inverse RPY Jacobian).
+    """
+    jac = tcp_jacobian(mech, q)
+    rpy = tcp_pose(mech, q)[3:]
+    out = jac.copy()
+    out[3:] = pin.rpy.computeRpyJacobianInverse(rpy, pin.ReferenceFrame.WORLD) @ jac[3:]
+    return out
+
+
+def task_axes(mech, q=None, rtol=1e-9):
+    """Return the pose coordinates a mechanism of mobility m sets (indices into POSE_AXES).
+
+    A mechanism with fewer than six motors moves its TCP on an m-dimensional set: m of its
+    pose coordinates are free to choose and the others follow. They are chosen at ``q``
+    (default home) from :func:`pose_rate_jacobian`'s rows, translations first (a wall is
+    a place), each row by its norm, a row taken if it raises the rank of those taken
+    before (singular values above ``rtol`` of the largest). Six motors: all six.
+    """
+    q = mech.q_home if q is None else q
+    jac = pose_rate_jacobian(mech, q)
+    m = jac.shape[1]
+    if m >= 6:
+        return tuple(range(6))
+    scale = np.abs(jac).max()
+    chosen = []
+    for rows in ((0, 1, 2), (3, 4, 5)):
+        for i in sorted(rows, key=lambda r: -np.linalg.norm(jac[r])):
+            if len(chosen) == m:
+                break
+            sv = np.linalg.svd(jac[chosen + [i]], compute_uv=False)
+            if sv[-1] > rtol * scale:
+                chosen.append(i)
+    return tuple(sorted(chosen))
+
+
+def solve_task_pose(mech, target, axes, q_guess=None, tol=1e-10, max_iter=60):
+    """Every joint position at which the TCP's pose coordinates ``axes`` are ``target``'s.
+
+    Newton's method on the actuated joints (the passive ones from the closures at every
+    step), for a mechanism whose mobility equals ``len(axes)`` (see :func:`task_axes`); the
+    other coordinates are where the mechanism takes them. ``target``: a full pose (m, rad),
+    of which ``axes`` are read.
+
+    Raises
+    ------
+    KinematicsError
+        Not reached to ``tol`` (m, rad) in ``max_iter`` steps.
+    """
+    axes = list(axes)
+    target = np.asarray(target, dtype=float)
+    q = np.array(mech.q_home if q_guess is None else q_guess, dtype=float)
+    act = mech.actuated_idx
+    err = np.inf
+    for _ in range(max_iter):
+        res = tcp_pose(mech, q)[axes] - target[axes]
+        err = np.abs(res).max()
+        if err < tol:
+            return q
+        step = np.linalg.lstsq(pose_rate_jacobian(mech, q)[axes], -res, rcond=None)[0]
+        scale = min(1.0, 0.5 / max(np.abs(step).max(), 1e-300))  # at most 0.5 rad a step
+        q = solve_closure(mech, q[act] + scale * step, q)
+    raise KinematicsError(
+        f'inverse kinematics of {[POSE_AXES[i] for i in axes]} = '
+        f'{np.round(target[axes], 6).tolist()} (m, rad): not reached (error {err:.3g} > '
+        f'{tol:g} after {max_iter} iterations); outside the workspace or at a singularity')
+
+
+def workspace_poses(mech, levels=3):
+    """Return the TCP poses of the mechanism's workspace grid that it reaches (n x 6).
+
+    Poses in m and rad. Six motors: the box's grid (``mech.workspace.grid(levels)``, every
+    pose). Fewer: a grid of ``levels`` values per :func:`task_axes` coordinate across the
+    box, each solved (:func:`solve_task_pose`, from home) and recorded as the pose reached,
+    kept if it lies in the box; so that every pose returned is one the mechanism can hold
+    as a wall.
+    """
+    axes = task_axes(mech)
+    if len(axes) == 6:
+        return mech.workspace.grid(levels)
+    limits = mech.workspace.limits
+    values = [np.linspace(-limits[i], limits[i], levels) + mech.workspace.centre[i]
+              for i in axes]
+    out = []
+    for point in np.stack([g.ravel() for g in np.meshgrid(*values, indexing='ij')], axis=1):
+        target = mech.workspace.centre.copy()
+        target[list(axes)] = point
+        try:
+            reached = tcp_pose(mech, solve_task_pose(mech, target, axes))
+        except KinematicsError:
+            continue
+        if mech.workspace.contains(reached):
+            out.append(reached)
+    return np.array(out).reshape(-1, 6)
 
 
 def condition_number(jacobian, length_scale):
@@ -435,6 +545,9 @@ class Workspace:
         Half-side of the box per world axis (m): one number or three.
     half_angles : float or array_like
         Half-width per roll-pitch-yaw angle (rad): one number or three.
+    axes : sequence of int, optional
+        The pose coordinates the box bounds (:func:`task_axes`; default all six): a
+        mechanism of lower mobility sets only these, and the others follow.
 
     Raises
     ------
@@ -442,7 +555,8 @@ class Workspace:
         A half-width not positive and finite, or a centre that is not 6 finite numbers.
     """
 
-    def __init__(self, centre, half_sides=DEFAULT_HALF_SIDE, half_angles=DEFAULT_HALF_ANGLE):
+    def __init__(self, centre, half_sides=DEFAULT_HALF_SIDE, half_angles=DEFAULT_HALF_ANGLE,
+                 axes=None):
         limits = _box_limits(half_sides, half_angles)
         centre = np.array(centre, dtype=float)
         if centre.shape != (6,) or not np.all(np.isfinite(centre)):
@@ -450,6 +564,7 @@ class Workspace:
                              f'{centre.tolist()}')
         self.centre = centre
         self.half_sides, self.half_angles = limits[:3], limits[3:]
+        self.axes = tuple(range(6)) if axes is None else tuple(int(i) for i in axes)
 
     @property
     def limits(self):
@@ -457,8 +572,21 @@ class Workspace:
         return np.concatenate([self.half_sides, self.half_angles])
 
     def check(self, pose):
-        """Return ``pose`` as 6 floats if inside the box (see :func:`check_workspace`)."""
-        return check_workspace(pose, self.half_sides, self.half_angles, self.centre)
+        """Return ``pose`` as 6 floats if inside the box (see :func:`check_workspace`).
+
+        Only :attr:`axes` are bounded: the coordinates a lower-mobility mechanism does not
+        set are whatever the set-point says (and the mechanism makes of them).
+        """
+        if len(self.axes) == 6:
+            return check_workspace(pose, self.half_sides, self.half_angles, self.centre)
+        pose = np.asarray(pose, dtype=float)
+        if pose.shape != (6,) or not np.all(np.isfinite(pose)):
+            raise ValueError(f'TCP pose: expected 6 finite numbers [px, py, pz, alpha, '
+                             f'beta, gamma] (m, rad), got {pose.tolist()}')
+        bounded = self.centre.copy()
+        bounded[list(self.axes)] = pose[list(self.axes)]
+        check_workspace(bounded, self.half_sides, self.half_angles, self.centre)
+        return pose
 
     def contains(self, pose):
         """Tell whether ``pose`` lies in the box (up to ``WORKSPACE_TOL``)."""
@@ -498,12 +626,13 @@ class Workspace:
                                  f"mechanism's <workspace> ({own.tolist()} {unit}); a "
                                  f'parameter may only narrow it (0: the URDF\'s)')
             out.append(np.full(3, value))
-        return Workspace(self.centre, *out)
+        return Workspace(self.centre, *out, axes=self.axes)
 
     def describe(self):
-        """JSON-ready: centre, half_sides_m, half_angles_rad."""
+        """JSON-ready: centre, half_sides_m, half_angles_rad, axes (the coordinates bounded)."""
         return {'centre': self.centre.tolist(), 'half_sides_m': self.half_sides.tolist(),
-                'half_angles_rad': self.half_angles.tolist()}
+                'half_angles_rad': self.half_angles.tolist(),
+                'axes': [POSE_AXES[i] for i in self.axes]}
 
 
 def _branch_groups(mech):

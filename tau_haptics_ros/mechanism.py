@@ -277,7 +277,11 @@ class Mechanism:
     tcp_home : numpy.ndarray
         The TCP's pose at home [px, py, pz, alpha, beta, gamma] (m, rad).
     workspace : kinematics.Workspace
-        The box of set-points around ``tcp_home`` (the URDF's ``<workspace>``).
+        The box of set-points around ``tcp_home`` (the URDF's ``<workspace>``), on the
+        coordinates the mechanism sets.
+    task_axes : tuple of int
+        Those coordinates (indices of [px, py, pz, alpha, beta, gamma]): all six with six
+        motors, else as many as the mobility (:func:`~.kinematics.task_axes`).
     """
 
     def __init__(self, model, closures, actuated, tcp_link, source='<model>', q_guess=None,
@@ -378,8 +382,12 @@ class Mechanism:
                 f'at home (passive constraint Jacobian rank {np.linalg.matrix_rank(jp)} < '
                 f'{len(self.passive_idx)})')
         self.tcp_home = kinematics.tcp_pose(self, self.q_home)
+        #: the pose coordinates the mechanism sets (kinematics.task_axes): all six for six
+        #: motors; fewer motors set as many, the others follow
+        self.task_axes = kinematics.task_axes(self)
         try:     # without <workspace>: the Workspace's defaults
-            self.workspace = kinematics.Workspace(self.tcp_home, *(workspace or ()))
+            self.workspace = kinematics.Workspace(self.tcp_home, *(workspace or ()),
+                                                  axes=self.task_axes)
         except ValueError as err:
             raise MechanismError(f'{source}: <workspace>: {err}') from err
 

@@ -107,11 +107,12 @@ def model_summary(mech, poses=None):
     poses : array_like, optional
         Workspace grid (default: the mechanism's box, ``mech.workspace``, at three levels
         per axis around the TCP's home pose, 729 poses; TAU's: -25/0/+25 mm times
-        -10/0/+10 deg, around a home pose within 1e-12 of the origin).
+        -10/0/+10 deg, around a home pose within 1e-12 of the origin; a mechanism of lower
+        mobility: three levels on each coordinate it sets, :func:`kinematics.workspace_poses`).
     """
     home = mech.q_home
     if poses is None:
-        poses = mech.workspace.grid()
+        poses = kinematics.workspace_poses(mech)
     poses = np.asarray(poses, float)
     grid = grid_analysis(mech, poses)
     cond_home = kinematics.condition_number(kinematics.tcp_jacobian(mech, home),

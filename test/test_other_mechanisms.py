@@ -52,6 +52,53 @@ def test_the_fivebar_elbows_are_solved_from_the_motors_alone():
     assert bar.workspace.half_sides.tolist() == [0.01] * 3     # its own <workspace>
 
 
+def test_a_lower_mobility_mechanism_sets_its_own_pose_coordinates(other, tau):
+    """Two motors set two pose coordinates: the grid and the set-points are on those."""
+    mech, _, _ = other
+    assert tau.task_axes == tuple(range(6)) and len(tau.workspace.grid()) == 729
+    assert mech.task_axes == (0, 2)                 # x and z: both arms move in that plane
+    # the pose rates' Jacobian against finite differences of the forward kinematics
+    jac = kinematics.pose_rate_jacobian(mech, mech.q_home)
+    h = 1e-7
+    for j in range(2):
+        dq = np.zeros(2)
+        dq[j] = h
+        ahead, back = (kinematics.forward_kinematics(mech, mech.q_home[mech.actuated_idx] + s * dq,
+                                                     mech.q_home)[0] for s in (1, -1))
+        assert np.allclose((ahead - back) / (2 * h), jac[:, j], atol=1e-6)
+    poses = kinematics.workspace_poses(mech)
+    # 3 x 3 over x and z: every one reached on the five-bar; the arm's three at z - 25 mm
+    # lie beyond its reach (fully stretched, Newton stalls 8-11 mm short)
+    assert len(poses) == {'fivebar.urdf': 9, 'serial_arm.urdf': 6}[pathlib.Path(
+        mech.source).name]
+    half = mech.workspace.half_sides[0]
+    assert np.allclose(np.unique(poses[:, 0].round(9)), mech.tcp_home[0] + half * np.r_[-1, 0, 1])
+    for pose in poses:
+        q = kinematics.inverse_kinematics(mech, pose)
+        assert np.allclose(kinematics.tcp_pose(mech, q), pose, atol=1e-9)
+        assert np.abs(kinematics.closure_residual(mech, q)).max(initial=0) < 1e-10
+    # a set-point names the coordinates it sets; the others follow (any value accepted)
+    target = mech.tcp_home + [0.005, 0.3, -0.004, 0.2, -0.1, 0.3]
+    q = kinematics.inverse_kinematics(mech, mech.workspace.check(target))
+    assert np.allclose(kinematics.tcp_pose(mech, q)[[0, 2]], target[[0, 2]], atol=1e-9)
+    with pytest.raises(ValueError, match=r'px = .* \(limit'):
+        mech.workspace.check(mech.tcp_home + [0.03, 0, 0, 0, 0, 0])
+    assert summary_axes(mech) == ['px', 'pz']
+
+
+def summary_axes(mech):
+    return model_summary(mech)['workspace']['axes']
+
+
+def test_the_workspace_study_on_the_fivebar():
+    """``workspace --urdf``: both controllers at every pose of its own (x, z) grid."""
+    from tau_haptics_ros.studies.grid import run_grid
+    report = run_grid(str(URDF / 'fivebar.urdf'), ['lqr', 'pid'], workers=1)
+    assert report['poses'] == 9
+    for kind in ('lqr', 'pid'):
+        assert report['controllers'][kind]['meets'] == 9, report['controllers'][kind]
+
+
 def test_the_linearisation_of_another_mechanism(other):
     mech, _, _ = other
     model = linearize(mech, check=True)
@@ -144,6 +191,7 @@ def test_the_offline_benchmark_on_the_fivebar():
     assert 0 < r['lqr_step_us'] and 0 < r['pid_step_us'] and r['linearize_fd_ms'] > 0
 
 
+@pytest.mark.ros
 def test_a_fault_on_the_fivebar_over_ros(tmp_path):
     """``faults --urdf``: the controller frozen mid-contact on the five-bar, then held again.
 

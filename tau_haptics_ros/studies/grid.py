@@ -1,7 +1,8 @@
 """The wall over the whole workspace: Table II at every pose of the grid, for both controllers.
 
-At each pose of the mechanism's grid (``mech.workspace.grid()``: 3 levels per axis, 729
-poses for TAU) the wall is put at the pose with the device at rest there, the paper's push
+At each pose of the mechanism's grid (:func:`~tau_haptics_ros.kinematics.workspace_poses`:
+3 levels per axis, 729 poses for TAU; a mechanism of lower mobility, 3 levels on each
+coordinate it sets) the wall is put at the pose with the device at rest there, the paper's push
 is run through the wall loop (:func:`~tau_haptics_ros.sim.scenario.run_experiment`) and the
 0.01 rad step of each joint is run from rest at the pose
 (:func:`~tau_haptics_ros.sim.scenario.step_compliance`): the same as
@@ -29,6 +30,7 @@ import time
 
 import numpy as np
 
+from .. import kinematics
 from ..control.requirements import TABLE_II
 
 __all__ = ['POLICIES', 'LIMITS', 'pose_case', 'run_grid', 'summarize']
@@ -215,7 +217,8 @@ def run_grid(urdf, kinds=('lqr', 'pid'), sensing='ideal', policy='redesign', wor
     if policy not in POLICIES:
         raise ValueError(f'policy: {policy!r}, expected one of {POLICIES}')
     urdf = str(urdf)
-    poses = _mechanism(urdf).workspace.grid() if poses is None else np.asarray(poses, float)
+    poses = kinematics.workspace_poses(_mechanism(urdf)) if poses is None else \
+        np.asarray(poses, float)
     tasks = [(urdf, kind, tuple(float(v) for v in pose), sensing, policy, params)
              for kind in kinds for pose in poses]
     start = time.monotonic()
