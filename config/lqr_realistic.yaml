@@ -10,7 +10,9 @@
 # along z (90 x, 192 y), Table II met for 5 N along x, y and z (largest: 0.91 mrad about y,
 # 0.2 mrad at a joint), rest torque noise <= 0.193 N m RMS on every joint (32 set-point
 # offsets between counts). On the nonlinear prototype under the `realistic` preset (friction
-# damps the encoder limit cycle): 162 N/mm along z at <= 0.09 N m RMS.
+# damps the encoder limit cycle): 162 N/mm along z at <= 0.09 N m RMS. With the integral
+# resting within half a count (integral_in_counts, later): 203 N/mm at 0.0003 N m RMS, the
+# same margins (python -m tau_haptics_ros robustness).
 wall_controller:
   ros__parameters:
     controller: lqr
@@ -22,7 +24,7 @@ wall_controller:
     world_frame: world            # frame_id accepted on wall_setpoint
     delay_samples: 1              # control periods from a measurement to its torque acting
     encoder_resolution: 1.9174759848570515e-05  # rad at the joint: 2 pi / (4096 * 80)
-    integral_in_counts: true      # the integral integrates the error in whole counts: at rest
+    integral_in_counts: true      # the integral rests within half a count of the set-point:
                                   # between two counts the loop stops still (README)
     # safety (README, "Safety: bad input and faults")
     state_timeout: 0.05           # s without a trusted joint state before the safe state

@@ -21,7 +21,7 @@ wall_controller:
     world_frame: world            # frame_id accepted on wall_setpoint
     delay_samples: 1              # control periods from a measurement to its torque acting
     encoder_resolution: 1.9174759848570515e-05  # rad at the joint: 2 pi / (4096 * 80)
-    integral_in_counts: true      # the integral integrates the error in whole counts: at rest
+    integral_in_counts: true      # the integral rests within half a count of the set-point:
                                   # between two counts the loop stops still (README)
     # safety (README, "Safety: bad input and faults")
     state_timeout: 0.05           # s without a trusted joint state before the safe state

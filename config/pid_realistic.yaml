@@ -8,7 +8,8 @@
 # where the derivative's filter N still keeps the loop stable with an encoder 4x coarser
 # (N = 12 passes the count noise on 2.7x less than N = 32; at 130 rad/s or N = 20 it does
 # not). 5 N along +-x, +-y, +-z: 103, 228, 167 N/mm, the TCP within 0.82 mrad and 0.006 mm,
-# Table II met on every axis; rest torque noise 0.088 N m RMS; delay margin 3 periods (4
+# Table II met on every axis; rest torque noise 0.088 N m RMS (0.000 with integral_in_counts,
+# added later; 168 N/mm along z then); delay margin 3 periods (4
 # unstable), encoder margin 4x (8x unstable). The first design (110 rad/s, N = 32), tuned on
 # the frictionless linear loop, missed the orientation limit along z (1.11 mrad).
 wall_controller:
@@ -22,7 +23,7 @@ wall_controller:
     world_frame: world
     delay_samples: 1              # control periods from a measurement to its torque acting
     encoder_resolution: 1.9174759848570515e-05  # rad at the joint: 2 pi / (4096 * 80)
-    integral_in_counts: true      # the integral integrates the error in whole counts: at rest
+    integral_in_counts: true      # the integral rests within half a count of the set-point:
                                   # between two counts the loop stops still (README)
     # safety (README, "Safety: bad input and faults")
     state_timeout: 0.05           # s without a trusted joint state before the safe state

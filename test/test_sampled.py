@@ -148,9 +148,9 @@ CASES = [
 def test_linear_law_is_the_law_the_controller_runs(model, name, changes):
     """Off saturation, step() and the (Ac, Bc, Cc, Dc) of linear_law() give the same torques.
 
-    The realistic files' ``integral_in_counts`` rounds the integral's input to whole counts:
-    a quantizer (within half a count of the identity) outside the linear law, as the
-    encoder's is, so it is off here.
+    The realistic files' ``integral_in_counts`` zeroes the integral's input within half a
+    count of the set-point: a dead zone (within half a count of the identity) outside the
+    linear law, as the encoder's quantizer is, so it is off here.
     """
     c = _controller(name, model, **{'integral_in_counts': False, **changes})
     r = model.q0

@@ -71,7 +71,7 @@ class Controller:
         self.feedforward = np.zeros(n)
         self.fault = None
         self.saturated = np.zeros(n, dtype=bool)
-        #: one encoder count (rad) when the integral action counts whole counts (see
+        #: one encoder count (rad) when the integral rests within half a count (see
         #: :meth:`integral_error`); None: the error as measured (the paper's law)
         self.integral_quantum = None
 

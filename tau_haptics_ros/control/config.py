@@ -17,10 +17,11 @@ The parameters of the sampled-data designs (see control/lqr.py, estimator.py, sa
 ``encoder_resolution`` (rad at the joint, default 2 pi / (4096 * 80))
     One encoder count; the Kalman filter's measurement noise variance is its square / 12.
 ``integral_in_counts`` (bool, default false)
-    The integral action (LQR and PIDs) integrates the position error rounded to whole
-    counts of ``encoder_resolution`` (:meth:`~.base.Controller.integral_error`): on an
-    encoder a set-point between two counts otherwise winds the integral up until the joint
-    dithers between them (the torque noise at rest); false is the paper's law.
+    The integral action (LQR and PIDs) rests while the joint reads a count next to the
+    set-point (within half a count of ``encoder_resolution``) and integrates the measured
+    error beyond (:meth:`~.base.Controller.integral_error`): on an encoder a set-point
+    between two counts otherwise winds the integral up until the joint dithers between them
+    (the torque noise at rest); false is the paper's law.
 ``lqr.estimator`` ('none' | 'kalman', default 'none')
     'none' feeds back the measured q and the reported qd; 'kalman' a steady-state Kalman
     estimate from the positions alone (the reported velocity is never used).
@@ -118,10 +119,10 @@ READ_ONLY = ('urdf', 'gain_schedule')
 #: parameter descriptions; the others say where they are documented).
 DESCRIPTIONS = {
     'urdf': 'URDF with loop closures; empty: the installed urdf/tau.urdf',
-    'integral_in_counts': ('true: the integral action integrates the position error rounded '
-                           'to whole counts of encoder_resolution (rad), so the loop comes to '
-                           'rest between two counts instead of dithering; false: the '
-                           "paper's law"),
+    'integral_in_counts': ('true: the integral action rests while the joint reads a count '
+                           'next to the set-point (within half of encoder_resolution, rad), '
+                           'so the loop comes to rest between two counts instead of '
+                           "dithering; false: the paper's law"),
     'gain_schedule': ("path of a gain schedule file (python -m tau_haptics_ros schedule); "
                       "empty: none. The LQR takes K interpolated at each new set-point from "
                       "it at once; refused at start-up if built for another URDF or other "
