@@ -64,10 +64,10 @@ def test_the_trajectory_keeps_its_bounds_and_ends_on_the_set_point(tau):
 def test_a_speed_bound_caps_the_rate_and_still_ends_on_the_set_point():
     a, t, vmax = np.array([40.0, 10.0]), 1e-3, 0.05
     free, bounded = (ReferenceTrajectory(np.eye(2), a, t) for _ in range(2))
-    bounded.max_rate = vmax
     step = np.array([0.01, -0.006])
     for traj in (free, bounded):
         traj.reset(np.zeros(2))
+        traj.max_rate = vmax if traj is bounded else None    # (a reset clears the bound)
         rates = [traj.rate.copy()]
         for _ in range(400):
             traj.advance(step)

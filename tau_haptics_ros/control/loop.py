@@ -108,6 +108,7 @@ class WallLoop:
         self.q_full = mech.q_home.copy()     # configuration of the target
         self.reference = None                # where the controller is told to be now (rad)
         self._ramp = None                    # (start reference, start ff, target ff)
+        self._approaching = False            # from a ramp's start to the trajectory's arrival
         self.q_measured = mech.q_home.copy()  # last assembled measured configuration
         self.last_q = self.last_qd = self.last_tau = None
         self.last_stamp = None               # s, of the last trusted state
@@ -698,13 +699,17 @@ class WallLoop:
         A controller re-designed mid-approach restarts its trajectory from the measured
         state, behind the ramp: unbounded, it would catch up faster than the ramp moves.
         """
-        trajectory = getattr(self.controller, 'trajectory', None)
-        if trajectory is None:
-            return
         if self._ramp is not None:
-            trajectory.max_rate = self.params['setpoint_speed']
-        elif trajectory.max_rate is not None and not trajectory.rate.any():
+            self._approaching = True
+        trajectory = getattr(self.controller, 'trajectory', None)
+        if trajectory is None or not self._approaching:
+            return
+        if (self._ramp is None and not trajectory.rate.any()
+                and np.array_equal(trajectory.position, self.controller.setpoint)):
+            self._approaching = False
             trajectory.max_rate = None      # arrived: steps are the acceleration's alone
+        else:                               # (again after a re-design's new trajectory)
+            trajectory.max_rate = self.params['setpoint_speed']
 
     def _advance_reference(self):
         if self._ramp is None:

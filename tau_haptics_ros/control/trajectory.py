@@ -97,6 +97,7 @@ class ReferenceTrajectory:
         self.position = np.array(position, dtype=float)
         self.rate = np.zeros(len(self.accel)) if rate is None else np.array(rate, dtype=float)
         self.torque = np.zeros(len(self.accel))
+        self.max_rate = None     # a new start: the wall loop bounds an approach's own again
         if setpoint is not None and not self.rate.any():
             setpoint = np.asarray(setpoint, dtype=float)
             near = SNAP_PERIODS * self.accel * self.period ** 2
