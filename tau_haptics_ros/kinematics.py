@@ -294,13 +294,13 @@ def inverse_kinematics(mech, pose, q_guess=None, tol=1e-10, max_iter=60):
     tol : float
         Largest error accepted on closures (m, rad) and on the TCP pose (m, rad).
 
+    A mechanism of mobility below six reaches its :attr:`task_axes` of the pose
+    (:func:`solve_task_pose`); its other coordinates are where the mechanism takes them.
+
     Raises
     ------
     KinematicsError
         The pose is not reached to ``tol`` (outside the workspace or at a singularity).
-
-    A mechanism of mobility below six reaches its :attr:`task_axes` of the pose
-    (:func:`solve_task_pose`); its other coordinates are where the mechanism takes them.
     """
     axes = getattr(mech, 'task_axes', None)
     if axes is not None and len(axes) < 6:      # lower mobility: the coordinates it sets
@@ -386,11 +386,10 @@ def task_axes(mech, q=None, rtol=1e-9):
     a place), each row by its norm, a row taken if it raises the rank of those taken
     before (singular values above ``rtol`` of the largest). Six motors: all six.
     """
-    q = mech.q_home if q is None else q
-    jac = pose_rate_jacobian(mech, q)
-    m = jac.shape[1]
+    m = len(mech.actuated_idx)
     if m >= 6:
         return tuple(range(6))
+    jac = pose_rate_jacobian(mech, mech.q_home if q is None else q)
     scale = np.abs(jac).max()
     chosen = []
     for rows in ((0, 1, 2), (3, 4, 5)):
@@ -444,7 +443,7 @@ def workspace_poses(mech, levels=3):
     kept if it lies in the box; so that every pose returned is one the mechanism can hold
     as a wall.
     """
-    axes = task_axes(mech)
+    axes = mech.task_axes
     if len(axes) == 6:
         return mech.workspace.grid(levels)
     limits = mech.workspace.limits
@@ -502,14 +501,15 @@ def workspace_grid(half_side=DEFAULT_HALF_SIDE, half_angle=DEFAULT_HALF_ANGLE, l
 
 
 def check_workspace(pose, half_side=DEFAULT_HALF_SIDE, half_angle=DEFAULT_HALF_ANGLE,
-                    centre=None, tol=WORKSPACE_TOL):
+                    centre=None, tol=WORKSPACE_TOL, axes=None):
     """Return ``pose`` as 6 floats if it lies in the box :func:`workspace_grid` spans.
 
     The box is ``|p - p_c| <= half_side`` (m) per axis and ``|angle - angle_c| <=
     half_angle`` (rad) per roll-pitch-yaw angle, around ``centre`` (default the origin),
     up to ``tol`` (m, rad) past its boundary: the region where inverse kinematics and the
     conditioning are verified. ``half_side`` and ``half_angle`` are one number or one per
-    axis.
+    axis. ``axes`` (indices into :data:`POSE_AXES`, default all six): the coordinates the
+    box bounds; the others may take any finite value.
 
     Raises
     ------
@@ -524,11 +524,13 @@ def check_workspace(pose, half_side=DEFAULT_HALF_SIDE, half_angle=DEFAULT_HALF_A
     centre = np.zeros(6) if centre is None else np.asarray(centre, float)
     rel = pose - centre
     limits = _box_limits(half_side, half_angle)
-    outside = np.flatnonzero(np.abs(rel) > limits + tol)
+    beyond = np.abs(rel) > limits + tol
+    if axes is not None:
+        beyond &= np.isin(np.arange(6), list(axes))
+    outside = np.flatnonzero(beyond)
     if outside.size:
-        axes = ('px', 'py', 'pz', 'alpha', 'beta', 'gamma')
         around = ['' if abs(c) <= tol else f'{c:.6g} ' for c in centre]
-        parts = [f'{axes[i]} = {pose[i]:.6g} {"m" if i < 3 else "rad"} '
+        parts = [f'{POSE_AXES[i]} = {pose[i]:.6g} {"m" if i < 3 else "rad"} '
                  f'(limit {around[i]}+-{limits[i]:.6g})' for i in outside]
         raise ValueError('TCP pose outside the workspace: ' + ', '.join(parts))
     return pose
@@ -577,16 +579,8 @@ class Workspace:
         Only :attr:`axes` are bounded: the coordinates a lower-mobility mechanism does not
         set are whatever the set-point says (and the mechanism makes of them).
         """
-        if len(self.axes) == 6:
-            return check_workspace(pose, self.half_sides, self.half_angles, self.centre)
-        pose = np.asarray(pose, dtype=float)
-        if pose.shape != (6,) or not np.all(np.isfinite(pose)):
-            raise ValueError(f'TCP pose: expected 6 finite numbers [px, py, pz, alpha, '
-                             f'beta, gamma] (m, rad), got {pose.tolist()}')
-        bounded = self.centre.copy()
-        bounded[list(self.axes)] = pose[list(self.axes)]
-        check_workspace(bounded, self.half_sides, self.half_angles, self.centre)
-        return pose
+        return check_workspace(pose, self.half_sides, self.half_angles, self.centre,
+                               axes=self.axes)
 
     def contains(self, pose):
         """Tell whether ``pose`` lies in the box (up to ``WORKSPACE_TOL``)."""

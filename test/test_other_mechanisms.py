@@ -83,11 +83,7 @@ def test_a_lower_mobility_mechanism_sets_its_own_pose_coordinates(other, tau):
     assert np.allclose(kinematics.tcp_pose(mech, q)[[0, 2]], target[[0, 2]], atol=1e-9)
     with pytest.raises(ValueError, match=r'px = .* \(limit'):
         mech.workspace.check(mech.tcp_home + [0.03, 0, 0, 0, 0, 0])
-    assert summary_axes(mech) == ['px', 'pz']
-
-
-def summary_axes(mech):
-    return model_summary(mech)['workspace']['axes']
+    assert model_summary(mech)['workspace']['axes'] == ['px', 'pz']
 
 
 def test_the_workspace_study_on_the_fivebar():
