@@ -21,6 +21,7 @@ numerical search that chose the free parameters.
 """
 
 from dataclasses import dataclass, field
+from xml.sax.saxutils import escape, quoteattr
 import argparse
 import math
 
@@ -29,8 +30,9 @@ import pinocchio as pin
 
 from . import kinematics
 
-__all__ = ['TableI', 'TauGeometry', 'TAU_GEOMETRY', 'home_points', 'tau_urdf',
-           'bounding_box', 'column_clearance', 'link_clearance', 'search_cost', 'search']
+__all__ = ['TableI', 'TauGeometry', 'TAU_GEOMETRY', 'MOCK_HARDWARE', 'ACTUATED_JOINTS',
+           'home_points', 'tau_urdf', 'bounding_box', 'column_clearance', 'link_clearance',
+           'search_cost', 'search']
 
 
 @dataclass(frozen=True)
@@ -198,6 +200,12 @@ ACTUATED_DAMPING = 2.0e-3         # N m s / rad (motor + bearing viscous frictio
 PASSIVE_DAMPING = 1.0e-4          # N m s / rad
 MOTOR_FRICTION = 0.05             # N m Coulomb at the joint (realistic device preset only)
 TORQUE_LIMIT = 2.0                # N m at the joint (paper, Section V)
+#: the hardware plugin of the URDF's <ros2_control> system by default: ros2_control's mock
+#: (the description loads without a device); a device's driver plugin replaces it
+MOCK_HARDWARE = 'mock_components/GenericSystem'
+#: the actuated joints, in the order of the transmissions and of the <ros2_control> system
+ACTUATED_JOINTS = tuple(f'chain{k}_{role}' for k in range(1, 4)
+                        for role in ('azimuth', 'elevation'))
 
 
 def _fmt(values):
@@ -238,8 +246,44 @@ def _ry(angle):
     return pin.rpy.rpyToMatrix(np.array([0.0, angle, 0.0]))
 
 
-def tau_urdf(geo=None):
-    """Return the URDF text of TAU for a geometry (default :data:`TAU_GEOMETRY`)."""
+def _ros2_control(plugin, params):
+    # the ros2_control (Jazzy) system: per actuated joint an effort command limited to the
+    # joint's <limit effort>, and position and velocity states (no "--" in XML comments)
+    out = ['  <!-- ros2_control (Jazzy): one system; per actuated joint an effort command '
+           '(N m at\n'
+           '       the joint, within its <limit effort>) and position and velocity states.\n'
+           '       Hardware plugin: the <plugin> below, by default mock_components/GenericSystem\n'
+           "       (ros2_control's mock: the description loads without a device). For a device,\n"
+           "       write a copy with its driver's plugin: python -m tau_haptics_ros.tau_design\n"
+           '       with the options write PATH, hardware-plugin PKG/CLASS and, per parameter of\n'
+           '       the plugin, hardware-param NAME=VALUE (README, "Running on ROS 2").\n'
+           '       ros2_control takes interfaces and transmissions from this element only; this\n'
+           '       package reads the reductions and rotor inertias from the <transmission>\n'
+           '       elements above. -->\n',
+           '  <ros2_control name="tau" type="system">\n',
+           f'    <hardware>\n      <plugin>{escape(plugin)}</plugin>\n']
+    out += [f'      <param name={quoteattr(name)}>{escape(value)}</param>\n'
+            for name, value in params]
+    out.append('    </hardware>\n')
+    for j in ACTUATED_JOINTS:
+        out.append(f'    <joint name="{j}">\n'
+                   '      <command_interface name="effort">\n'
+                   f'        <param name="min">{-TORQUE_LIMIT:g}</param>\n'
+                   f'        <param name="max">{TORQUE_LIMIT:g}</param>\n'
+                   '      </command_interface>\n'
+                   '      <state_interface name="position"/>\n'
+                   '      <state_interface name="velocity"/>\n'
+                   '    </joint>\n')
+    out.append('  </ros2_control>\n')
+    return out
+
+
+def tau_urdf(geo=None, hardware_plugin=MOCK_HARDWARE, hardware_params=()):
+    """Return the URDF text of TAU for a geometry (default :data:`TAU_GEOMETRY`).
+
+    ``hardware_plugin`` and ``hardware_params`` ((name, value) pairs) are the ``<hardware>``
+    of the ``<ros2_control>`` system: by default ros2_control's mock, without parameters.
+    """
     geo = TAU_GEOMETRY if geo is None else geo
     t = geo.table
     chains = home_points(geo)
@@ -322,19 +366,18 @@ def tau_urdf(geo=None):
                 f'    <link2 link="platform" xyz="{_fmt(attach_local)}" rpy="0 0 0"/>\n'
                 f'  </loop_closure>\n')
     out += closures
-    for k in range(1, 4):
-        for role in ('azimuth', 'elevation'):
-            j = f'chain{k}_{role}'
-            out.append(
-                f'  <transmission name="{j}_transmission">\n'
-                '    <type>transmission_interface/SimpleTransmission</type>\n'
-                f'    <joint name="{j}">\n'
-                '      <hardwareInterface>hardware_interface/EffortJointInterface'
-                '</hardwareInterface>\n    </joint>\n'
-                f'    <actuator name="{j}_motor">\n'
-                f'      <mechanicalReduction>{REDUCTION:g}</mechanicalReduction>\n'
-                f'      <rotorInertia>{ROTOR_INERTIA:g}</rotorInertia>\n'
-                '    </actuator>\n  </transmission>\n')
+    for j in ACTUATED_JOINTS:
+        out.append(
+            f'  <transmission name="{j}_transmission">\n'
+            '    <type>transmission_interface/SimpleTransmission</type>\n'
+            f'    <joint name="{j}">\n'
+            '      <hardwareInterface>hardware_interface/EffortJointInterface'
+            '</hardwareInterface>\n    </joint>\n'
+            f'    <actuator name="{j}_motor">\n'
+            f'      <mechanicalReduction>{REDUCTION:g}</mechanicalReduction>\n'
+            f'      <rotorInertia>{ROTOR_INERTIA:g}</rotorInertia>\n'
+            '    </actuator>\n  </transmission>\n')
+    out += _ros2_control(hardware_plugin, hardware_params)
     out.append('  <tool_center_point link="tcp" length_scale="'
                f'{t.platform_radius:g}"/>\n')
     out.append("  <!-- set-points accepted around the TCP's home: +-25 mm per axis, +-10 deg "
@@ -435,13 +478,20 @@ def main(argv=None):
                         help='search the free geometry (minutes) and print candidates')
     parser.add_argument('--samples', type=int, default=250)
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--hardware-plugin', default=MOCK_HARDWARE, metavar='PKG/CLASS',
+                        help='the <ros2_control> system\'s hardware plugin (default: %(default)s)')
+    parser.add_argument('--hardware-param', action='append', default=[], metavar='NAME=VALUE',
+                        help='a <param> of the hardware plugin (repeatable)')
     args = parser.parse_args(argv)
+    params = [tuple(p.split('=', 1)) for p in args.hardware_param]
+    if any(len(p) != 2 or not p[0] for p in params):
+        parser.error(f'--hardware-param: expected NAME=VALUE, got {args.hardware_param}')
     if args.search:
         import json
         search(samples=args.samples, seed=args.seed,
                report=lambda e: print(json.dumps(e), flush=True))
         return
-    text = tau_urdf()
+    text = tau_urdf(hardware_plugin=args.hardware_plugin, hardware_params=params)
     if args.write:
         with open(args.write, 'w', encoding='utf-8') as f:
             f.write(text)

@@ -290,6 +290,69 @@
       <rotorInertia>1.42e-05</rotorInertia>
     </actuator>
   </transmission>
+  <!-- ros2_control (Jazzy): one system; per actuated joint an effort command (N m at
+       the joint, within its <limit effort>) and position and velocity states.
+       Hardware plugin: the <plugin> below, by default mock_components/GenericSystem
+       (ros2_control's mock: the description loads without a device). For a device,
+       write a copy with its driver's plugin: python -m tau_haptics_ros.tau_design
+       with the options write PATH, hardware-plugin PKG/CLASS and, per parameter of
+       the plugin, hardware-param NAME=VALUE (README, "Running on ROS 2").
+       ros2_control takes interfaces and transmissions from this element only; this
+       package reads the reductions and rotor inertias from the <transmission>
+       elements above. -->
+  <ros2_control name="tau" type="system">
+    <hardware>
+      <plugin>mock_components/GenericSystem</plugin>
+    </hardware>
+    <joint name="chain1_azimuth">
+      <command_interface name="effort">
+        <param name="min">-2</param>
+        <param name="max">2</param>
+      </command_interface>
+      <state_interface name="position"/>
+      <state_interface name="velocity"/>
+    </joint>
+    <joint name="chain1_elevation">
+      <command_interface name="effort">
+        <param name="min">-2</param>
+        <param name="max">2</param>
+      </command_interface>
+      <state_interface name="position"/>
+      <state_interface name="velocity"/>
+    </joint>
+    <joint name="chain2_azimuth">
+      <command_interface name="effort">
+        <param name="min">-2</param>
+        <param name="max">2</param>
+      </command_interface>
+      <state_interface name="position"/>
+      <state_interface name="velocity"/>
+    </joint>
+    <joint name="chain2_elevation">
+      <command_interface name="effort">
+        <param name="min">-2</param>
+        <param name="max">2</param>
+      </command_interface>
+      <state_interface name="position"/>
+      <state_interface name="velocity"/>
+    </joint>
+    <joint name="chain3_azimuth">
+      <command_interface name="effort">
+        <param name="min">-2</param>
+        <param name="max">2</param>
+      </command_interface>
+      <state_interface name="position"/>
+      <state_interface name="velocity"/>
+    </joint>
+    <joint name="chain3_elevation">
+      <command_interface name="effort">
+        <param name="min">-2</param>
+        <param name="max">2</param>
+      </command_interface>
+      <state_interface name="position"/>
+      <state_interface name="velocity"/>
+    </joint>
+  </ros2_control>
   <tool_center_point link="tcp" length_scale="0.055"/>
   <!-- set-points accepted around the TCP's home: +-25 mm per axis, +-10 deg per
        roll-pitch-yaw angle (where inverse kinematics and the conditioning are verified) -->
