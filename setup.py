@@ -55,7 +55,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
         ('share/' + PACKAGE_NAME, ['package.xml']),
-    ] + share_data_files('urdf', 'config'),
+    ] + share_data_files('urdf', 'config', 'launch'),
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='TAU haptics maintainers',

@@ -38,6 +38,9 @@ faults
 golden
     Record the golden bag of the regression test: the PID experiment over ROS, cut to its
     wall set-point and the first joint states and commands.
+draw
+    Draw the mechanism at home as a PNG (3-D: links, joints, loop closures, the TCP's axes,
+    the workspace box), from the same geometry as tau_sim's markers.
 """
 
 import argparse
@@ -762,6 +765,13 @@ def _cmd_golden(args):
     return 0
 
 
+def _cmd_draw(args):
+    from .visual import DeviceView, draw_device
+    draw_device(DeviceView(_load(args)), args.out)
+    print(f'wrote {args.out}')
+    return 0
+
+
 def _pose_argument(parser, text):
     parser.add_argument('--pose', type=float, nargs=6,
                         metavar=('X', 'Y', 'Z', 'ALPHA', 'BETA', 'GAMMA'), help=text)
@@ -911,6 +921,10 @@ def build_parser():
     gold.add_argument('--steps', type=int, default=120, help='joint states to keep')
     gold.add_argument('--out', default='test/golden/pid_push')
     gold.set_defaults(func=_cmd_golden)
+    draw = verbs.add_parser('draw', help='draw the mechanism at home (PNG)')
+    draw.add_argument('--urdf', help='URDF with loop closures (default: installed TAU)')
+    draw.add_argument('--out', required=True, help='PNG to write')
+    draw.set_defaults(func=_cmd_draw)
     return parser
 
 

@@ -11,6 +11,7 @@ starts, and that :mod:`tau_haptics_ros.resources` resolves into the install.
 import ast
 import configparser
 import filecmp
+import json
 import os
 import re
 import subprocess
@@ -21,7 +22,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = 'tau_haptics_ros'
-DATA_DIRS = ['urdf', 'config']
+DATA_DIRS = ['urdf', 'config', 'launch']
 # Variables that would chain the build to another ROS or colcon install.
 FOREIGN_VARIABLES = ['AMENT_PREFIX_PATH', 'COLCON_PREFIX_PATH', 'CMAKE_PREFIX_PATH',
                      'PYTHONPATH', 'COLCON_HOME', 'COLCON_DEFAULTS_FILE']
@@ -54,7 +55,7 @@ def declared_console_scripts():
 
 
 def source_data_files():
-    """Return the data files of the checkout, relative to it (urdf/ and config/)."""
+    """Return the data files of the checkout, relative to it (urdf/, config/, launch/)."""
     files = []
     for directory in DATA_DIRS:
         for path in sorted((REPO / directory).rglob('*')):
@@ -190,11 +191,14 @@ def test_installed_entry_points_match_declaration(colcon_install):
 
 @needs_colcon
 def test_share_files_are_installed(colcon_install):
-    """package.xml and every file of urdf/ and config/ land in share/tau_haptics_ros."""
+    """package.xml and every file of urdf/, config/ and launch/ land in share/tau_haptics_ros."""
     _, _, prefix = colcon_install
     share = prefix / 'share' / PACKAGE
     files = [Path('package.xml')] + source_data_files()
-    assert any(path.parts[0] == 'urdf' for path in files), 'no file in {}/urdf'.format(REPO)
+    for directory in DATA_DIRS:
+        assert any(path.parts[0] == directory for path in files), 'no file in {}/{}'.format(
+            REPO, directory)
+    assert Path('launch', 'wall.launch.py') in files, 'no launch/wall.launch.py'
     for relative in files:
         installed = share / relative
         assert installed.is_file(), '{} missing'.format(installed)
@@ -257,3 +261,30 @@ def test_resources_resolve_into_install(colcon_install, tmp_path):
         assert install in module_file.parents, 'imported {} not from {}'.format(
             module_file, install)
         assert urdf == installed_urdf
+
+
+@needs_colcon
+def test_launch_description_resolves_into_install(colcon_install, tmp_path):
+    """The launch file's nodes are installed executables with installed parameter files.
+
+    Read from the install, as wall.launch.py reads it: tau_haptics_ros.ros.system, for
+    every variant.
+    """
+    layout, install, prefix = colcon_install
+    code = ('import json; from tau_haptics_ros.ros import system; '
+            'print(json.dumps([system.launch_arguments(spec) '
+            'for c in system.CONTROLLERS for s in system.SENSINGS for sim in (True, False) '
+            'for spec in system.node_specs(c, s, sim)]))')
+    process = run_sourced(install, [sys.executable, '-c', code], cwd=tmp_path)
+    assert process.returncode == 0, explain(process)
+    nodes = json.loads(process.stdout.strip().splitlines()[-1])
+    share = (prefix / 'share' / PACKAGE).resolve()
+    for node in nodes:
+        executable = prefix / 'lib' / PACKAGE / node['executable']
+        assert executable.is_file(), '{} missing'.format(executable)
+        for entry in node['parameters']:
+            if isinstance(entry, str):
+                path = Path(entry)
+                assert path.is_file(), '{} missing'.format(path)
+                if layout != 'symlink':   # symlinked: the checkout's files, as resources says
+                    assert share in path.resolve().parents, '{} not in {}'.format(path, share)

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-LINTED = ['setup.py', 'tau_haptics_ros', 'test']
+LINTED = ['setup.py', 'tau_haptics_ros', 'test', 'launch']
 # ament_pep257's default --ignore list.
 AMENT_PEP257_IGNORE = {'D100', 'D101', 'D102', 'D103', 'D104', 'D105', 'D106', 'D107',
                        'D203', 'D212', 'D404'}

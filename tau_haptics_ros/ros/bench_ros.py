@@ -9,6 +9,9 @@ loopback, a domain of this run's own (:func:`~tau_haptics_ros.ros.experiment.ros
   ``/echo``), interleaved message by message, so both see the same machine load.
 - Lockstep: ``tau_sim`` (config/tau_sim.yaml, the paper's push) against the wall controller
   for ``lockstep_s`` of simulated time at 1 kHz; ``missed_steps`` from ``tau_sim/status``.
+  The wall controller and tau_sim are the system description's (:mod:`.system`,
+  :func:`bench_commands`); the controller is its real-device variant (no ``use_sim_time``),
+  as this process plays its device during the round trips.
 - Peak resident memory (VmHWM) of each node process, read before it is stopped.
 """
 
@@ -16,7 +19,6 @@ import gc
 import json
 import os
 import pathlib
-import subprocess
 import sys
 import tempfile
 import time
@@ -26,14 +28,18 @@ import rclpy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from ..resources import config_path
 from ..sim.scenario import params_for
-from .experiment import mechanism_args, ros_environment, stop_nodes
+from . import system
+from .experiment import mechanism_args, ros_environment, start_node, stop_nodes
 from .experiment import spin_until as spin
 from .qos import LATCHED
 from .runner import make_executor
 
-__all__ = ['run_ros_benchmarks', 'peak_rss_mb']
+__all__ = ['run_ros_benchmarks', 'bench_commands', 'peak_rss_mb']
+
+#: The bare answering node the round trips are compared with, in namespace ``/echo``.
+ECHO_COMMAND = (sys.executable, '-m', 'tau_haptics_ros.ros.echo', '--ros-args',
+                '-r', '__ns:=/echo')
 
 
 def peak_rss_mb(pid):
@@ -48,10 +54,24 @@ def peak_rss_mb(pid):
     return None
 
 
-def _launch(module, ros_args, log_dir, name, env):
-    log = open(pathlib.Path(log_dir) / f'{name}.log', 'w')
-    cmd = [sys.executable, '-m', module, '--ros-args', *ros_args]
-    return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT), log
+def bench_commands(mech, lockstep_s=10.0):
+    """Return the command lines of the benchmark's nodes by name, in start order.
+
+    ``wall_controller`` is the system description's PID for the ideal device without the
+    simulator (:func:`.system.node_command`; this process is its device at first), and
+    ``tau_sim`` its simulator, each with ``mech``'s URDF (and the controller's joints and
+    torque limit), tau_sim's ``lockstep_s`` (s) of simulated time and one subscriber to
+    wait for; ``echo`` is :data:`ECHO_COMMAND`.
+    """
+    per_node = mechanism_args(mech, params_for(mech, 'pid'))
+    controller = system.node_spec('wall_controller', 'pid', 'ideal', sim=False)
+    sim = system.node_spec('tau_sim', 'pid', 'ideal', sim=True)
+    return {
+        'wall_controller': system.node_command(controller, per_node['wall_controller']),
+        'echo': list(ECHO_COMMAND),
+        'tau_sim': system.node_command(sim, [f'duration:={float(lockstep_s)}',
+                                             'wait_for_subscribers:=1', *per_node['tau_sim']]),
+    }
 
 
 class _Target:
@@ -119,15 +139,10 @@ def run_ros_benchmarks(mech, round_trips=2000, warmup=200, lockstep_s=10.0, time
              step=0.01)
 
     # the nodes load the mechanism measured (its URDF, joints and torque limit)
-    per_node = {name: [a for arg in args for a in ('-p', arg)]
-                for name, args in mechanism_args(mech, params_for(mech, 'pid')).items()}
+    commands = bench_commands(mech, lockstep_s)
     try:
-        procs['wall_controller'] = _launch('tau_haptics_ros.ros.wall_controller',
-                                           ['--params-file', str(config_path('pid.yaml')),
-                                            *per_node['wall_controller']],
-                                           log_dir, 'wall_controller', env)
-        procs['echo'] = _launch('tau_haptics_ros.ros.echo', ['-r', '__ns:=/echo'], log_dir,
-                                'echo', env)
+        for name in ('wall_controller', 'echo'):
+            procs[name] = start_node(commands[name], log_dir, name, env)
         targets = {'ros': _Target(node, ''), 'echo': _Target(node, '/echo')}
         spin_until(lambda: all(t.pub.get_subscription_count() and
                                node.count_publishers(t.pub.topic_name.replace(
@@ -168,11 +183,7 @@ def run_ros_benchmarks(mech, round_trips=2000, warmup=200, lockstep_s=10.0, time
         out['round_trips'] = round_trips
 
         say(f'lockstep: tau_sim against the wall controller for {lockstep_s:g} s simulated')
-        procs['tau_sim'] = _launch('tau_haptics_ros.ros.tau_sim',
-                                   ['--params-file', str(config_path('tau_sim.yaml')),
-                                    '-p', f'duration:={float(lockstep_s)}',
-                                    '-p', 'wait_for_subscribers:=1', *per_node['tau_sim']],
-                                   log_dir, 'tau_sim', env)
+        procs['tau_sim'] = start_node(commands['tau_sim'], log_dir, 'tau_sim', env)
         spin_until(lambda: statuses.get('tau_sim', {}).get('started'), 60.0,
                    'tau_sim did not start')
         spin_until(lambda: statuses.get('tau_sim', {}).get('done'), 60.0 + 30.0 * lockstep_s,

@@ -12,7 +12,8 @@ from geometry_msgs.msg import Pose
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 __all__ = ['matrix_to_msg', 'msg_to_matrix', 'pose_msg_to_array',
-           'array_to_pose_msg', 'joint_state_to_arrays', 'JointStateReader']
+           'array_to_pose_msg', 'joint_state_to_arrays', 'JointStateReader', 'markers_to_msg',
+           'MarkerArrayBuffer']
 
 
 def matrix_to_msg(matrix):
@@ -166,3 +167,73 @@ def joint_state_to_arrays(msg, names, known=None):
         or a value is not finite.
     """
     return JointStateReader(names, known).read(msg)
+
+
+def markers_to_msg(markers, stamp=None, frame_id='world'):
+    """:class:`~tau_haptics_ros.visual.Marker` s -> visualization_msgs/MarkerArray.
+
+    Every marker in ``frame_id`` (the world; points in m, colours RGBA in [0, 1]), stamped
+    ``stamp`` (builtin_interfaces/Time; default zero), action ADD, no lifetime.
+    """
+    from geometry_msgs.msg import Point
+    from std_msgs.msg import ColorRGBA
+    from visualization_msgs.msg import Marker, MarkerArray
+    kinds = {'line_list': Marker.LINE_LIST, 'sphere_list': Marker.SPHERE_LIST,
+             'cube': Marker.CUBE}
+    out = MarkerArray()
+    for m in markers:
+        msg = Marker(ns=m.ns, id=int(m.id), type=kinds[m.kind], action=Marker.ADD)
+        msg.header.frame_id = frame_id
+        if stamp is not None:
+            msg.header.stamp = stamp
+        p, o = msg.pose.position, msg.pose.orientation
+        p.x, p.y, p.z = (float(v) for v in m.position)
+        o.x, o.y, o.z, o.w = (float(v) for v in m.orientation)
+        msg.scale.x, msg.scale.y, msg.scale.z = (float(v) for v in m.scale)
+        msg.color = ColorRGBA(r=float(m.color[0]), g=float(m.color[1]), b=float(m.color[2]),
+                              a=float(m.color[3]))
+        msg.points = [Point(x=x, y=y, z=z) for x, y, z in m.points.tolist()]
+        if m.colors is not None:
+            msg.colors = [ColorRGBA(r=r, g=g, b=b, a=a) for r, g, b, a in m.colors.tolist()]
+        out.markers.append(msg)
+    return out
+
+
+class MarkerArrayBuffer:
+    """A MarkerArray kept between publications: only what changed is converted again.
+
+    Building and serialising a message field by field is what costs (some 1.3 ms for
+    ``tau_sim``'s seven markers here, against 0.4 ms to serialise a ready message): so the
+    message is built once, and :meth:`update` replaces a marker's points or pose only when
+    they changed (the workspace box never does); colours and scales stay those of the first
+    build. A different set of markers (the wall appears) builds it again.
+    """
+
+    def __init__(self, frame_id='world'):
+        self.frame_id = frame_id
+        self.msg = None
+        self._keys = None
+        self._seen = None
+
+    def update(self, markers, stamp=None):
+        """Return the MarkerArray of ``markers`` (:func:`markers_to_msg`'s), stamped ``stamp``."""
+        from geometry_msgs.msg import Point
+        keys = [(m.ns, m.id, m.kind) for m in markers]
+        if keys != self._keys:
+            self.msg = markers_to_msg(markers, stamp, self.frame_id)
+            self._keys = keys
+            self._seen = [(m.points, m.position, m.orientation) for m in markers]
+            return self.msg
+        for msg, m, (points, position, orientation) in zip(self.msg.markers, markers,
+                                                           self._seen):
+            if stamp is not None:
+                msg.header.stamp = stamp
+            if not np.array_equal(points, m.points):
+                msg.points = [Point(x=x, y=y, z=z) for x, y, z in m.points.tolist()]
+            if not (np.array_equal(position, m.position)
+                    and np.array_equal(orientation, m.orientation)):
+                p, o = msg.pose.position, msg.pose.orientation
+                p.x, p.y, p.z = (float(v) for v in m.position)
+                o.x, o.y, o.z, o.w = (float(v) for v in m.orientation)
+        self._seen = [(m.points, m.position, m.orientation) for m in markers]
+        return self.msg

@@ -17,7 +17,6 @@ import json
 import os
 import pathlib
 import subprocess
-import sys
 import time
 
 import rclpy
@@ -26,16 +25,16 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from ..bag import write_bag
-from ..resources import config_path
+from ..bag import visual_messages, write_bag
 from ..sim.scenario import push_wrench
+from . import system
 from .conversions import array_to_pose_msg
 from .qos import LATCHED, RECORD_LATCHED, RECORD_VOLATILE
 from .runner import make_executor
 
 __all__ = ['TOPICS', 'PER_STATE', 'ros_environment', 'run_ros_experiment', 'sim_push_args',
            'list_param', 'mechanism_args', 'NodeStatuses', 'Recorder', 'start_node',
-           'stop_nodes', 'spin_until', 'graph_node']
+           'stop_nodes', 'spin_until', 'graph_node', 'experiment_commands']
 
 #: Every topic of the experiment: (message class, rosbag2 type name, transient local: the
 #: publisher keeps a history that a late subscriber asks for, see :mod:`.qos`).
@@ -55,6 +54,7 @@ TOPICS = {
     '/linear_model/pose': (PoseStamped, 'geometry_msgs/msg/PoseStamped', True),
     '/wall_controller/status': (String, 'std_msgs/msg/String', True),
     '/tau_sim/status': (String, 'std_msgs/msg/String', True),
+    '/robot_description': (String, 'std_msgs/msg/String', True),
 }
 
 
@@ -116,16 +116,18 @@ class Recorder:
         return None if data is None else json.loads(deserialize_message(data, String).data)
 
 
-def start_node(module, params, log_dir, name, env):
-    """Start ``python -m <module>`` with parameter files (.yaml) and ``name:=value``s.
+def start_node(command, log_dir, name, env):
+    """Start a node's command line (:func:`.system.node_command`'s) as a process.
 
     Returns ``(process, log)``; the output goes to ``log_dir/<name>.log``.
     """
-    log = open(log_dir / f'{name}.log', 'w')
-    cmd = [sys.executable, '-m', module, '--ros-args']
-    for p in params:
-        cmd += ['--params-file', str(p)] if str(p).endswith('.yaml') else ['-p', p]
-    return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT), log
+    log = open(pathlib.Path(log_dir) / f'{name}.log', 'w')
+    try:
+        return subprocess.Popen(list(command), env=env, stdout=log,
+                                stderr=subprocess.STDOUT), log
+    except BaseException:
+        log.close()
+        raise
 
 
 @contextlib.contextmanager
@@ -252,9 +254,42 @@ def sim_push_args(push, sensing):
             + ']']
 
 
+def experiment_commands(kind, controller_params=None, sim_params=None, sim_args=(), pose=None,
+                        node_args=None, linearizer=None, sensing='ideal'):
+    """Return the command line of each node the experiment starts, by name, in start order.
+
+    Each is the system description's (:func:`.system.node_command`: the variant ``kind``,
+    ``sensing``, with tau_sim) with the experiment's parameters after the description's:
+    the wall controller's lockstep watchdog, tau_sim's subscribers to wait for (the
+    controller and the recorder), then ``sim_args``, ``pose``'s and ``node_args``'.
+    ``controller_params`` and ``sim_params`` replace the description's parameter file of the
+    wall controller and of tau_sim. The arguments are :func:`run_ros_experiment`'s.
+    """
+    linearizer = kind == 'lqr' if linearizer is None else linearizer
+    extra = {name: list(args) for name, args in (node_args or {}).items()}
+    if pose is not None:
+        extra.setdefault('linearizer', []).append(list_param('operating_point', pose))
+        extra.setdefault('tau_sim', []).append(list_param('initial_pose', pose))
+    specs = {spec.name: spec for spec in system.node_specs(kind, sensing, sim=True)}
+    commands = {}
+    if linearizer:
+        commands['linearizer'] = system.node_command(specs['linearizer'],
+                                                     extra.get('linearizer', []))
+    # lockstep: the device waits for each answer, so no wall-clock gap is a lost state;
+    # the watchdog is set beyond any such wait (the fault tests set their own)
+    commands['wall_controller'] = system.node_command(
+        specs['wall_controller'],
+        [f'state_timeout:={LOCKSTEP_STATE_TIMEOUT}', *extra.get('wall_controller', [])],
+        files=[controller_params] if controller_params else None)
+    commands['tau_sim'] = system.node_command(
+        specs['tau_sim'], ['wait_for_subscribers:=2', *sim_args, *extra.get('tau_sim', [])],
+        files=[sim_params] if sim_params else None)
+    return commands
+
+
 def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, timeout=120.0,
                        progress=None, sim_args=(), pose=None, node_args=None, name=None,
-                       linearizer=None, during=None):
+                       linearizer=None, during=None, sensing='ideal'):
     """Run the experiment for one controller over ROS 2; return the bag path and a summary.
 
     Parameters
@@ -264,7 +299,9 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
         The bag is written to ``out_dir/<kind>_bag`` (replaced if present), node logs to
         ``out_dir/logs_<kind>/``.
     controller_params, sim_params : path, optional
-        Parameter files (default: the installed config/<kind>.yaml and config/tau_sim.yaml).
+        Parameter files (default: the system description's, :mod:`.system`: the installed
+        config/<kind>.yaml for the ideal device, config/<kind>_realistic.yaml for the
+        realistic one, and config/tau_sim.yaml).
     progress : callable, optional
         Called with one line of text at each stage.
     sim_args : sequence of str
@@ -283,6 +320,11 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
         callback this process serves (a driver: publish a set-point once the simulated time
         passes some value, say; ``recorder.latest['/clock']`` holds the latest /clock's
         bytes). ``setpoint_pub`` is the latched ``/wall_setpoint`` publisher.
+    sensing : {'ideal', 'realistic'}
+        The system description's variant (:func:`.system.node_specs`): the controller's
+        default file and tau_sim's preset (``sim_args`` go over it).
+
+    The nodes' command lines are :func:`experiment_commands`'.
     """
     say = progress or (lambda line: None)
     out_dir = pathlib.Path(out_dir)
@@ -296,8 +338,8 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
     linearizer = kind == 'lqr' if linearizer is None else linearizer
     log_dir.mkdir(exist_ok=True)
     env = ros_environment()
-    controller_params = controller_params or config_path(f'{kind}.yaml')
-    sim_params = sim_params or config_path('tau_sim.yaml')
+    commands = experiment_commands(kind, controller_params, sim_params, sim_args, pose,
+                                   node_args, linearizer, sensing)
 
     with graph_node('experiment_recorder', env) as (node, executor):
         recorder = Recorder(node)
@@ -310,22 +352,11 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
             spin_until(executor, predicate, limit,
                        f'{kind}: {what} within {limit:.0f} s; node logs in {log_dir}')
 
-        extra = {name: list(args) for name, args in (node_args or {}).items()}
-        if pose is not None:
-            extra.setdefault('linearizer', []).append(list_param('operating_point', pose))
-            extra.setdefault('tau_sim', []).append(list_param('initial_pose', pose))
         try:
             if linearizer:
-                procs.append(start_node('tau_haptics_ros.ros.linearizer',
-                                        extra.get('linearizer', []), log_dir, 'linearizer',
-                                        env))
-            # lockstep: the device waits for each answer, so no wall-clock gap is a lost state;
-            # the watchdog is set beyond any such wait (the fault tests set their own)
-            timeout_arg = f'state_timeout:={LOCKSTEP_STATE_TIMEOUT}'
-            procs.append(start_node('tau_haptics_ros.ros.wall_controller',
-                                    [controller_params, timeout_arg,
-                                     *extra.get('wall_controller', [])], log_dir,
-                                    'wall_controller', env))
+                procs.append(start_node(commands['linearizer'], log_dir, 'linearizer', env))
+            procs.append(start_node(commands['wall_controller'], log_dir, 'wall_controller',
+                                    env))
             say(f'{name}: started {"linearizer and " if linearizer else ""}wall_controller')
             home = PoseStamped(pose=array_to_pose_msg([0.0] * 6 if pose is None else pose))
             home.header.frame_id = 'world'
@@ -339,10 +370,7 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
                 return bool(status and status['ready'])
             wait_for(controller_ready, 60.0, 'the wall controller was not ready')
             say(f'{kind}: wall_controller ready (holding the TCP at home); starting tau_sim')
-            procs.append(start_node('tau_haptics_ros.ros.tau_sim',
-                                    [sim_params, 'wait_for_subscribers:=2', *sim_args,
-                                     *extra.get('tau_sim', [])],
-                                    log_dir, 'tau_sim', env))
+            procs.append(start_node(commands['tau_sim'], log_dir, 'tau_sim', env))
             shown = [-1]
 
             def sim_done():
@@ -366,7 +394,8 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
                                    f'{states} states, recorded {counts}; logs in {log_dir}')
         finally:
             stop_nodes(procs)
-    write_bag(bag_path, recorder.messages)
+    # and /tf from the recorded joint states, so that a viewer draws the device moving
+    write_bag(bag_path, recorder.messages + visual_messages(recorder.messages))
     wall = time.monotonic() - start
     say(f'{kind}: bag written to {bag_path} ({len(recorder.messages)} messages, {wall:.1f} s)')
     return {'bag': str(bag_path), 'missed_steps': status['missed_steps'],

@@ -39,16 +39,18 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from .. import kinematics
-from ..bag import write_bag
+from ..bag import visual_messages, write_bag
 from ..control.config import load_params
 from ..mechanism import Mechanism
-from ..resources import config_path, urdf_path
+from ..resources import urdf_path
 from ..sim.scenario import params_for
+from . import system
 from .experiment import (NodeStatuses, Recorder, graph_node, mechanism_args, ros_environment,
                          start_node, stop_nodes)
 from .experiment import spin_until as spin
 
-__all__ = ['SCENARIOS', 'run_fault', 'run_faults', 'HOLD_TOL', 'HOLD_STATES']
+__all__ = ['SCENARIOS', 'fault_commands', 'run_fault', 'run_faults', 'HOLD_TOL',
+           'HOLD_STATES']
 
 SCENARIOS = ('sim_restart', 'controller_restart', 'linearizer_late', 'controller_stall')
 HOLD_TOL = 1e-4        # rad: every actuated joint this close to the wall set-point ...
@@ -138,20 +140,36 @@ class _User(NodeStatuses):
         return before[-1] if before else {}
 
 
-def _node_args(scenario, mech, params):
-    # (kind, controller args, linearizer args, tau_sim args) of one scenario on ``mech``:
-    # ``params`` (a parameter file) is the controller's where it is of the scenario's kind
+def fault_commands(scenario, mech, params=None):
+    """Return the controller, the nodes' command lines and the controller's parameters.
+
+    Returns ``(kind, commands, flat)``: the scenario's controller (``'pid'`` for
+    ``controller_stall``, else ``'lqr'``), the command line of each node by name in start
+    order (the same command restarts a node) and the flat parameters the controller runs
+    with. Each command is the system description's (:func:`.system.node_command`: the
+    variant ``kind``, ideal, with tau_sim) with the scenario's parameters after the
+    description's: ``mech``'s URDF (and the controller's joints and torque limit), the
+    controller's watchdog, tau_sim's forever-running lockstep (:data:`SIM_ARGS`).
+    ``params`` (a parameter file) replaces the controller's file where it is of the
+    scenario's controller.
+    """
     kind = 'pid' if scenario == 'controller_stall' else 'lqr'
     watchdog = LOAD_STATE_TIMEOUT.get(scenario, STATE_TIMEOUT)
     given = None if params is None else load_params(params)
     if given is not None and given['controller'] == kind:
-        path, flat = str(params), given
+        files, flat = [str(params)], given
     else:
-        path, flat = config_path(f'{kind}.yaml'), params_for(mech, kind)
+        files, flat = None, params_for(mech, kind)
     per_node = mechanism_args(mech, flat)
-    controller_args = [path, f'state_timeout:={watchdog}', *per_node['wall_controller']]
-    sim_args = [config_path('tau_sim.yaml'), *SIM_ARGS, *per_node['tau_sim']]
-    return kind, controller_args, per_node['linearizer'], sim_args, flat
+    specs = {spec.name: spec for spec in system.node_specs(kind, 'ideal', sim=True)}
+    commands = {
+        'linearizer': system.node_command(specs['linearizer'], per_node['linearizer']),
+        'wall_controller': system.node_command(
+            specs['wall_controller'], [f'state_timeout:={watchdog}',
+                                       *per_node['wall_controller']], files=files),
+        'tau_sim': system.node_command(specs['tau_sim'], [*SIM_ARGS, *per_node['tau_sim']]),
+    }
+    return kind, commands, flat
 
 
 def run_fault(scenario, out_dir, progress=None, timeout=90.0, urdf=None, params=None):
@@ -187,7 +205,7 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0, urdf=None, params=
         shutil.rmtree(bag_path)
     env = ros_environment()
     mech = Mechanism.from_urdf(urdf or urdf_path())
-    kind, controller_args, linearizer_args, sim_args, flat = _node_args(scenario, mech, params)
+    kind, commands, flat = fault_commands(scenario, mech, params)
 
     with graph_node('fault_user', env) as (node, executor):
         recorder = Recorder(node)
@@ -195,10 +213,10 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0, urdf=None, params=
         procs = {}
         pids = {}         # node name -> the pids of its processes, in start order
 
-        def start(name, module, args):
+        def start(name):
             pids.setdefault(name, [])
-            procs[name] = start_node(f'tau_haptics_ros.ros.{module}', args, log_dir,
-                                     f'{name}_{len(pids[name]) + 1}', env)
+            procs[name] = start_node(commands[name], log_dir, f'{name}_{len(pids[name]) + 1}',
+                                     env)
             pids[name].append(procs[name][0].pid)
             user.pids[name] = pids[name][-1]
 
@@ -214,9 +232,9 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0, urdf=None, params=
 
         try:
             if scenario != 'linearizer_late':
-                start('linearizer', 'linearizer', linearizer_args)
-            start('wall_controller', 'wall_controller', controller_args)
-            start('tau_sim', 'tau_sim', sim_args)
+                start('linearizer')
+            start('wall_controller')
+            start('tau_sim')
             if scenario == 'linearizer_late':
                 # 2 s of states, and the status of the controller running them: discovery
                 # matches each topic on its own, so the latched status can come later than
@@ -229,7 +247,7 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0, urdf=None, params=
                 say(f'{scenario}: no linearizer for 2 s ({len(user.states)} states): controller '
                     f'mode {waiting.get("mode")}, largest deviation {before:.2e} rad')
                 fault_end = time.monotonic()
-                start('linearizer', 'linearizer', linearizer_args)
+                start('linearizer')
                 spin_until(lambda: user.current('wall_controller').get('ready'), timeout,
                            'the LQR was not designed after the linearizer started')
                 ready_after = time.monotonic() - fault_end
@@ -238,8 +256,7 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0, urdf=None, params=
                 spin_until(lambda: len(user.states) > 300, timeout, 'tau_sim did not run')
                 held = held_after(user.states[-1][0], 'the wall was not held before the fault')
                 say(f'{scenario}: holding the wall under the push at {user.states[held][1]:.3f} s')
-                fault_start, fault_end = _break(scenario, procs, start, controller_args,
-                                                sim_args, spin_until, user)
+                fault_start, fault_end = _break(scenario, procs, start, spin_until, user)
                 waiting = None
                 spin_until(lambda: user.commands and user.commands[-1][0] >= fault_end, timeout,
                            'no command after the fault')
@@ -259,7 +276,7 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0, urdf=None, params=
             spin(executor, lambda: False, 0.3, step=0.01, tick=user.tick)
         finally:
             stop_nodes(list(procs.values()))
-    write_bag(bag_path, recorder.messages)
+    write_bag(bag_path, recorder.messages + visual_messages(recorder.messages, mech))
     torques = np.array([c for _, c in user.commands])
     result = {
         'scenario': scenario, 'controller': kind,
@@ -280,7 +297,7 @@ def run_fault(scenario, out_dir, progress=None, timeout=90.0, urdf=None, params=
     return result
 
 
-def _break(scenario, procs, start, controller_args, sim_args, spin_until, user):
+def _break(scenario, procs, start, spin_until, user):
     """Do the scenario's damage; return the wall times (s) at which the fault began and ended."""
     if scenario in ('sim_restart', 'controller_restart'):
         name = 'tau_sim' if scenario == 'sim_restart' else 'wall_controller'
@@ -291,7 +308,7 @@ def _break(scenario, procs, start, controller_args, sim_args, spin_until, user):
         # take in what the dead process sent, so that it is not counted after the fault
         drained = time.monotonic()
         spin_until(lambda: time.monotonic() - drained > 0.3, 5.0, '')
-        start(name, name, sim_args if name == 'tau_sim' else controller_args)
+        start(name)
         return began, time.monotonic()
     proc, _ = procs['wall_controller']            # controller_stall
 

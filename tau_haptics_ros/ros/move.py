@@ -30,6 +30,7 @@ from .. import kinematics
 from ..bag import read_messages, record_from_bag
 from ..resources import config_path
 from ..sim.move import GAINS, move_push, move_timeline
+from . import system
 from .conversions import array_to_pose_msg
 from .experiment import run_ros_experiment, sim_push_args
 
@@ -89,7 +90,9 @@ def run_ros_move(kind, out_dir, target, gains='redesign', schedule=None, timeout
         The LQR's gains at the new pose (module text); 'schedule' needs ``schedule``, a
         GainSchedule file (the wall controller's ``gain_schedule``).
     controller_params : path, optional
-        The wall controller's parameter file (default the installed config/<kind>.yaml).
+        The wall controller's parameter file (default the system description's for
+        ``sensing``, :func:`.system.controller_file`: the installed config/<kind>.yaml,
+        config/<kind>_realistic.yaml).
     name : str, optional
         Name of the bag (``<out_dir>/<name>_bag``) and logs (default ``move_<kind>[_<gains>]``).
     sensing : {'ideal', 'realistic'}
@@ -111,7 +114,7 @@ def run_ros_move(kind, out_dir, target, gains='redesign', schedule=None, timeout
         raise ValueError(f'gains: {gains!r}, expected one of {GAINS}')
     if gains == 'schedule' and (kind != 'lqr' or not schedule):
         raise ValueError("gains 'schedule': the LQR with a gain schedule file (schedule=...)")
-    controller_params = controller_params or config_path(f'{kind}.yaml')
+    controller_params = controller_params or config_path(system.controller_file(kind, sensing))
     params = load_params(controller_params)
     mech = Mechanism.from_urdf(params['urdf'] or urdf_path())
     timeline = move_timeline(mech, target, float(params['setpoint_speed']), start=start,
@@ -126,7 +129,8 @@ def run_ros_move(kind, out_dir, target, gains='redesign', schedule=None, timeout
                              sim_args=sim_push_args(move_push(timeline), sensing),
                              pose=None if start is None else timeline['start'],
                              node_args=extra, name=name,
-                             linearizer=kind == 'lqr' and gains == 'redesign', during=driver)
+                             linearizer=kind == 'lqr' and gains == 'redesign', during=driver,
+                             sensing=sensing)
     if driver.sent_at_s is None:
         raise RuntimeError(f'{name}: the far set-point was never published (no /clock past '
                            f"{timeline['t1_s']} s); logs in {run['logs']}")

@@ -36,7 +36,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from ..control.requirements import TABLE_II
-from ..resources import config_path
+from . import system
 from .conversions import pose_msg_to_array
 from .experiment import (NodeStatuses, graph_node, list_param, ros_environment, spin_until,
                          start_node, stop_nodes)
@@ -45,7 +45,8 @@ from .runner import NICENESS_RANGE, REALTIME_PRIORITY_RANGE
 
 __all__ = ['KINDS', 'PUSH_DIRECTIONS', 'PUSH_DURATION', 'FIRST_PUSH', 'SETTLE_S',
            'DEFAULT_REALTIME_PRIORITY', 'REAL_TIME_BUDGET_US',
-           'push_profile', 'TcpWatch', 'offline_period_us', 'run_soak', 'run_soaks']
+           'push_profile', 'TcpWatch', 'offline_period_us', 'soak_commands', 'run_soak',
+           'run_soaks']
 
 #: Controllers a soak runs.
 KINDS = ('lqr', 'pid')
@@ -261,6 +262,33 @@ def _cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+def soak_commands(kind, seconds, push_every=3.0, force=5.0, niceness=0,
+                  realtime_priority=DEFAULT_REALTIME_PRIORITY):
+    """Return the command line of each node a soak starts, by name, in start order.
+
+    Each is the system description's (:func:`.system.node_command`: the variant ``kind``,
+    realistic, with tau_sim) with the soak's parameters after the description's: the
+    scheduling of ``wall_controller`` and ``tau_sim``, and tau_sim's free mode, ``seconds``
+    of simulated time (s), its subscribers to wait for (the controller and the monitor) and
+    the pushes (:func:`push_profile`). The arguments are :func:`run_soak`'s (not checked
+    here).
+    """
+    realtime = [f'realtime_priority:={int(realtime_priority)}', f'niceness:={int(niceness)}']
+    seconds = float(seconds)
+    times, wrenches = push_profile(seconds, push_every, force)
+    specs = {spec.name: spec for spec in system.node_specs(kind, 'realistic', sim=True)}
+    commands = {}
+    if kind == 'lqr':
+        commands['linearizer'] = system.node_command(specs['linearizer'])
+    commands['wall_controller'] = system.node_command(specs['wall_controller'], realtime)
+    commands['tau_sim'] = system.node_command(
+        specs['tau_sim'], [*realtime, 'mode:=free', f'duration:={seconds!r}',
+                           'wait_for_subscribers:=2',
+                           list_param('disturbance.start_times', times),
+                           list_param('disturbance.wrenches', wrenches)])
+    return commands
+
+
 def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_every=3.0,
              force=5.0, load_nice=0, niceness=0,
              realtime_priority=DEFAULT_REALTIME_PRIORITY, period_us=None):
@@ -319,6 +347,8 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
         The controller was not ready, or tau_sim did not start.
     RuntimeError
         A node exited while the soak waited for it.
+
+    The nodes' command lines are :func:`soak_commands`'.
     """
     if kind not in KINDS:
         raise ValueError(f'soak: controller {kind!r}, expected one of {KINDS}')
@@ -329,17 +359,13 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
                                      ('niceness', niceness, NICENESS_RANGE)):
         if int(value) != value or not low <= value <= high:
             raise ValueError(f'soak: {name} {value} must be a whole number in {low}..{high}')
-    realtime = [f'realtime_priority:={int(realtime_priority)}', f'niceness:={int(niceness)}']
     seconds = float(seconds)
     times, wrenches = push_profile(seconds, push_every, force)
+    commands = soak_commands(kind, seconds, push_every, force, niceness, realtime_priority)
     say = progress or (lambda line: None)
     log_dir = pathlib.Path(out_dir) / 'soak' / f'logs_{kind}'
     log_dir.mkdir(parents=True, exist_ok=True)
     env = ros_environment()
-    sim_args = [config_path('tau_sim.yaml'), *realtime, 'sensing:=realistic', 'mode:=free',
-                f'duration:={seconds!r}', 'wait_for_subscribers:=2',
-                list_param('disturbance.start_times', times),
-                list_param('disturbance.wrenches', wrenches)]
     period_us = offline_period_us(kind) if period_us is None else float(period_us)
     say(f'{kind}: one realistic period offline costs {period_us:.0f} us here (a 1 kHz loop '
         f'in these nodes needs at most {REAL_TIME_BUDGET_US:.0f})')
@@ -353,9 +379,8 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
             monitor = _Monitor(node)
             cpu_start = time.process_time()
 
-            def start(name, args):
-                procs[name] = start_node(f'tau_haptics_ros.ros.{name}', args, log_dir, name,
-                                         env)
+            def start(name):
+                procs[name] = start_node(commands[name], log_dir, name, env)
                 monitor.pids[name] = procs[name][0].pid
 
             def exited():
@@ -370,14 +395,14 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
                     raise RuntimeError(f'{kind}: {what}: nodes exited {exited()}; node logs '
                                        f'in {log_dir}')
 
-            if kind == 'lqr':
-                start('linearizer', [])
-            start('wall_controller', [config_path(f'{kind}_realistic.yaml'), *realtime])
+            if 'linearizer' in commands:
+                start('linearizer')
+            start('wall_controller')
             wait_for(lambda: monitor.current('wall_controller').get('ready'), READY_TIMEOUT,
                      'the wall controller was not ready')
             say(f'{kind}: wall_controller ready (holding the TCP at home); starting tau_sim '
                 f'(free, realistic, {seconds:g} s, {len(times) // 2} pushes of {force:g} N)')
-            start('tau_sim', sim_args)
+            start('tau_sim')
             wait_for(lambda: monitor.current('tau_sim').get('started'), READY_TIMEOUT,
                      'tau_sim did not start')
             monitor.stop_listening_to_states()

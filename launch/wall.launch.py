@@ -1,0 +1,55 @@
+"""Bring up the stiff virtual wall: linearizer, wall_controller and (simulated) tau_sim.
+
+    ros2 launch tau_haptics_ros wall.launch.py [controller:=lqr|pid]
+        [sensing:=realistic|ideal] [sim:=true|false]
+
+``controller``: the wall controller's design (default ``lqr``); ``sensing``: the device it
+is designed for (default ``realistic``: ``config/<controller>_realistic.yaml``; ``ideal``:
+``config/<controller>.yaml``), and with the simulator the simulated device's preset;
+``sim``: ``true`` (default) runs ``tau_sim`` (``config/tau_sim.yaml``, the paper's push in
+lockstep), which publishes ``/clock``, and the other nodes on it (``use_sim_time``);
+``false`` is the real-device variant: no tau_sim, the device's ros2_control
+(``joint_state_broadcaster``, ``effort_controller``) on the same topics.
+
+The nodes, their executables, parameter files and remappings come from
+:mod:`tau_haptics_ros.ros.system`, the description the package's own orchestration
+(experiment, soak, faults) starts its processes from.
+"""
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from tau_haptics_ros.ros import system
+
+SIM_CHOICES = ('true', 'false')
+
+
+def launch_nodes(context):
+    """Return one launch_ros Node per node of the variant the launch arguments choose."""
+    controller = LaunchConfiguration('controller').perform(context)
+    sensing = LaunchConfiguration('sensing').perform(context)
+    sim = LaunchConfiguration('sim').perform(context) == 'true'
+    return [Node(output='screen', **system.launch_arguments(spec))
+            for spec in system.node_specs(controller, sensing, sim)]
+
+
+def generate_launch_description():
+    """Declare the launch arguments and the nodes they choose."""
+    return LaunchDescription([
+        DeclareLaunchArgument(
+            'controller', default_value=system.CONTROLLERS[0],
+            choices=list(system.CONTROLLERS),
+            description="The wall controller's design: the LQR with integral action (the "
+                        "paper's MIMO design) or six 2-DOF PIDs (SISO)"),
+        DeclareLaunchArgument(
+            'sensing', default_value=system.SENSINGS[0], choices=list(system.SENSINGS),
+            description='The device the controller is designed for (realistic: encoder '
+                        'counts, one period of delay), and the simulated device preset'),
+        DeclareLaunchArgument(
+            'sim', default_value=SIM_CHOICES[0], choices=list(SIM_CHOICES),
+            description='Run tau_sim (the virtual device, publishing /clock) and the other '
+                        'nodes on its clock; false: a real device through ros2_control'),
+        OpaqueFunction(function=launch_nodes),
+    ])
