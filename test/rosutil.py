@@ -65,8 +65,9 @@ class Probe:
         Discovery matches each end on its own; a message sent before the receiving end has
         matched is lost (volatile). So: our joint_states publisher and commands subscription
         have matched the node, and the node says (``matched`` in its status) that its
-        joint_states subscription and commands publisher have matched us; and the node
-        subscribes our set-points.
+        joint_states subscription and commands publisher have matched us; and both sides
+        have matched on set-points (the node's subscription is volatile: a set-point sent
+        before its side matched ours is not heard).
         """
         def matched():
             theirs = (self.status or {}).get('matched', {})
@@ -74,7 +75,8 @@ class Probe:
                     and self.command_sub.get_publisher_count() > 0
                     and theirs.get('joint_states', 0) > 0
                     and theirs.get('effort_controller/commands', 0) > 0
-                    and self.setpoint_pub.get_subscription_count() > 0)
+                    and self.setpoint_pub.get_subscription_count() > 0
+                    and theirs.get('wall_setpoint', 0) > 0)
         return self.spin_until(matched, timeout)
 
     def spin_until(self, predicate, timeout):

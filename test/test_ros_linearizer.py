@@ -46,16 +46,25 @@ def test_linearizer_serves_latched_models(tau, ros_node, tmp_path):
         assert list(op.name) == tau.actuated_joints
         assert np.allclose(op.effort, home.tau0, rtol=0, atol=1e-12)
 
-        # latched, as set-points are: a subscription whose end of discovery matches late
-        # still gets the set-point (a volatile one would be lost)
+        # latched, as a user's set-point publisher may be: the linearizer's one volatile
+        # subscription matches it too; it hears what is sent once its own side of discovery
+        # has matched, so the set-point is sent again until served (the same pose twice is
+        # served once)
         pub = ros_node.create_publisher(PoseStamped, 'wall_setpoint', LATCHED)
         msg = PoseStamped(pose=array_to_pose_msg(SETPOINT))
         msg.header.frame_id = 'world'
         assert _spin_executor(ros_node, lambda: pub.get_subscription_count() > 0, 20.0)
         count = len(received['A'])
-        pub.publish(msg)
-        assert _spin_executor(ros_node, lambda: len(received['A']) > count, 20.0), \
-            log.read_text()
+        sent = [0.0]
+
+        def served():
+            if time.monotonic() - sent[0] > 0.5:
+                pub.publish(msg)
+                sent[0] = time.monotonic()
+            return len(received['A']) > count
+        assert _spin_executor(ros_node, served, 20.0), log.read_text()
+        _spin_executor(ros_node, lambda: False, 1.0)
+        assert len(received['A']) == count + 1     # served once, however often it was sent
         moved = linearize(tau, SETPOINT)
         a_new = received['A'][-1]
         assert np.abs(a_new - moved.A).max() <= 1e-9 * np.abs(moved.A).max()

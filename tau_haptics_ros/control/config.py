@@ -115,14 +115,73 @@ DEFAULTS = {
 #: Parameters fixed at start-up (read-only in the node).
 READ_ONLY = ('urdf', 'gain_schedule')
 
-#: What a parameter is, where the parameter files' comments are not enough (the node's
-#: parameter descriptions; the others say where they are documented).
+#: What each parameter is, with its unit (SI), as the node's parameter descriptions give it
+#: (``ros2 param describe``); ranges come from :data:`RANGES`, enumerations from the text.
 DESCRIPTIONS = {
+    'controller': "the control law: 'lqr' (the centralised LQR with integral action, the "
+                  "paper's MIMO design) or 'pid' (six independent 2-DOF PIDs, its SISO one)",
     'urdf': 'URDF with loop closures; empty: the installed urdf/tau.urdf',
+    'joint_names': "the actuated joints in command order (the URDF's actuated joints, in "
+                   "its order); effort_controller/commands carries one torque per name",
+    'period': 's: control period, one command per JointState (the design is sampled at it)',
+    'torque_limit': "N m: every command is clipped to +/- this on every joint; at most the "
+                    "URDF's <limit effort> of each actuated joint",
+    'world_frame': 'frame_id accepted on wall_setpoint (an empty frame_id is accepted too)',
+    'delay_samples': "control periods of measurement-to-torque delay the design accounts for "
+                     "(0: the paper's ideal device)",
+    'encoder_resolution': "rad at the joint: one encoder count (the Kalman filter's "
+                          "measurement noise and integral_in_counts' dead zone)",
     'integral_in_counts': ('true: the integral action rests while the joint reads a count '
                            'next to the set-point (within half of encoder_resolution, rad), '
                            'so the loop comes to rest between two counts instead of '
                            "dithering; false: the paper's law"),
+    'lqr.position_weight': '1/rad^2: LQR weight Q on the joint position error q - r',
+    'lqr.velocity_weight': 's^2/rad^2: LQR weight Q on the joint velocity',
+    'lqr.integral_weight': '1/(rad s)^2: LQR weight Q on the integral of r - q',
+    'lqr.effort_weight': '1/(N m)^2: LQR weight R = effort_weight I on the torques (> 0)',
+    'lqr.setpoint_weight': "b (0..1): the set-point's share in the proportional term; 0: a "
+                           "step reaches q through the integrator only (the paper's)",
+    'lqr.reference_headroom': "fraction (0..1) of each motor's torque headroom a set-point "
+                              "change may use to accelerate the reference trajectory; 0: "
+                              "the set-point as it is (the paper's law)",
+    'lqr.tcp_weight': "beta: position and integral weights times (I + beta Jl^T Jl), Jl the "
+                      "TCP Jacobian at the operating point; 0: the joints alone (the paper's)",
+    'lqr.tcp_length': "m/rad: in the TCP term a translation of l theta weighs as a rotation "
+                      "of theta (1: Table II's 1 mm against 1 mrad)",
+    'lqr.discrete': 'true: designed on the zero-order-hold model at period; false: '
+                    'continuous-time design',
+    'lqr.estimator': "'none' (feed back the measured q and the reported qd) or 'kalman' (a "
+                     "steady-state Kalman estimate from the positions alone)",
+    'lqr.process_noise': 'N m: Kalman, standard deviation of the white input-disturbance '
+                         'torque per period',
+    'lqr.disturbance_noise': 'N m: Kalman, standard deviation of the per-period change of a '
+                             'constant-disturbance torque state; 0: no such state',
+    'pid.natural_frequency': 'rad/s: closed-loop natural frequency of each joint (the '
+                             "paper's 100)",
+    'pid.damping': "closed-loop damping ratio of each joint (the paper's 0.78)",
+    'pid.pole_ratio': "the third closed-loop pole at -pole_ratio * natural_frequency (the "
+                      "paper's 1.1)",
+    'pid.setpoint_weight_b': "b (0..1): proportional set-point weight (the paper's 0)",
+    'pid.setpoint_weight_c': "c (0..1): derivative set-point weight (the paper's 0)",
+    'pid.derivative_filter_n': 'N: the derivative gain limited to N Kp (filter pole at N / Td)',
+    'pid.tracking_ratio': 'anti-windup tracking time Tt = tracking_ratio * sqrt(Ti Td)',
+    'pid.reference_headroom': "fraction (0..1) of each joint's own motor headroom a set-point "
+                              "change may use to accelerate the reference trajectory; 0: "
+                              "the set-point as it is (the paper's law)",
+    'state_timeout': 's (steady clock) without a trusted joint state before the safe torque '
+                     '(gravity holding only)',
+    'setpoint_speed': 'rad/s: a new set-point is approached at this speed (fastest joint)',
+    'workspace.half_side': "m: set-points accepted within this box around the TCP's home, "
+                           "per axis; 0: the URDF's <workspace>, which a value may only narrow",
+    'workspace.half_angle': "rad: and within this angle per roll-pitch-yaw angle; 0: the "
+                            "URDF's, which a value may only narrow",
+    'loss.deviation': 'rad: a joint further than this from its set-point (for '
+                      'loss.deviation_time) is a loss of the wall',
+    'loss.deviation_time': 's: how long a joint may stay beyond loss.deviation',
+    'loss.saturation_time': 's: how long a torque may stay at torque_limit before a loss',
+    'loss.settle_time': 's after a take-over or an approach before losses are looked for',
+    'fault.hold_time': 's: after a loss, the gravity torque held before the ramp down',
+    'fault.ramp_time': 's: then the torque ramped down to zero over this time',
     'gain_schedule': ("path of a gain schedule file (python -m tau_haptics_ros schedule); "
                       "empty: none. The LQR takes K interpolated at each new set-point from "
                       "it at once; refused at start-up if built for another URDF or other "

@@ -68,6 +68,9 @@ __all__ = ['WallLoop', 'MODES']
 MODES = ('waiting_for_state', 'waiting_for_model', 'approaching', 'holding', 'safe', 'fault')
 
 #: Flat parameter names of the wall-loss limits and the fault reaction (see LossLimits).
+#: m, rad: a set-point this close to the one held is the same one (re-arms only).
+SAME_POSE = 1e-9
+
 _LOSS_PARAMS = {'loss.deviation': 'deviation_rad', 'loss.deviation_time': 'deviation_time_s',
                 'loss.saturation_time': 'saturation_time_s', 'loss.settle_time': 'settle_s',
                 'fault.hold_time': 'hold_s', 'fault.ramp_time': 'ramp_s'}
@@ -146,6 +149,13 @@ class WallLoop:
             raise ControllerError(f'joint_names {names} must be the actuated joints of '
                                   f'{self.mech.source} in order: {self.mech.actuated_joints}'
                                   + (f' (unknown: {missing})' if missing else ''))
+        effort = self.mech.torque_limits
+        if params['torque_limit'] > effort.min() * (1 + 1e-12):
+            over = [n for n, e in zip(names, effort) if params['torque_limit'] > e]
+            raise ControllerError(f"torque_limit: {params['torque_limit']!r} N m exceeds the "
+                                  f"URDF's effort limit of {over} "
+                                  f"({[float(e) for e in effort]} N m per joint); expected at "
+                                  f"most {float(effort.min())!r}")
         return params
 
     def _workspace(self, params):
@@ -318,7 +328,8 @@ class WallLoop:
         """
         try:
             pose = self.workspace.check(pose)
-            if self.setpoint_pose is not None and np.array_equal(pose, self.setpoint_pose):
+            if self.setpoint_pose is not None and np.allclose(pose, self.setpoint_pose, rtol=0.0,
+                                                              atol=SAME_POSE):
                 return self._rearm()
             q_full = kinematics.inverse_kinematics(self.mech, pose, q_guess=self.q_full)
             candidate = None
@@ -567,6 +578,11 @@ class WallLoop:
         return True
 
     # -- internals ----------------------------------------------------------------------
+    def reject_setpoint(self, reason):
+        """Count a set-point refused before it reached the loop (not a pose, another frame)."""
+        self.counts['rejected_setpoints'] += 1
+        self.rejected = f'wall set-point refused, the set-point stays: {reason}'
+
     def reject(self, reason):
         """Count a rejected input and return None (nothing to command)."""
         self.counts['rejected_states'] += 1

@@ -4,7 +4,9 @@ Publishes, transient-local (latched) so that late subscribers get the current mo
 ``linear_model/A``, ``/B``, ``/C``, ``/D`` (std_msgs/Float64MultiArray, rows x cols layout),
 ``linear_model/operating_point`` (sensor_msgs/JointState: actuated joints, position q0 in rad,
 effort tau0 in N m) and ``linear_model/pose`` (geometry_msgs/PoseStamped, the TCP pose).
-Subscribes ``wall_setpoint`` (geometry_msgs/PoseStamped): a reachable pose inside the
+Subscribes ``wall_setpoint`` (geometry_msgs/PoseStamped; one volatile subscription,
+:data:`~.qos.SETPOINT`, which volatile and latched publishers both match): a reachable pose
+inside the
 workspace box (the URDF's ``<workspace>`` around the TCP's home, narrowed by
 ``workspace.half_side``, ``workspace.half_angle`` where not 0, as the wall controller's) is
 linearised and served; an unreachable, outside or malformed one is logged with the reason,
@@ -12,8 +14,11 @@ and the last model stays.
 
 Parameters: ``urdf`` (read-only; empty = installed urdf/tau.urdf), ``method`` ('auto',
 'analytic' or 'fd'), ``world_frame`` (frame_id accepted on wall_setpoint, default 'world'),
-``operating_point`` (initial TCP pose [px, py, pz, alpha, beta, gamma], m and rad; unset: the
-TCP's home).
+``operating_point`` (the TCP pose served [px, py, pz, alpha, beta, gamma], m and rad; unset
+at start: the TCP's home). Setting ``operating_point`` at run time serves the model there (a
+pose that cannot be linearised is refused with the reason, the model stays); a served
+set-point sets it, so ``ros2 param get`` and ``linear_model/pose`` always agree. A pose
+within ``SAME_POSE`` of the one served is not served again.
 """
 
 import sys
@@ -30,15 +35,17 @@ from ..linear import LinearizationError, linearize
 from ..mechanism import Mechanism
 from ..resources import urdf_path
 from .conversions import array_to_pose_msg, matrix_to_msg, pose_msg_to_array
-from .qos import LATCHED
-from .runner import run_node, unset
+from .diagnostics import OK, WARN, DiagnosticsPublisher
+from .qos import LATCHED, SETPOINT
+from .runner import QuietShutdown, run_node, unset
 
 __all__ = ['LinearizerNode', 'main']
 
 POSE_LIMIT = 0.2  # m: |position| accepted for the operating point parameter
+SAME_POSE = 1e-9  # m, rad: a pose this close to the one served is served already
 
 
-class LinearizerNode(Node):
+class LinearizerNode(QuietShutdown, Node):
     """Wires the core linearisation to ROS topics and parameters."""
 
     def __init__(self, **kwargs):
@@ -74,11 +81,15 @@ class LinearizerNode(Node):
         self.op_pub = self.create_publisher(JointState, 'linear_model/operating_point',
                                             LATCHED)
         self.pose_pub = self.create_publisher(PoseStamped, 'linear_model/pose', LATCHED)
-        # volatile and latched set-point publishers both heard (a restart gets the latched)
-        self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, 10)
-        self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, LATCHED)
+        self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, SETPOINT)
+        self._syncing = False   # serve() setting operating_point to what it serves
         self.model = None
         self.served = None      # the pose the served model was asked for
+        self.counts = {'served': 0, 'refused': 0}
+        self.refused = None     # why the last pose was not served
+        self.diagnostics = DiagnosticsPublisher(
+            self, 'linear model', self.mechanism.model.name or self.mechanism.source,
+            self._diagnosis)
         start = self.get_parameter_or('operating_point', None)
         self.serve(self.mechanism.tcp_home.copy() if unset(start)
                    else np.array(start.value, dtype=float))
@@ -96,6 +107,14 @@ class LinearizerNode(Node):
                         successful=False,
                         reason=f'operating_point: {value}, expected 6 numbers [px, py, pz, '
                                f'alpha, beta, gamma] with |p| <= {POSE_LIMIT} m')
+                if not self._syncing and hasattr(self, 'pose_pub'):
+                    # at run time (ros2 param set): serve it now, or refuse it with why
+                    error = self.serve(np.array(value, dtype=float), sync=False)
+                    if error:
+                        return SetParametersResult(
+                            successful=False,
+                            reason=f'operating_point: {value} not served ({error}); the '
+                                   f'model at {self._pose_text()} stays')
         changes = {p.name: p.value for p in params if p.name.startswith('workspace.')}
         if changes and hasattr(self, 'mechanism'):
             try:
@@ -111,15 +130,23 @@ class LinearizerNode(Node):
                   for name in ('workspace.half_side', 'workspace.half_angle')]
         return self.mechanism.workspace.narrowed(*values)
 
-    def serve(self, pose):
-        """Linearise at ``pose`` and publish the model; keep the last one if that fails."""
+    def serve(self, pose, sync=True):
+        """Linearise at ``pose`` (m, rad) and publish the model; keep the last one on failure.
+
+        Returns None when served (or served already), else why not. ``sync``: set
+        ``operating_point`` to the pose served (False from that parameter's own change).
+        """
+        if self.served is not None and np.allclose(pose, self.served, rtol=0.0,
+                                                   atol=SAME_POSE):
+            return None
         try:
             model = linearize(self.mechanism, pose,
                               method=self.get_parameter('method').value)
         except (LinearizationError, ValueError) as err:
             self.get_logger().warning(f'set-point not served, the model at '
                                       f'{self._pose_text()} stays: {err}')
-            return False
+            self._refuse(f'{np.round(pose, 6).tolist()}: {err}')
+            return str(err)
         self.model = model
         self.served = np.array(pose, dtype=float)
         stamp = self.get_clock().now().to_msg()
@@ -133,9 +160,36 @@ class LinearizerNode(Node):
         pose_msg.header.stamp = stamp
         pose_msg.header.frame_id = self.get_parameter('world_frame').value
         self.pose_pub.publish(pose_msg)
-        self.get_logger().info(f'serving the model at TCP pose {self._pose_text()}; open-loop '
-                               f'poles max real part {model.poles().real.max():.3f} 1/s')
-        return True
+        self.get_logger().info(f'serving the model at TCP pose {self._pose_text()} (m, rad); '
+                               f'open-loop poles max real part '
+                               f'{model.poles().real.max():.3f} 1/s')
+        self.counts['served'] += 1
+        self.refused = None
+        self.diagnostics.update()
+        if sync:
+            self._syncing = True
+            try:
+                self.set_parameters([Parameter('operating_point',
+                                               value=[float(v) for v in pose])])
+            finally:
+                self._syncing = False
+        return None
+
+    def _refuse(self, why):
+        self.counts['refused'] += 1
+        self.refused = why
+        self.diagnostics.update()
+
+    def _diagnosis(self):
+        # /diagnostics: serving (OK), or the last pose refused (WARN) or nothing (ERROR)
+        values = {'pose': self._pose_text(), 'method': self.get_parameter('method').value,
+                  **self.counts, 'refused_last': self.refused or ''}
+        if self.model is None:
+            return WARN, f'no model served: {self.refused}', values
+        if self.refused:
+            return WARN, (f'serving the model at {self._pose_text()}; the last pose was '
+                          f'refused: {self.refused}'), values
+        return OK, f'serving the model at TCP pose {self._pose_text()} (m, rad)', values
 
     def _pose_text(self):
         if self.model is None:
@@ -154,9 +208,8 @@ class LinearizerNode(Node):
             # the wall controller refuses it too: serving it would re-design the LQR at a
             # pose it does not hold
             self.get_logger().warning(f'wall_setpoint ignored: {err}')
+            self._refuse(str(err))
             return
-        if self.served is not None and np.array_equal(pose, self.served):
-            return      # served already (heard twice: both set-point subscriptions match)
         self.serve(pose)
 
 

@@ -17,6 +17,16 @@ as the history holds it.
     recorder subscribing with :data:`RECORD_LATCHED` gets every state, even if its side of
     discovery completes after the first ones were sent; a volatile subscriber (a
     controller, ``ros2 topic echo``) is compatible and gets only new states.
+``SETPOINT``
+    reliable, volatile, the last ``SETPOINT_DEPTH`` messages: the one subscription of the
+    nodes on ``wall_setpoint``. A volatile reader matches every publisher (a plain ``ros2
+    topic pub``, volatile, and a latched one alike: DDS refuses only a transient-local
+    reader of a volatile writer), so no publisher is told its QoS is incompatible; it hears
+    what is published once it has matched, not a latched publisher's history: a publisher
+    sends again until the set-point has taken effect, or waits for the node's ``matched``
+    to count it. ``BEST_AVAILABLE`` durability was measured and refused:
+    resolved when the subscription is created, it turns transient-local when no publisher
+    is known yet, and then a volatile publisher that comes later is incompatible.
 ``RECORD_LATCHED``, ``RECORD_VOLATILE``
     what a recorder subscribes with: the publisher's durability, and a queue of
     ``RECORD_DEPTH`` messages (10 s at 1 kHz) so that a recorder that falls behind for a
@@ -25,11 +35,12 @@ as the history holds it.
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ['LATCHED', 'STATE', 'STATE_HISTORY', 'RECORD_LATCHED', 'RECORD_VOLATILE',
-           'RECORD_DEPTH']
+__all__ = ['LATCHED', 'STATE', 'STATE_HISTORY', 'SETPOINT', 'SETPOINT_DEPTH', 'RECORD_LATCHED',
+           'RECORD_VOLATILE', 'RECORD_DEPTH']
 
 STATE_HISTORY = 1000
 RECORD_DEPTH = 10000
+SETPOINT_DEPTH = 10
 
 
 def _profile(depth, durability):
@@ -39,5 +50,6 @@ def _profile(depth, durability):
 
 LATCHED = _profile(1, DurabilityPolicy.TRANSIENT_LOCAL)
 STATE = _profile(STATE_HISTORY, DurabilityPolicy.TRANSIENT_LOCAL)
+SETPOINT = _profile(SETPOINT_DEPTH, DurabilityPolicy.VOLATILE)
 RECORD_LATCHED = _profile(RECORD_DEPTH, DurabilityPolicy.TRANSIENT_LOCAL)
 RECORD_VOLATILE = _profile(RECORD_DEPTH, DurabilityPolicy.VOLATILE)

@@ -23,8 +23,10 @@ and says why: the outcome is the node's ``scheduling`` attribute (see
 :func:`set_scheduling`), which its status reports.
 """
 
+import functools
 import gc
 import os
+import signal
 import sys
 import threading
 
@@ -32,11 +34,15 @@ import rclpy
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 
 __all__ = ['run_node', 'make_executor', 'EXECUTORS', 'SCHEDULING_PARAMETERS',
            'REALTIME_PRIORITY_RANGE', 'NICENESS_RANGE', 'declare_scheduling',
-           'set_scheduling', 'node_scheduling', 'reapply_scheduling', 'freeze_garbage', 'unset']
+           'set_scheduling', 'node_scheduling', 'reapply_scheduling', 'freeze_garbage', 'unset',
+           'QuietShutdown']
 
+#: s: the longest a spinning node takes to see a stop request (SIGINT, SIGTERM).
+STOP_POLL = 0.1
 #: Executors a node can spin in, by the name ``TAU_HAPTICS_EXECUTOR`` gives.
 EXECUTORS = ('events', 'single')
 
@@ -48,6 +54,47 @@ def unset(parameter):
     Parameter of type NOT_SET where the name was declared by type and not overridden.
     """
     return parameter is None or parameter.type_ == Parameter.Type.NOT_SET
+
+
+class QuietShutdown:
+    """Node mixin: a callback that a shutdown interrupts ends quietly (Ctrl-C, SIGTERM).
+
+    rclpy's signal handler invalidates the context at once, so a timer or subscription
+    callback running then fails in its next publish ("publisher's context is invalid"),
+    or Python raises KeyboardInterrupt in the middle of it; the EventsExecutor logs either as
+    FATAL with a traceback. Every callback of
+    ``create_timer`` and ``create_subscription`` is wrapped: an exception raised while the
+    context is shut down, or a KeyboardInterrupt, is the shutdown, not an error, and is
+    dropped (the context shut down if it is not yet); any other is raised.
+    Use as ``class MyNode(QuietShutdown, Node)``.
+    """
+
+    def create_timer(self, timer_period_sec, callback, *args, **kwargs):
+        """Create a timer whose callback ends quietly at shutdown (see the class text)."""
+        return super().create_timer(timer_period_sec, self._quiet(callback), *args, **kwargs)
+
+    def create_subscription(self, msg_type, topic, callback, *args, **kwargs):
+        """Create a subscription whose callback ends quietly at shutdown."""
+        return super().create_subscription(msg_type, topic, self._quiet(callback), *args,
+                                           **kwargs)
+
+    def _quiet(self, callback):
+        context = self.context
+
+        @functools.wraps(callback)     # rclpy reads the callback's signature through it
+        def call(*args):
+            try:
+                return callback(*args)
+            except KeyboardInterrupt:
+                # Ctrl-C: rclpy's handler shuts the context down and chains to Python's,
+                # which raises here, mid-callback; the spin loop ends on the shutdown
+                context.try_shutdown()
+                return None
+            except Exception:
+                if context.ok():
+                    raise
+                return None            # shut down mid-callback: nothing to publish to
+        return call
 
 
 def make_executor(kind=None, context=None):
@@ -182,6 +229,14 @@ def run_node(node_factory, doc, args=None):
     starting ROS, so ``ros2 run tau_haptics_ros <node> --help`` documents the node. A node
     that cannot be created (an invalid parameter, a missing file) is reported on stderr with
     the reason, and 2 is returned.
+
+    SIGINT (Ctrl-C) and SIGTERM end the node cleanly with 0: this process' own handlers
+    only ask the spin loop to stop (rclpy's are not installed: they invalidate the context
+    at once and let Python raise KeyboardInterrupt in the middle of a callback, which then
+    fails to publish, or in the middle of pybind11's argument conversion, which turns it into
+    a RuntimeError: measured, 1 to 3 of 3 nodes per Ctrl-C). The callback running finishes,
+    the loop stops within ``STOP_POLL`` s, and the node, executor and context are shut down
+    in order.
     """
     argv = list(sys.argv if args is None else args)
     user_args = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
@@ -189,7 +244,11 @@ def run_node(node_factory, doc, args=None):
         print(doc.strip())
         print('\nRun: ros2 run tau_haptics_ros <node> --ros-args --params-file <file>.yaml')
         return 0
-    rclpy.init(args=argv)
+    stop = threading.Event()
+    main = threading.current_thread() is threading.main_thread()    # (signals: main only)
+    previous = {sig: signal.signal(sig, lambda signum, frame: stop.set())
+                for sig in (signal.SIGINT, signal.SIGTERM)} if main else {}
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = None
     try:
@@ -198,6 +257,8 @@ def run_node(node_factory, doc, args=None):
         except (KeyboardInterrupt, ExternalShutdownException):
             raise
         except Exception as err:  # a bad parameter or file: refuse to start, say why
+            if stop.is_set():
+                return 0          # a signal during start-up: a shutdown, not a refusal
             print(f'{argv[0]}: refused to start: {type(err).__name__}: {err}', file=sys.stderr)
             return 2
         # what start-up built lives as long as the node: out of the cyclic collector's way,
@@ -208,19 +269,11 @@ def run_node(node_factory, doc, args=None):
         executor = make_executor()
         executor.add_node(node)
         _apply_scheduling(node)      # after the executor: its threads too
-        if isinstance(executor, SingleThreadedExecutor):
-            executor.spin()
-        else:
-            # spin_once in a loop, not spin(): rclpy 7.1.6's EventsExecutor.spin() serves no
-            # callback and ignores shutdown when called from a node process's main thread
-            while rclpy.ok():
-                try:
-                    executor.spin_once(timeout_sec=0.1)
-                except Exception:
-                    # a callback that was running when a signal shut the context down
-                    # cannot publish any more: that is the shutdown, not an error
-                    if rclpy.ok():
-                        raise
+        # spin_once in a loop, not spin(): rclpy 7.1.6's EventsExecutor.spin() serves no
+        # callback and ignores shutdown when called from a node process's main thread; and
+        # the loop is where a signal's stop request is seen
+        while rclpy.ok() and not stop.is_set():
+            executor.spin_once(timeout_sec=STOP_POLL)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -230,4 +283,6 @@ def run_node(node_factory, doc, args=None):
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return 0

@@ -12,6 +12,15 @@ latched ``tau_sim/status`` (std_msgs/String, JSON: steps, missed_steps, done,
 ``matched``: the subscribers and publishers this node's side of discovery has matched on
 each topic, republished when they change, and the process id ``pid``).
 
+For viewers (RViz, Foxglove): ``robot_description`` (std_msgs/String, latched: the URDF
+text, once at start) and ``tau_sim/markers`` (visualization_msgs/MarkerArray, latched, frame
+``world``, stamped with simulated time: links, joints, closure ends, TCP axes, the
+workspace box and the wall at the latest ``wall_setpoint`` heard (geometry_msgs/PoseStamped,
+reliable and volatile as the other nodes subscribe it, see :mod:`.qos`); see
+:mod:`tau_haptics_ros.visual`), every 1/30 s of simulated time (``MARKER_PERIOD``; in free
+mode, of wall-clock time too) and at each new set-point, and only while it has subscribers:
+each costs about 0.8 ms of CPU, sent right after a state, while the controller computes.
+
 Modes: ``lockstep`` advances one control period per command received, so closed-loop results
 do not depend on the machine's load; a command missing for ``command_timeout`` s is counted
 (``missed_steps``) and the last command is held for that period. A command whose DDS source
@@ -69,6 +78,7 @@ import sys
 import time
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
@@ -76,21 +86,26 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
+from visualization_msgs.msg import MarkerArray
 
 from .. import kinematics
 from ..mechanism import Mechanism
 from ..resources import urdf_path
 from ..sim.device import SUBSTEPS, VirtualDevice, WrenchProfile
 from ..sim.sensing import PRESETS, device_config
-from .conversions import JointStateReader, array_to_pose_msg
-from .qos import LATCHED, STATE
-from .runner import (declare_scheduling, freeze_garbage, reapply_scheduling, run_node,
-                     unset)
+from ..visual import DeviceView
+from .conversions import (JointStateReader, MarkerArrayBuffer, array_to_pose_msg,
+                          pose_msg_to_array)
+from .diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
+from .qos import LATCHED, SETPOINT, STATE
+from .runner import (QuietShutdown, declare_scheduling, freeze_garbage, reapply_scheduling,
+                     run_node, unset)
 
 __all__ = ['TauSimNode', 'main']
 
 START_SETTLE = 0.5  # s between seeing the subscribers and publishing the first state
 MATCH_CHECK = 0.02  # s between looks at this node's side of discovery (status on a change)
+MARKER_PERIOD = 1 / 30  # s of simulated time between two tau_sim/markers (while listened to)
 
 
 def _stamp(msg, t):
@@ -120,7 +135,7 @@ def initial_configuration(mech, parameter):
     return kinematics.inverse_kinematics(mech, pose)
 
 
-class TauSimNode(Node):
+class TauSimNode(QuietShutdown, Node):
     """Wires :class:`~tau_haptics_ros.sim.device.VirtualDevice` to ROS topics."""
 
     def __init__(self, **kwargs):
@@ -136,23 +151,30 @@ class TauSimNode(Node):
             description=f"device preset: {' or '.join(repr(k) for k in PRESETS)} (see "
                         f"sim/sensing.py; 'ideal' is the paper's world)", read_only=True))
         d('period', 0.001, ParameterDescriptor(
-            description='control period (s)', read_only=True,
+            description='s: control period, one state per period', read_only=True,
             floating_point_range=[FloatingPointRange(from_value=1e-4, to_value=0.1)]))
         d('substeps', SUBSTEPS, ParameterDescriptor(
             description='RK4 steps per period', read_only=True,
             integer_range=[IntegerRange(from_value=1, to_value=100, step=1)]))
-        d('mode', 'lockstep', ParameterDescriptor(description="'lockstep' or 'free'",
-                                                  read_only=True))
+        d('mode', 'lockstep', ParameterDescriptor(
+            description="'lockstep' (each state waits for the command answering the last, "
+                        "the paper's world) or 'free' (a state every period of wall time, "
+                        "commands or not)", read_only=True))
         d('command_timeout', 0.5, ParameterDescriptor(
             description='lockstep: s to wait for a command before counting it missed',
             read_only=True,
             floating_point_range=[FloatingPointRange(from_value=1e-3, to_value=60.0)]))
-        d('duration', 0.0, ParameterDescriptor(description='s of simulated time; 0 = forever',
-                                               read_only=True))
+        d('duration', 0.0, ParameterDescriptor(
+            description='s of simulated time to run, then stop; 0 = forever', read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e7)]))
         d('wait_for_subscribers', 1, ParameterDescriptor(
-            description='start once joint_states has this many subscribers', read_only=True))
+            description='start once joint_states has this many subscribers (and a command '
+                        'publisher exists); 0: at once', read_only=True,
+            integer_range=[IntegerRange(from_value=0, to_value=100, step=1)]))
         d('start_timeout', 30.0, ParameterDescriptor(
-            description='s to wait for subscribers before starting anyway', read_only=True))
+            description='s to wait for those subscribers before starting anyway',
+            read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)]))
         d('disturbance.start_times', [0.0], ParameterDescriptor(
             description='s: the wrench i applies from start_times[i] on', read_only=True))
         d('disturbance.wrenches', [0.0] * 6, ParameterDescriptor(
@@ -200,6 +222,7 @@ class TauSimNode(Node):
         self.started = False
         self.done = False
         self.created = time.monotonic()
+        self._waiting_said = -np.inf     # when it last said what it waits for
         self.pid = os.getpid()        # which process a status comes from
         self.scheduling = None        # run_node's outcome of the scheduling asked for, if any
         self.on_scheduling = self._publish_status
@@ -216,6 +239,17 @@ class TauSimNode(Node):
         self.pose_pub = self.create_publisher(PoseStamped, 'tcp_pose', STATE)
         self.clock_pub = self.create_publisher(Clock, '/clock', STATE)
         self.status_pub = self.create_publisher(String, 'tau_sim/status', LATCHED)
+        # what a viewer draws (RViz, Foxglove): the URDF, latched, and the device with the
+        # wall as markers in the world frame (see _publish_markers)
+        self.view = DeviceView(mech)
+        self.description_pub = self.create_publisher(String, 'robot_description', LATCHED)
+        self.description_pub.publish(String(data=self.view.urdf))
+        self.marker_pub = self.create_publisher(MarkerArray, 'tau_sim/markers', LATCHED)
+        self._markers = MarkerArrayBuffer()
+        self._marker_every = max(1, int(round(MARKER_PERIOD / p['period'])))
+        self.wall = None              # the latest wall set-point heard (m, rad), drawn
+        self.setpoint_sub = self.create_subscription(PoseStamped, 'wall_setpoint',
+                                                     self._on_setpoint, SETPOINT)
         self.cmd_sub = self.create_subscription(Float64MultiArray, 'effort_controller/commands',
                                                 self._on_command, 10)
         self.stamped_sub = self.create_subscription(JointState, 'joint_commands',
@@ -226,6 +260,9 @@ class TauSimNode(Node):
         self.wrench_sub = self.create_subscription(WrenchStamped, 'tcp_wrench', self._on_wrench,
                                                    10)
         self._matched_seen = None
+        self._status = {}
+        self.diagnostics = DiagnosticsPublisher(self, 'simulated device',
+                                                mech.model.name or mech.source, self._diagnosis)
         self._publish_status()
         self.create_timer(MATCH_CHECK, self._watch_matching)
         if p['mode'] == 'lockstep':
@@ -307,13 +344,25 @@ class TauSimNode(Node):
         now = time.monotonic()
         if not ok:
             self.matched_at = None
-            if now - self.created > self.p['start_timeout']:
-                self.get_logger().warning('starting without the expected subscribers')
+            waited = now - self.created
+            if waited > self.p['start_timeout']:
+                self.get_logger().warning(self._waiting_for(wanted) + ': starting anyway after '
+                                          f"start_timeout {self.p['start_timeout']:g} s")
                 return True
+            if now - self._waiting_said >= 1.0:      # what it waits for, once a second
+                self._waiting_said = now
+                self.get_logger().info(f'{self._waiting_for(wanted)} ({waited:.0f} s of '
+                                       f"start_timeout {self.p['start_timeout']:g} s)")
             return False
         if self.matched_at is None:
             self.matched_at = now
         return now - self.matched_at >= START_SETTLE
+
+    def _waiting_for(self, wanted):
+        return (f'waiting for {wanted} joint_states subscriber(s) (have '
+                f'{self.js_pub.get_subscription_count()}) and a command publisher on '
+                f'effort_controller/commands or joint_commands (have '
+                f'{self._command_publishers()})')
 
     def _finished(self):
         return self.p['duration'] > 0 and self.device.t >= self.p['duration'] - 1e-12
@@ -409,6 +458,8 @@ class TauSimNode(Node):
             self.sent_at_ns = time.time_ns()   # the clock of DDS source timestamps
             self.awaited_stamp = (js.header.stamp.sec, js.header.stamp.nanosec)
         self.js_pub.publish(js)
+        if dev.steps % self._marker_every == 0:
+            self._publish_markers()    # after the state: while the controller computes
         if dev.assembly_changed and not self._assembly_reported:
             self._assembly_reported = True
             self.get_logger().error(f'the device left its assembly branch at '
@@ -447,7 +498,7 @@ class TauSimNode(Node):
 
     def _publish_status(self):
         self._matched_seen = self._matched()
-        self.status_pub.publish(String(data=json.dumps({
+        self._status = {
             'steps': self.device.steps, 'sim_time_s': self.device.t, 'missed_steps': self.missed,
             'bad_commands': self.bad_commands, 'stale_commands': self.stale_commands,
             'late_commands': self.late_commands, 'late_run_max': self.late_run_max,
@@ -458,7 +509,42 @@ class TauSimNode(Node):
             'pid': self.pid, 'sensing': self.p['sensing'], 'scheduling': self.scheduling,
             'physics_engine': self.device.sim.engine, 'at_stops': list(self.device.at_stops),
             'stop_events': self.device.stop_events,
-            'assembly_changed_s': self.device.assembly_changed_at})))
+            'assembly_changed_s': self.device.assembly_changed_at}
+        self.status_pub.publish(String(data=json.dumps(self._status)))
+        self.diagnostics.update()
+
+    def _diagnosis(self):
+        # /diagnostics: running (OK), commands missed or bad (WARN), the assembly lost (ERROR)
+        status = self._status
+        mode = self.p['mode']
+        if status.get('assembly_changed_s') is not None:
+            return ERROR, (f"the device left its assembly branch at "
+                           f"{status['assembly_changed_s']:.3f} s"), status
+        if not self.started:
+            return WARN, self._waiting_for(int(self.p['wait_for_subscribers'])), status
+        troubles = [name for name in ('missed_steps', 'bad_commands', 'stale_commands')
+                    if status.get(name)]
+        state = 'done' if self.done else f'running ({mode})'
+        if troubles:
+            return WARN, f"{state}; {', '.join(troubles)} since the start", status
+        return OK, state, status
+
+    def _on_setpoint(self, msg):
+        try:
+            self.wall = pose_msg_to_array(msg.pose)
+        except ValueError as err:
+            self.get_logger().warning(f'wall_setpoint not drawn: {err}',
+                                      throttle_duration_sec=1.0)
+            return
+        self._publish_markers()
+
+    def _publish_markers(self):
+        # every MARKER_PERIOD s of simulated time (every state of a longer period), and at
+        # each new wall set-point; only while someone listens: ~0.8 ms of CPU each here
+        if not self.marker_pub.get_subscription_count() or not self.context.ok():
+            return
+        self.marker_pub.publish(self._markers.update(
+            self.view.markers(self.device.q, self.wall), _stamp(Time(), self.device.t)))
 
 
 def main(args=None):

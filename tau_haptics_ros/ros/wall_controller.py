@@ -2,8 +2,10 @@
 
 Subscribes ``joint_states`` (sensor_msgs/JointState; actuated joints matched by name, the
 device's other joints ignored), ``wall_setpoint`` (geometry_msgs/PoseStamped: the TCP pose
-to hold; both volatile and transient-local publishers are heard, so a restarted controller
-gets a latched set-point back) and the linearizer's latched ``linear_model/A``, ``/B`` and
+to hold; one volatile subscription, :data:`~.qos.SETPOINT`, which volatile and latched
+publishers both match: it hears what is published once it has matched, not a latched
+publisher's history, so a restarted controller holds the device where it takes it over until
+a set-point is published again) and the linearizer's latched ``linear_model/A``, ``/B`` and
 ``/operating_point`` (a new model re-designs the LQR). Publishes one
 std_msgs/Float64MultiArray on ``effort_controller/commands`` per trusted JointState, torques
 in N m in ``joint_names`` order (ros2_control's JointGroupEffortController convention),
@@ -27,14 +29,16 @@ counters, ``matched`` (the joint_states publishers and commands subscribers this
 matched: its own side of discovery) and the node's process id (``pid``: a restarted
 controller's status is told from the latched one its predecessor left).
 
-Parameters (see config/lqr.yaml, config/pid.yaml): ``controller`` ('lqr' | 'pid'), ``urdf``
+Parameters (each described, with its unit and range, by ``ros2 param describe``; the files
+are config/lqr.yaml, config/pid.yaml): ``controller`` ('lqr' | 'pid'), ``urdf``
 (read-only), ``gain_schedule`` (read-only; a gain schedule file, '' none: the LQR gives a new
 set-point K interpolated at its pose at once; a file made for another URDF or other design
 parameters is refused at start-up, see :mod:`~tau_haptics_ros.control.schedule`),
 ``joint_names`` (must be the URDF's actuated joints), ``period`` (s), ``torque_limit``
-(N m), ``world_frame``, ``state_timeout`` (s), ``setpoint_speed`` (rad/s),
-``workspace.half_side`` (m), ``workspace.half_angle`` (rad) (0: the URDF's ``<workspace>``
-around the TCP's home; a value may only narrow it), ``lqr.*`` weights, ``pid.*``
+(N m, at most the URDF's effort limit of every actuated joint), ``world_frame``,
+``state_timeout`` (s), ``setpoint_speed`` (rad/s), ``workspace.half_side`` (m),
+``workspace.half_angle`` (rad) (0: the URDF's ``<workspace>`` around the TCP's home; a value
+may only narrow it), ``lqr.*`` weights, ``pid.*``
 design targets, and the process's scheduling ``niceness`` and ``realtime_priority`` (see
 :mod:`.runner`; the status's ``scheduling`` says whether they were granted). An invalid
 value is refused with the reason: at start-up the node exits
@@ -52,6 +56,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -63,13 +68,20 @@ from ..kinematics import KinematicsError
 from ..linear import LinearModel
 from ..mechanism import Mechanism
 from ..resources import urdf_path
+from .diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
 from .conversions import JointStateReader, msg_to_matrix, pose_msg_to_array
-from .qos import LATCHED
-from .runner import declare_scheduling, freeze_garbage, reapply_scheduling, run_node
+from .qos import LATCHED, SETPOINT
+from .runner import (QuietShutdown, declare_scheduling, freeze_garbage, reapply_scheduling,
+                     run_node)
 
 __all__ = ['WallControllerNode', 'main']
 
 WARN_EVERY = 1.0  # s between repeated warnings about rejected input
+SAY_WAITING_EVERY = 5.0  # s between the log lines saying what the controller waits for
+#: What a controller that is not ready waits for, by mode.
+WAITING_FOR = {'waiting_for_state': 'joint_states (sensor_msgs/JointState) from the device',
+               'waiting_for_model': 'a linear model on linear_model/A, /B, /operating_point '
+                                    '(the linearizer); stand-in PIDs hold meanwhile'}
 
 
 def _model_from_messages(a, b, op):
@@ -82,30 +94,24 @@ def _model_from_messages(a, b, op):
                        None, None)
 
 
-class WallControllerNode(Node):
+class WallControllerNode(QuietShutdown, Node):
     """Wires :class:`~tau_haptics_ros.control.loop.WallLoop` to ROS topics."""
 
     def __init__(self, **kwargs):
         super().__init__('wall_controller', **kwargs)
-        for name, default in DEFAULTS.items():
-            text = DESCRIPTIONS.get(name, 'see config/lqr.yaml, config/pid.yaml')
-            desc = ParameterDescriptor(description=f'{name}: {text}',
-                                       read_only=name in READ_ONLY)
-            if name in RANGES:
-                lo, hi = RANGES[name]
-                if isinstance(default, int) and not isinstance(default, bool):
-                    desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi),
-                                                       step=1)]
-                else:
-                    desc.floating_point_range = [FloatingPointRange(from_value=lo,
-                                                                    to_value=hi)]
-            self.declare_parameter(name, default, desc)
+        self._declare('urdf')
+        mech = Mechanism.from_urdf(self.get_parameter('urdf').value or urdf_path())
+        effort = mech.torque_limits[np.isfinite(mech.torque_limits)]
+        for name in DEFAULTS:
+            if name != 'urdf':
+                # the URDF's effort limit bounds torque_limit (checked by the loop too)
+                self._declare(name, effort.min() if name == 'torque_limit' and effort.size
+                              else None)
         declare_scheduling(self)
         self.scheduling = None        # run_node's outcome of the scheduling asked for, if any
         self.on_scheduling = self._publish_status
         self._states_seen = False
         params = {name: self.get_parameter(name).value for name in DEFAULTS}
-        mech = Mechanism.from_urdf(params['urdf'] or urdf_path())
         self.loop = WallLoop(mech, params)    # raises, with the reason, on a bad parameter
         self.known_joints = frozenset(mech.joint_names)
         self.reader = JointStateReader(self.loop.controller.joint_names, self.known_joints)
@@ -116,8 +122,8 @@ class WallControllerNode(Node):
         self._stamped = JointState(name=list(self.loop.controller.joint_names))
         self.state_sub = self.create_subscription(JointState, 'joint_states',
                                                   self._on_joint_state, 10)
-        self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, 10)
-        self.create_subscription(PoseStamped, 'wall_setpoint', self._on_setpoint, LATCHED)
+        self.setpoint_sub = self.create_subscription(PoseStamped, 'wall_setpoint',
+                                                     self._on_setpoint, SETPOINT)
         self._model_parts = {}
         for part, kind in (('A', Float64MultiArray), ('B', Float64MultiArray),
                            ('operating_point', JointState)):
@@ -128,11 +134,34 @@ class WallControllerNode(Node):
         self._status = None
         self._last_fault = None
         self._warned = {}
+        self._said_waiting = -np.inf
+        self.diagnostics = DiagnosticsPublisher(self, 'wall', mech.model.name or mech.source,
+                                                self._diagnosis)
         self._publish_status()
         self.watchdog_timer = None
+        # on the steady clock: with use_sim_time the node's clock stops with the device's
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._start_watchdog()
         self.get_logger().info(f'{self.loop.kind.upper()} wall controller on '
                                f'{self.loop.controller.joint_names}')
+
+    def _declare(self, name, upper=None):
+        """Declare one parameter of :data:`DEFAULTS` with its description and range.
+
+        ``upper`` narrows the range's upper end (N m: the URDF's effort limit).
+        """
+        default = DEFAULTS[name]
+        desc = ParameterDescriptor(description=f'{name}: {DESCRIPTIONS[name]}',
+                                   read_only=name in READ_ONLY)
+        if name in RANGES:
+            lo, hi = RANGES[name]
+            hi = hi if upper is None else min(hi, float(upper))
+            if isinstance(default, int) and not isinstance(default, bool):
+                desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi),
+                                                   step=1)]
+            else:
+                desc.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi)]
+        self.declare_parameter(name, default, desc)
 
     # -- parameters -------------------------------------------------------------------
     def _on_set_parameters(self, params):
@@ -154,7 +183,7 @@ class WallControllerNode(Node):
         if self.watchdog_timer is not None:
             self.destroy_timer(self.watchdog_timer)
         period = min(max(self.loop.params['state_timeout'] / 4, 1e-3), 0.02)
-        self.watchdog_timer = self.create_timer(period, self._on_watchdog)
+        self.watchdog_timer = self.create_timer(period, self._on_watchdog, clock=self._steady)
 
     # -- inputs -----------------------------------------------------------------------
     def _on_model_part(self, part, msg):
@@ -176,24 +205,31 @@ class WallControllerNode(Node):
         if designed:
             freeze_garbage()     # the design's objects: out of the 1 kHz loop's collections
             self.get_logger().info('LQR designed on the linear model at q0 = '
-                                   f'{[round(v, 6) for v in model.q0]}')
+                                   f'{np.round(model.q0, 6).tolist()} (rad)')
         self._publish_status()
 
     def _on_setpoint(self, msg):
         frame = self.loop.params['world_frame']
         if msg.header.frame_id not in ('', frame):
-            self.get_logger().warning(f'wall_setpoint in frame {msg.header.frame_id!r} '
-                                      f'refused, expected {frame!r}; the set-point stays')
+            self.loop.reject_setpoint(f'frame {msg.header.frame_id!r}, expected {frame!r}')
+            self.get_logger().warning(self.loop.rejected)
+            self._publish_status()
             return
         try:
             pose = pose_msg_to_array(msg.pose)
+        except ValueError as err:              # not a pose: counted as the loop's refusals are
+            self.loop.reject_setpoint(str(err))
+            self.get_logger().warning(self.loop.rejected)
+            self._publish_status()
+            return
+        try:
             changed = self.loop.set_target_pose(pose)
         except (ValueError, KinematicsError) as err:
             self.get_logger().warning(f'wall_setpoint refused, the set-point stays: {err}')
             self._publish_status()
             return
         if changed:
-            self.get_logger().info(f'holding the TCP at {[round(v, 6) for v in pose]} (m, rad)')
+            self.get_logger().info(f'holding the TCP at {np.round(pose, 6).tolist()} (m, rad)')
         self._publish_status()
 
     def _on_joint_state(self, msg):
@@ -223,7 +259,12 @@ class WallControllerNode(Node):
     def _on_watchdog(self):
         if not self.context.ok():
             return          # shutting down (a signal): nothing to publish to any more
-        tau = self.loop.watchdog(time.monotonic())
+        now = time.monotonic()
+        waiting = WAITING_FOR.get(self.loop.mode)
+        if waiting and now - self._said_waiting >= SAY_WAITING_EVERY:
+            self._said_waiting = now
+            self.get_logger().info(f'waiting for {waiting}')
+        tau = self.loop.watchdog(now)
         if tau is not None:
             self._publish(tau, self.get_clock().now().to_msg())
         self._report_fault()
@@ -265,9 +306,12 @@ class WallControllerNode(Node):
 
     def _matched(self):
         # this node's side of discovery on its two per-period topics: the device publishers
-        # its joint_states subscription has matched, the subscribers of its commands
+        # its joint_states subscription has matched, the subscribers of its commands; and
+        # the set-point publishers it has matched (volatile: a set-point sent before this
+        # side matched is not heard)
         return {'joint_states': self.state_sub.get_publisher_count(),
-                'effort_controller/commands': self.pub.get_subscription_count()}
+                'effort_controller/commands': self.pub.get_subscription_count(),
+                'wall_setpoint': self.setpoint_sub.get_publisher_count()}
 
     def _status_key(self):
         # what a status change is: mode, readiness, fault or a counter (per message), or a
@@ -281,6 +325,24 @@ class WallControllerNode(Node):
         status = {**self.loop.status(), 'matched': self._matched_seen, 'pid': self._pid,
                   'scheduling': self.scheduling}
         self.status_pub.publish(String(data=json.dumps(status)))
+        self.diagnostics.update()
+
+    def _diagnosis(self):
+        # /diagnostics: the level, why, and the status' values
+        loop = self.loop
+        if loop.mode == 'fault':
+            level, message = ERROR, f'wall lost: {loop.fault}'
+        elif loop.mode == 'safe':
+            level, message = WARN, f'safe torque (gravity only): {loop.fault}'
+        elif loop.mode in WAITING_FOR:
+            level, message = WARN, f'waiting for {WAITING_FOR[loop.mode]}'
+        elif not loop.ready:
+            level, message = WARN, f'{loop.mode}, not ready: {loop.fault or "no set-point yet"}'
+        else:
+            level, message = OK, f'{loop.mode}: {loop.kind.upper()} holds the wall set-point'
+        values = {**loop.status(), 'matched': self._matched_seen, 'pid': self._pid,
+                  'scheduling': self.scheduling}
+        return level, message, values
 
 
 def main(args=None):
