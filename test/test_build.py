@@ -42,16 +42,21 @@ needs_colcon = pytest.mark.skipif(
            '(`make test` does)'.format(sys.executable, COLCON_IMPORT_ERROR))
 
 
-def declared_console_scripts():
-    """Return the executable names of setup.py's ``CONSOLE_SCRIPTS`` list (parsed, not run)."""
+def console_scripts():
+    """Return setup.py's ``CONSOLE_SCRIPTS`` as {executable: 'module:function'} (parsed)."""
     tree = ast.parse((REPO / 'setup.py').read_text(), filename='setup.py')
     for node in tree.body:
         if isinstance(node, ast.Assign) and any(
                 isinstance(target, ast.Name) and target.id == 'CONSOLE_SCRIPTS'
                 for target in node.targets):
             entries = ast.literal_eval(node.value)
-            return [entry.split('=', 1)[0].strip() for entry in entries]
+            return dict((part.strip() for part in entry.split('=', 1)) for entry in entries)
     raise AssertionError('setup.py has no top-level CONSOLE_SCRIPTS = [...] list')
+
+
+def declared_console_scripts():
+    """Return the executable names of setup.py's ``CONSOLE_SCRIPTS`` list (parsed, not run)."""
+    return list(console_scripts())
 
 
 def source_data_files():

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from test_build import console_scripts
 
 from tau_haptics_ros.resources import config_path
 from tau_haptics_ros.ros import system
@@ -35,18 +36,6 @@ REPO = Path(__file__).resolve().parent.parent
 LAUNCH_FILE = REPO / 'launch' / 'wall.launch.py'
 VARIANTS = [(controller, sensing, sim) for controller in system.CONTROLLERS
             for sensing in system.SENSINGS for sim in (True, False)]
-
-
-def console_scripts():
-    """Return setup.py's ``CONSOLE_SCRIPTS`` as {executable: 'module:function'} (parsed)."""
-    tree = ast.parse((REPO / 'setup.py').read_text(), filename='setup.py')
-    for node in tree.body:
-        if isinstance(node, ast.Assign) and any(
-                isinstance(target, ast.Name) and target.id == 'CONSOLE_SCRIPTS'
-                for target in node.targets):
-            entries = ast.literal_eval(node.value)
-            return dict((part.strip() for part in entry.split('=', 1)) for entry in entries)
-    raise AssertionError('setup.py has no top-level CONSOLE_SCRIPTS = [...] list')
 
 
 def setup_data_files(monkeypatch):
@@ -289,7 +278,8 @@ def _launch(description, **arguments):
     for entity in description.entities:
         if isinstance(entity, _DeclareLaunchArgument):
             value = arguments.get(entity.name, entity.default_value)
-            assert value in entity.choices, (entity.name, value, entity.choices)
+            assert entity.choices is None or value in entity.choices, \
+                (entity.name, value, entity.choices)
             context.launch_configurations[entity.name] = value
         elif isinstance(entity, _OpaqueFunction):
             nodes += entity.function(context, *entity.args, **entity.kwargs)
@@ -306,8 +296,25 @@ def test_launch_arguments_declared(launch_module):
     assert {name: (arg.default_value, arg.choices) for name, arg in declared.items()} == {
         'controller': ('lqr', ['lqr', 'pid']),
         'sensing': ('realistic', ['realistic', 'ideal']),
-        'sim': ('true', ['true', 'false'])}
+        'sim': ('true', ['true', 'false']),
+        'sim_mode': ('', ['', 'lockstep', 'free']),
+        'duration': ('', None)}
     assert all(arg.description for arg in declared.values())
+
+
+def test_launch_a_device_to_touch(launch_module):
+    """sim_mode:=free duration:=0: tau_sim at the wall clock's rate until stopped."""
+    description = launch_module['generate_launch_description']()
+    nodes = _launch(description, sim_mode='free', duration='0')
+    sim = next(node for node in nodes if node['executable'] == 'tau_sim')
+    assert sim['parameters'][-1] == {'sensing': 'realistic', 'mode': 'free', 'duration': 0.0}
+    expected = [dict(system.launch_arguments(spec), output='screen')
+                for spec in system.node_specs('lqr', 'realistic', True, 'free', 0.0)]
+    assert nodes == expected
+    with pytest.raises(ValueError, match='sim_mode'):
+        system.node_specs(sim_mode='fast')
+    with pytest.raises(ValueError, match='duration'):
+        system.node_specs(duration=-1.0)
 
 
 @pytest.mark.parametrize('controller, sensing, sim', VARIANTS)

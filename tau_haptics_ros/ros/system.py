@@ -34,7 +34,7 @@ from dataclasses import dataclass, replace
 
 from ..resources import PACKAGE_NAME, config_path
 
-__all__ = ['PACKAGE_NAME', 'CONTROLLERS', 'SENSINGS', 'NODE_NAMES', 'SIM_TIME_NODES',
+__all__ = ['PACKAGE_NAME', 'CONTROLLERS', 'SENSINGS', 'SIM_MODES', 'NODE_NAMES', 'SIM_TIME_NODES',
            'NodeSpec', 'NODES', 'controller_file', 'node_specs', 'node_spec',
            'parameter_paths', 'parameter_argument', 'node_command', 'launch_arguments']
 
@@ -112,7 +112,11 @@ def controller_file(controller, sensing):
     return f'{controller}.yaml' if sensing == 'ideal' else f'{controller}_{sensing}.yaml'
 
 
-def node_specs(controller='lqr', sensing='realistic', sim=True):
+#: tau_sim's run modes (``sim_mode`` of :func:`node_specs`).
+SIM_MODES = ('lockstep', 'free')
+
+
+def node_specs(controller='lqr', sensing='realistic', sim=True, sim_mode=None, duration=None):
     """Return the nodes of one variant of the system, in start order.
 
     Parameters
@@ -123,6 +127,12 @@ def node_specs(controller='lqr', sensing='realistic', sim=True):
         The device: the controller's file designed for it, and tau_sim's preset.
     sim : bool
         Run ``tau_sim`` (and the other nodes on its ``/clock``); False: a real device.
+    sim_mode : {'lockstep', 'free'}, optional
+        tau_sim's ``mode`` over its file's (``lockstep``: the paper's experiment);
+        ``free`` runs at the wall clock's rate, a device to touch.
+    duration : float, optional
+        tau_sim's ``duration`` (s of simulated time; 0: forever) over its file's (0.6 s:
+        the paper's push, then it stops).
 
     Returns
     -------
@@ -138,6 +148,11 @@ def node_specs(controller='lqr', sensing='realistic', sim=True):
     _check_choice('sensing', sensing, SENSINGS)
     if not isinstance(sim, bool):
         raise ValueError(f'sim: expected a bool, got {sim!r}')
+    if sim_mode is not None:
+        _check_choice('sim_mode', sim_mode, SIM_MODES)
+    if duration is not None and not (isinstance(duration, (int, float))
+                                     and not isinstance(duration, bool) and duration >= 0):
+        raise ValueError(f'duration: expected s >= 0 (0: forever), got {duration!r}')
     files = {'linearizer': ('linearizer.yaml',),
              'wall_controller': (controller_file(controller, sensing),),
              'tau_sim': ('tau_sim.yaml',)}
@@ -148,6 +163,8 @@ def node_specs(controller='lqr', sensing='realistic', sim=True):
         parameters = ()
         if base.name == 'tau_sim':
             parameters = (('sensing', sensing),)     # the device the controller is made for
+            parameters += (() if sim_mode is None else (('mode', sim_mode),)) + \
+                (() if duration is None else (('duration', float(duration)),))
         elif sim and base.name in SIM_TIME_NODES:
             parameters = (('use_sim_time', True),)   # tau_sim's /clock
         specs.append(replace(base, parameter_files=files[base.name], parameters=parameters))
