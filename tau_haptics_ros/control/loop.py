@@ -192,11 +192,17 @@ class WallLoop:
         return self.controller.period
 
     def status(self):
-        """JSON-ready summary: mode, readiness, fault, last rejection, counters."""
+        """JSON-ready summary: mode, readiness, fault, last rejection, counters, set-point.
+
+        ``setpoint`` is the target's actuated joints (rad), ``setpoint_pose`` the wall
+        set-point's TCP pose (m, rad; None while the loop holds where it took over).
+        """
         return {'controller': self.kind, 'mode': self.mode, 'ready': self.ready,
                 'fault': self.fault, 'rejected': self.rejected, **self.counts,
                 'faults_seen': self.faults[-10:],
-                'setpoint': None if self.setpoint is None else self.setpoint.tolist()}
+                'setpoint': None if self.setpoint is None else self.setpoint.tolist(),
+                'setpoint_pose': (None if self.setpoint_pose is None
+                                  else self.setpoint_pose.tolist())}
 
     # -- inputs -------------------------------------------------------------------------
     def set_model(self, model):

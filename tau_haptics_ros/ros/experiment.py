@@ -192,22 +192,36 @@ class NodeStatuses:
     Statuses are latched, so a restarted node's subscribers first hear what its dead
     predecessor said last: each status names its process (``pid``), and only the status of
     the process started last (``pids``) counts (:meth:`current`). Subclasses hear each
-    status in :meth:`_noted`. Creating one also publishes the wall set-point at home,
-    latched, as a set-point should be: a controller that (re)starts later gets it.
+    status in :meth:`_noted`. Creating one also offers the wall set-point at ``home`` (a
+    TCP pose, m and rad; default TAU's, the origin): the
+    nodes' set-point subscriptions are volatile (:data:`~.qos.SETPOINT`), so a latched
+    publisher's history does not reach a controller started later; every ``OFFER_EVERY`` s
+    (a timer of ``node``'s, served while the caller spins) the set-point is published again
+    while the current controller's status does not hold it (``setpoint_pose``), so a
+    controller that (re)starts gets it once its side of discovery has matched.
     """
+
+    OFFER_EVERY = 0.2   # s
 
     NODES = ('wall_controller', 'tau_sim')
 
-    def __init__(self, node):
+    def __init__(self, node, home=None):
         self.status = {}          # node name -> its latest status, whichever process sent it
         self.pids = {}            # node name -> pid of the process started last
         for name in self.NODES:
             node.create_subscription(String, f'/{name}/status',
                                      lambda m, n=name: self._on_status(n, m), LATCHED)
-        home = PoseStamped(pose=array_to_pose_msg([0.0] * 6))
-        home.header.frame_id = 'world'
+        self.home_pose = [0.0] * 6 if home is None else [float(v) for v in home]
+        self.home = PoseStamped(pose=array_to_pose_msg(self.home_pose))
+        self.home.header.frame_id = 'world'
         self.setpoint_pub = node.create_publisher(PoseStamped, '/wall_setpoint', LATCHED)
-        self.setpoint_pub.publish(home)
+        self.setpoint_pub.publish(self.home)
+        node.create_timer(self.OFFER_EVERY, self._offer_setpoint)
+
+    def _offer_setpoint(self):
+        held = self.current('wall_controller').get('setpoint_pose')
+        if held is None or max(abs(a - b) for a, b in zip(held, self.home_pose)) > 1e-9:
+            self.setpoint_pub.publish(self.home)
 
     def current(self, name):
         """Return the latest status of the ``name`` process started last ({} if none yet)."""

@@ -88,7 +88,7 @@ class _User(NodeStatuses):
         node.create_subscription(JointState, '/joint_states', self._on_state, 1000)
         node.create_subscription(Float64MultiArray, '/effort_controller/commands',
                                  self._on_command, 1000)
-        super().__init__(node)
+        super().__init__(node, mech.tcp_home)
         self.wrench_pub = node.create_publisher(WrenchStamped, '/tcp_wrench', 10)
         self.push = WrenchStamped()
         self.push.header.frame_id = 'world'
