@@ -16,7 +16,10 @@ measured in the same run:
 - ``lqr_step_us`` / ``pid_step_us``: one ``step`` of each controller object;
 - with ROS (:func:`~tau_haptics_ros.ros.bench_ros.run_ros_benchmarks`): round trips through
   the ``wall_controller`` node and through a bare ``echo`` node, interleaved; missed steps of
-  a lockstep run; the peak resident memory of each node.
+  a lockstep run; the peak resident memory of each node;
+- ``rt_latency_us`` / ``rt_late_fraction`` and ``rt_loaded_*`` (:func:`rt_latency`): the
+  nodes' real-time loop in free mode, from a state leaving tau_sim to its command arriving,
+  without and with two busy processes.
 
 Timings are the best of several repeats (the least disturbed by other load); the ``*_in_calls``
 figures express a time in bare ``constraintDynamics`` calls timed in the same run, which
@@ -35,7 +38,7 @@ from .control.config import build_controller
 from .linear import linearize
 from .sim.scenario import params_for
 
-__all__ = ['run_benchmarks', 'machine', 'sim_benchmark']
+__all__ = ['run_benchmarks', 'machine', 'sim_benchmark', 'rt_latency']
 
 
 def _best_of(fn, repeat, number):
@@ -238,5 +241,34 @@ def run_benchmarks(mech, repeat=5, ros=True, quick=False, progress=None):
         for key in [k for k in figures if k.startswith('peak_rss_mb_')]:
             rss[key[len('peak_rss_mb_'):]] = figures.pop(key)
         out.update(figures)
+        out.update(rt_latency(quick, say))
     out['peak_rss_mb'] = rss
+    return out
+
+
+def rt_latency(quick=False, progress=None):
+    """Time the nodes' real-time loop: free mode at 1 kHz, without and with two busy processes.
+
+    The system as launched (the LQR for the realistic device, linearizer, tau_sim in free
+    mode at SCHED_FIFO 50, the hand's pushes) runs for 10 s (2 s with ``quick``) through
+    :func:`~tau_haptics_ros.ros.soak.run_soak`. Returns ``rt_latency_us`` (``p50``, ``p99``,
+    ``p999``, ``max``: from a JointState leaving tau_sim to its command arriving there, us)
+    and ``rt_late_fraction`` (states whose command came later than one period, or never,
+    over all states), and the same under two busy processes as ``rt_loaded_latency_us`` and
+    ``rt_loaded_late_fraction``; and ``rt_seconds``.
+    """
+    import tempfile
+
+    from .ros.soak import run_soak
+    say = progress or (lambda line: None)
+    seconds = 2.0 if quick else 10.0
+    out = {'rt_seconds': seconds}
+    with tempfile.TemporaryDirectory(prefix='tau_rt_') as tmp:
+        for load, key in ((0, 'rt'), (2, 'rt_loaded')):
+            say(f'real time: free mode for {seconds:g} s, {load} busy processes')
+            run = run_soak('lqr', seconds=seconds, load=load, out_dir=tmp, progress=say)
+            steps = max(int(run['steps']), 1)
+            late = int(run['answered_late'] or 0) + steps - int(run['answered'] or 0)
+            out[f'{key}_latency_us'] = run['latency_us']
+            out[f'{key}_late_fraction'] = max(late, 0) / steps
     return out

@@ -128,6 +128,14 @@ def test_bench_json_reports_every_figure():
     # the controller and the device load Pinocchio and the model; the echo node does not
     assert min(rss['wall_controller'], rss['tau_sim']) > rss['echo']
     assert data['machine']['nproc'] >= 1 and data['machine']['python']
+    # the real-time loop in free mode: percentiles in order, fractions of the states
+    for key in ('rt', 'rt_loaded'):
+        lat = data[f'{key}_latency_us']
+        assert 0 < lat['p50'] <= lat['p99'] <= lat['p999'] <= lat['max'], (key, lat)
+        assert 0.0 <= data[f'{key}_late_fraction'] <= 1.0
+        # a state answered later than one period at the median makes more than half late
+        assert (lat['p50'] > 1e3) <= (data[f'{key}_late_fraction'] >= 0.5)
+    assert data['rt_seconds'] == 2.0
 
 
 def test_schedule_builds_a_file_the_wall_loop_accepts(tau, tmp_path):

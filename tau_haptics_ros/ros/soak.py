@@ -324,7 +324,10 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
         ``lost`` (bool), ``lost_at_s`` and ``lost_reason`` (the first loss, or None),
         ``max_tcp_dev_mm`` and ``max_tcp_rot_rad`` (largest over the axes after the
         settling time), ``late_commands`` (tau_sim's count of periods at whose tick the
-        latest command did not answer the state of the tick before), ``faults`` (the
+        latest command did not answer the state of the tick before), ``latency_us``
+        (``p50``, ``p99``, ``p999``, ``max``: from a state leaving tau_sim to its command
+        arriving there, us), ``answered`` and ``answered_late`` (states answered, and later
+        than one period), ``faults`` (the
         controller's ``faults_seen``, its last 10 faults: {t_s, reason}) and
         ``fault_count`` (all of them), ``steps``, ``sim_time_s``,
         ``wall_time_s`` (tau_sim's, first state to last), ``real_time_factor``,
@@ -454,6 +457,8 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
         'late_commands': status.get('late_commands'),
         'late_run_max': status.get('late_run_max'),
         'late_run_max_at_s': status.get('late_run_max_at_s'),
+        'latency_us': status.get('latency_us'), 'answered': status.get('answered'),
+        'answered_late': status.get('answered_late'),
         'faults': controller.get('faults_seen', []), 'fault_count': controller.get('faults'),
         'steps': status.get('steps', 0), 'sim_time_s': sim_time, 'wall_time_s': wall_time,
         'real_time_factor': sim_time / wall_time if wall_time else None,

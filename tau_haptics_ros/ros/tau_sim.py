@@ -47,7 +47,11 @@ answers only on ``effort_controller/commands``) is counted in ``late_commands`` 
 in lockstep, which waits for the answer); ``wall_time_s`` is the wall time from the first
 state to the last (steady clock; null in lockstep), so ``sim_time_s / wall_time_s`` is the
 real-time factor; ``late_run_max`` is the most periods in a row whose command was late, and
-``late_run_max_at_s`` the simulated time that run ended.
+``late_run_max_at_s`` the simulated time that run ended. Free mode also times every state's
+answer on ``joint_commands``, from just before the state is published to the arrival of the
+first command stamped with it (steady clock): ``latency_us`` (``p50``, ``p99``, ``p999``,
+``max``, over the run; reported once done, null before), ``answered`` (states answered at
+all) and ``answered_late`` (answers later than one period).
 
 Sensing and actuation: ``sensing`` names a preset of ``sim/sensing.py``, ``realistic`` by
 default (encoder counts at the motors, the driver's backward-difference velocity, one period
@@ -72,6 +76,7 @@ process's scheduling ``niceness`` and ``realtime_priority`` (see :mod:`.runner`;
 """
 
 from dataclasses import replace
+import collections
 import json
 import os
 import sys
@@ -105,6 +110,7 @@ __all__ = ['TauSimNode', 'main']
 
 START_SETTLE = 0.5  # s between seeing the subscribers and publishing the first state
 MATCH_CHECK = 0.02  # s between looks at this node's side of discovery (status on a change)
+LATENCY_WINDOW = 1000   # states whose answer free mode still waits to time (1 s at 1 kHz)
 MARKER_PERIOD = 1 / 30  # s of simulated time between two tau_sim/markers (while listened to)
 
 
@@ -214,6 +220,10 @@ class TauSimNode(QuietShutdown, Node):
         self.late_run_max = 0         # ... the most in a row,
         self.late_run_max_at = None   # ... and the simulated time (s) that run ended
         self.answered_stamp = None    # the stamp of the state the latest command answers
+        self._sent = collections.OrderedDict()   # free mode: stamp -> steady s it left
+        self.latencies = []           # free mode: s from a state leaving to its answer
+        self.latency_us = None        # their percentiles, once done
+        self.answered_late = 0        # ... how many took longer than a period
         self.started_at = None        # free mode: steady clock s at the first state ...
         self.stopped_at = None        # ... and at the last
         self.sent_at_ns = 0
@@ -304,6 +314,11 @@ class TauSimNode(QuietShutdown, Node):
         stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
         if self.p['mode'] == 'free':
             self.answered_stamp = stamp
+            sent = self._sent.pop(stamp, None)     # None: answered already, or too old
+            if sent is not None:
+                latency = time.monotonic() - sent
+                self.latencies.append(latency)
+                self.answered_late += latency > self.p['period']
         if self.p['mode'] == 'lockstep' and self.awaiting and stamp != self.awaited_stamp:
             # not the answer to the state we wait for (an earlier state's, or a safe torque
             # the controller sent on its own): hold it, keep waiting
@@ -423,6 +438,12 @@ class TauSimNode(QuietShutdown, Node):
         if self._finished():
             self.done = True
             self.stopped_at = time.monotonic()
+            if self.latencies:
+                us = 1e6 * np.asarray(self.latencies)
+                self.latency_us = {'p50': float(np.percentile(us, 50)),
+                                   'p99': float(np.percentile(us, 99)),
+                                   'p999': float(np.percentile(us, 99.9)),
+                                   'max': float(us.max())}
             self._publish_status()
         elif self._ahead:
             # the state of the next tick, computed now: the command in hand acts from this
@@ -457,6 +478,10 @@ class TauSimNode(QuietShutdown, Node):
             self.sent_at = time.monotonic()
             self.sent_at_ns = time.time_ns()   # the clock of DDS source timestamps
             self.awaited_stamp = (js.header.stamp.sec, js.header.stamp.nanosec)
+            if self._free:
+                self._sent[self.awaited_stamp] = self.sent_at
+                if len(self._sent) > LATENCY_WINDOW:
+                    self._sent.popitem(last=False)    # never answered: late for good
         self.js_pub.publish(js)
         if dev.steps % self._marker_every == 0:
             self._publish_markers()    # after the state: while the controller computes
@@ -503,6 +528,8 @@ class TauSimNode(QuietShutdown, Node):
             'bad_commands': self.bad_commands, 'stale_commands': self.stale_commands,
             'late_commands': self.late_commands, 'late_run_max': self.late_run_max,
             'late_run_max_at_s': self.late_run_max_at,
+            'latency_us': self.latency_us, 'answered': len(self.latencies),
+            'answered_late': int(self.answered_late),
             'wall_time_s': (None if self.started_at is None
                             else (self.stopped_at or time.monotonic()) - self.started_at),
             'started': self.started, 'done': self.done, 'matched': self._matched_seen,
