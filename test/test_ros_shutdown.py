@@ -5,6 +5,8 @@ wall_controller, tau_sim in free mode at 1 kHz, forever) runs as real processes;
 node is publishing (states and commands flowing, the linearizer serving the set-points this
 test keeps sending), the three get the signal in a random order within a few ms. Each must
 exit with code 0 within the time-out, print no traceback, no FATAL line and no numpy repr.
+And every stamp of the run is on tau_sim's clock (the description sets ``use_sim_time`` on
+the other two): the nodes' ``/diagnostics`` stamps are simulated seconds, not the epoch.
 """
 
 import random
@@ -14,6 +16,7 @@ import time
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
@@ -35,7 +38,7 @@ POSES = ([0.0, 0.0, -0.001, 0.0, 0.0, 0.0], [0.0, 0.0, 0.001, 0.0, 0.0, 0.0])
 FORBIDDEN = ('Traceback', '[FATAL]', 'np.float64', 'context is invalid')
 
 
-def _round(node, executor, sig, log_dir, k, rng):
+def _round(node, executor, sig, log_dir, k, rng, stamps):
     counts = {'states': 0, 'commands': 0, 'models': 0}
     specs = system.node_specs('pid', 'ideal', sim=True)
     procs, logs = {}, {}
@@ -52,7 +55,11 @@ def _round(node, executor, sig, log_dir, k, rng):
                                                                   counts['commands'] + 1), 10),
             node.create_subscription(Float64MultiArray, 'linear_model/A',
                                      lambda m: counts.__setitem__('models', counts['models'] + 1),
-                                     LATCHED)]
+                                     LATCHED),
+            node.create_subscription(DiagnosticArray, '/diagnostics',
+                                     lambda m: stamps.extend(
+                                         (s.name.split(':')[0], m.header.stamp.sec)
+                                         for s in m.status), 50)]
     pub = node.create_publisher(PoseStamped, 'wall_setpoint', 10)
     try:
         deadline = time.monotonic() + 90.0
@@ -101,9 +108,10 @@ def test_every_node_ends_cleanly_on_a_signal_mid_publishing(ros_node, tmp_path):
     rng = random.Random(7)
     bad = []
     ran = {name: 0 for name in system.NODE_NAMES}
+    stamps = []       # (node, /diagnostics stamp s)
     for sig, rounds in ROUNDS.items():
         for k in range(rounds):
-            codes, texts = _round(ros_node, executor, sig, tmp_path, k, rng)
+            codes, texts = _round(ros_node, executor, sig, tmp_path, k, rng, stamps)
             for name, code in codes.items():
                 ran[name] += 1
                 found = [w for w in FORBIDDEN if w in texts[name]]
@@ -111,5 +119,8 @@ def test_every_node_ends_cleanly_on_a_signal_mid_publishing(ros_node, tmp_path):
                     bad.append((sig.name, k, name, code, found, texts[name][-2000:]))
     executor.shutdown()
     assert not bad, bad
+    # one clock: simulated seconds (a round runs a few), where system time is ~1.8e9 s
+    assert {name for name, _ in stamps} == set(system.NODE_NAMES), set(stamps)
+    assert max(sec for _, sec in stamps) < 1000, sorted(set(stamps))[-5:]
     assert min(ran.values()) == sum(ROUNDS.values())
     assert np.all([ran[n] >= ROUNDS[signal.SIGINT] for n in system.NODE_NAMES])

@@ -38,11 +38,14 @@ class DiagnosticsPublisher:
     """Publish one node's diagnostic status on ``/diagnostics`` (see the module text).
 
     ``report()`` returns ``(level, message, values)``: the level (OK, WARN, ERROR), one line
-    saying why, and a dict of key-values.
+    saying why, and a dict of key-values. ``now()``, if given, returns the stamp's time (s:
+    the simulator's own simulated time); default the node's clock (ROS time, simulated with
+    ``use_sim_time``).
     """
 
-    def __init__(self, node, what, hardware_id, report):
+    def __init__(self, node, what, hardware_id, report, now=None):
         self.node = node
+        self.now = now
         self.name = f'{node.get_name()}: {what}'
         self.hardware_id = hardware_id
         self.report = report
@@ -67,7 +70,11 @@ class DiagnosticsPublisher:
         status = DiagnosticStatus(level=level, name=self.name, message=message,
                                   hardware_id=self.hardware_id, values=key_values(values))
         msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.node.get_clock().now().to_msg()
+        if self.now is None:
+            msg.header.stamp = self.node.get_clock().now().to_msg()
+        else:
+            sec, nanosec = divmod(round(self.now() * 1e9), 1_000_000_000)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = int(sec), int(nanosec)
         self.pub.publish(msg)
         self._last = (level, message)
         self._at = time.monotonic()

@@ -271,8 +271,10 @@ class TauSimNode(QuietShutdown, Node):
                                                    10)
         self._matched_seen = None
         self._status = {}
+        # stamped with simulated time, as its states are (the other nodes' use_sim_time)
         self.diagnostics = DiagnosticsPublisher(self, 'simulated device',
-                                                mech.model.name or mech.source, self._diagnosis)
+                                                mech.model.name or mech.source, self._diagnosis,
+                                                now=lambda: self.device.t)
         self._publish_status()
         self.create_timer(MATCH_CHECK, self._watch_matching)
         if p['mode'] == 'lockstep':
