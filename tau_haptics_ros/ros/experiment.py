@@ -357,7 +357,8 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
 
     with graph_node('experiment_recorder', env) as (node, executor):
         recorder = Recorder(node)
-        # latched, as a wall set-point should be: a controller that (re)starts later gets it
+        # sent again until the controller is ready (its subscription is volatile: a latched
+        # publisher's history does not reach it)
         setpoint_pub = node.create_publisher(PoseStamped, '/wall_setpoint', LATCHED)
         procs = []
         start = time.monotonic()

@@ -9,8 +9,9 @@ processes. The user's hand pushes the TCP with ``force`` N for ``PUSH_DURATION``
 scripted disturbance, so the push is in simulated time).
 
 Sequence: start the load; start the linearizer (LQR only) and the wall controller; publish
-the wall set-point (the TCP at home) latched; once the controller reports itself ready,
-start tau_sim, which begins once the controller and this monitor subscribe its
+the wall set-point (the TCP at home) until the controller holds it (the offer of
+:class:`~.experiment.NodeStatuses`); once the controller reports itself ready, start
+tau_sim, which begins once the controller and this monitor subscribe its
 ``joint_states``; wait for ``tau_sim/status`` to say done and for every TCP pose to be in;
 stop the nodes and the load (always).
 
