@@ -36,12 +36,15 @@ def test_status_reports_the_loop(tau, model):
         'controller': 'pid', 'mode': 'waiting_for_state', 'ready': False, 'fault': None,
         'rejected': None, 'rejected_states': 0, 'rejected_setpoints': 0,
         'rejected_models': 0, 'rejected_params': 0, 'timeouts': 0, 'faults': 0,
-        'faults_seen': [], 'setpoint': None}
+        'faults_seen': [], 'setpoint': None, 'setpoint_pose': None}
     q0 = tau.q_home[tau.actuated_idx]
     loop.command(q0, np.zeros(6), 0.0)
     status = loop.status()
     assert status['mode'] == 'holding' and status['ready'] is True
     assert status['setpoint'] == q0.tolist()                # holds where it first measured
+    assert status['setpoint_pose'] is None                  # ... not a wall set-point
+    loop.set_target_pose(tau.tcp_home)
+    assert loop.status()['setpoint_pose'] == tau.tcp_home.tolist()
     assert loop.command(q0[:5], np.zeros(6), 0.001) is None
     status = loop.status()
     assert status['rejected_states'] == 1 and status['rejected'].startswith(
