@@ -327,6 +327,11 @@ def test_tau_sim_publishes_the_urdf_latched_and_markers_in_the_world(tau, ros_no
                 wall_pub.publish(wall)
             return any(len(a.markers) == 7 for a in got['markers'])
         assert spin_until(executor, with_wall, 30.0, step=0.05), log.read_text()
+        # a set-point in another frame is not drawn (the markers are in the world frame)
+        elsewhere = PoseStamped(pose=array_to_pose_msg(tau.tcp_home))
+        elsewhere.header.frame_id = 'map'
+        wall_pub.publish(elsewhere)
+        assert spin_until(executor, lambda: "frame 'map' not drawn" in log.read_text(), 10.0)
         ros_node.create_subscription(JointState, 'joint_states', lambda m: None, 10)
         ros_node.create_publisher(Float64MultiArray, 'effort_controller/commands', 10)
 
@@ -343,10 +348,11 @@ def test_tau_sim_publishes_the_urdf_latched_and_markers_in_the_world(tau, ros_no
     arrays = got['markers']
     assert all(m.header.frame_id == 'world' for a in arrays for m in a.markers)
     walled = [a for a in arrays if len(a.markers) == 7]
-    cube = walled[-1].markers[5]
-    assert cube.ns == 'wall'
-    assert np.allclose([cube.pose.position.x, cube.pose.position.y, cube.pose.position.z],
-                       setpoint[:3], atol=1e-12)
+    for array in walled:          # the world frame's wall throughout, never the 'map' one
+        cube = array.markers[5]
+        assert cube.ns == 'wall'
+        assert np.allclose([cube.pose.position.x, cube.pose.position.y, cube.pose.position.z],
+                           setpoint[:3], atol=1e-12)
     # every 1/30 s of simulated time while running (0.3 s: states 0, 33, ..., 297), stamped
     # with it; the device falls without a controller, so the links move
     stamps = sorted({a.markers[0].header.stamp.nanosec for a in arrays

@@ -98,7 +98,7 @@ from ..mechanism import Mechanism
 from ..resources import urdf_path
 from ..sim.device import SUBSTEPS, VirtualDevice, WrenchProfile
 from ..sim.sensing import PRESETS, device_config
-from ..visual import DeviceView
+from ..visual import WORLD_FRAME, DeviceView
 from .conversions import (JointStateReader, MarkerArrayBuffer, array_to_pose_msg,
                           pose_msg_to_array)
 from .diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
@@ -244,7 +244,7 @@ class TauSimNode(QuietShutdown, Node):
         # the messages of every period, built once (publish() serialises them at once)
         self._state_msg = JointState(name=list(mech.joint_names))
         self._pose_msg = PoseStamped()
-        self._pose_msg.header.frame_id = 'world'
+        self._pose_msg.header.frame_id = WORLD_FRAME
         self._clock_msg = Clock()
         self.pose_pub = self.create_publisher(PoseStamped, 'tcp_pose', STATE)
         self.clock_pub = self.create_publisher(Clock, '/clock', STATE)
@@ -559,6 +559,12 @@ class TauSimNode(QuietShutdown, Node):
         return OK, state, status
 
     def _on_setpoint(self, msg):
+        if msg.header.frame_id not in ('', WORLD_FRAME):
+            # drawn in the world frame only, as the controller holds it (its world_frame)
+            self.get_logger().warning(f'wall_setpoint in frame {msg.header.frame_id!r} not '
+                                      f'drawn, expected {WORLD_FRAME!r}',
+                                      throttle_duration_sec=1.0)
+            return
         try:
             self.wall = pose_msg_to_array(msg.pose)
         except ValueError as err:
