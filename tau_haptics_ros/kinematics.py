@@ -26,6 +26,7 @@ from .errors import KinematicsError
 
 __all__ = [
     'KinematicsError', 'closure_residual', 'closure_jacobian', 'solve_closure',
+    'closure_newton_step',
     'tcp_pose', 'pose_to_se3', 'se3_to_pose', 'forward_kinematics', 'inverse_kinematics',
     'tangent_basis', 'tcp_jacobian_full', 'tcp_jacobian', 'condition_number',
     'workspace_grid', 'check_workspace', 'Workspace', 'assembly_branch',
@@ -213,6 +214,23 @@ def _wrapped(mech, q):
                 break
         q[i] = value
     return q
+
+
+def closure_newton_step(mech, q, tol=1e-12):
+    """Take one Gauss-Newton step of the closure solve on ``q`` in place; tell if it had converged.
+
+    ``q`` (every joint, rad or m) keeps its actuated joints; its passive ones move by one
+    step unless the closure error is already below ``tol`` (m / rad), in which case nothing
+    moves and True is returned, with the closure Jacobian at ``q`` computed (so
+    :func:`assembly_branch` at ``q`` costs one determinant). The closure solve in pieces:
+    a control loop spreads it over its periods (one iteration each) instead of stalling
+    one period with the whole solve.
+    """
+    r, jac = _closure_terms(mech, q, True)
+    if np.abs(r).max() < tol:
+        return True
+    q[mech.passive_idx] += np.linalg.lstsq(jac[:, mech.passive_idx], -r, rcond=None)[0]
+    return False
 
 
 def _gauss_newton(mech, q, tol, max_iter):

@@ -155,6 +155,44 @@ def test_a_position_on_another_assembly_branch_is_a_fault(tau):
     assert not np.array_equal(kinematics.assembly_branch(tau, other),
                               kinematics.assembly_branch(tau, tau.q_home))
     loop.q_measured = other            # the device was carried there (the loop tracks it)
-    for k in range(loop.loss.limits.branch_every):
+    # the check starts at the next multiple of branch_every and solves one iteration a
+    # period: on the other branch within a few periods more (already solved here: at once)
+    for k in range(loop.loss.limits.branch_every + 5):
         loop.command(q_act, np.zeros(6), 0.1 + 0.001 * k)
+        if loop.mode == 'fault':
+            break
     assert loop.mode == 'fault' and 'another branch' in loop.faults[-1]['reason']
+    assert k <= loop.loss.limits.branch_every
+
+
+def test_the_assembly_check_spreads_its_closure_solve_over_periods(tau):
+    """One Gauss-Newton iteration a period, from the position measured when the check began.
+
+    The device moves between two checks; the solve of the check's position takes several
+    periods, each one closure Jacobian, and ends at the same configuration as a whole solve
+    (to 1e-12 rad); meanwhile every command is the control law's, as without the check.
+    """
+    from tau_haptics_ros import kinematics as kin
+    calls = []
+    original = kin.closure_newton_step
+
+    def counting(mech, q, tol=1e-12):
+        calls.append(q.copy())
+        return original(mech, q, tol)
+    loop, device = paper_setup(tau, 'pid')
+    q_act = tau.q_home[tau.actuated_idx]
+    every = loop.loss.limits.branch_every
+    for k in range(every - 1):
+        loop.command(q_act, np.zeros(6), 0.001 * k)
+    moved = q_act + 2e-3                 # measured at the check's start: far from q_measured
+    kin.closure_newton_step = counting
+    try:
+        for k in range(every - 1, every + 9):
+            loop.command(moved, np.zeros(6), 0.001 * k)
+    finally:
+        kin.closure_newton_step = original
+    assert loop.mode in ('holding', 'approaching')
+    # one step per period from the check's start until converged (the last: nothing moves)
+    assert 3 <= len(calls) <= 8, len(calls)
+    whole = kin.solve_closure(tau, moved, tau.q_home)
+    np.testing.assert_allclose(loop.q_measured, whole, rtol=0, atol=1e-12)

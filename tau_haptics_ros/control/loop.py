@@ -39,7 +39,9 @@ offline and in the node. A haptic device holds a person's hand, so the loop trus
   ``loss.deviation_time``, a torque at its limit for longer than ``loss.saturation_time``
   (both once the set-point has been held for ``loss.settle_time``, since a take-over or an
   approach ends: recovering from a drift saturates the motors for up to 28 ms), or a
-  measured position that no longer assembles on the set-point's branch. The reaction:
+  measured position that no longer assembles on the set-point's branch (checked every
+  ``branch_every`` periods on the position measured then, its closure solve spread over the
+  next periods, one Gauss-Newton iteration each, so that no period stalls). The reaction:
   gravity compensation of the measured position (the device floats: nothing pushes the
   hand) for ``fault.hold_time`` s, then the torque ramped down to zero over
   ``fault.ramp_time`` s. A new wall set-point (the same pose again will do) re-arms the
@@ -68,6 +70,11 @@ __all__ = ['WallLoop', 'MODES']
 MODES = ('waiting_for_state', 'waiting_for_model', 'approaching', 'holding', 'safe', 'fault')
 
 #: Flat parameter names of the wall-loss limits and the fault reaction (see LossLimits).
+#: The assembly check's closure solve (one Gauss-Newton iteration per period): the largest
+#: closure error accepted (m / rad) and the iterations before the position is said not to
+#: assemble (as :func:`~tau_haptics_ros.kinematics.solve_closure`'s).
+BRANCH_TOL = 1e-12
+BRANCH_ITERATIONS = 50
 #: m, rad: a set-point this close to the one held is the same one (re-arms only).
 SAME_POSE = 1e-9
 
@@ -127,6 +134,7 @@ class WallLoop:
         self._fault_ramp = None              # the fault reaction's torque scale
         self._branch = None                  # assembly branch of the set-point
         self._since_branch_check = 0
+        self._branch_solve = None            # [configuration, iterations] of a check under way
         self._held_from = None               # stamp the set-point began to be held (s)
         self._safe_tau = None                # gravity holding at the last start
         self.fallback = False                # the LQR waits for its model: PIDs hold
@@ -535,18 +543,31 @@ class WallLoop:
                 return lost
         else:
             self.loss.reset()     # an approach or a take-over and their settling: no symptom
-        self._since_branch_check += 1
-        if self._since_branch_check < self.loss.limits.branch_every:
-            return None
-        self._since_branch_check = 0
-        try:
-            q_full = kinematics.solve_closure(self.mech, q, self.q_measured)
-        except kinematics.KinematicsError as err:
-            return f'wall lost: the measured position no longer assembles: {err}'
+        if self._branch_solve is None:
+            self._since_branch_check += 1
+            if self._since_branch_check < self.loss.limits.branch_every:
+                return None
+            self._since_branch_check = 0
+            start = self.q_measured.copy()
+            start[self.mech.actuated_idx] = q
+            self._branch_solve = [start, 0]
+        # the closure solve of the position measured then, one iteration per period (a whole
+        # solve, 3 Jacobians, stalled one period by 2.3 ms on a slow 2-core VM)
+        q_full = self._branch_solve[0]
+        done = kinematics.closure_newton_step(self.mech, q_full, BRANCH_TOL)
+        self._branch_solve[1] += 1
+        if not done:
+            if self._branch_solve[1] <= BRANCH_ITERATIONS:
+                return None
+            self._branch_solve = None
+            residual = np.abs(kinematics.closure_residual(self.mech, q_full)).max()
+            return (f'wall lost: the measured position no longer assembles: closure error '
+                    f'{residual:.3g} after {BRANCH_ITERATIONS} iterations')
+        self._branch_solve = None
         self.q_measured = q_full
+        branch = kinematics.assembly_branch(self.mech, q_full)   # the last step's Jacobian
         if self._branch is None:
             self._branch = kinematics.assembly_branch(self.mech, self.q_full)
-        branch = kinematics.assembly_branch(self.mech, q_full)
         if not np.array_equal(branch, self._branch):
             return (f'wall lost: the measured position assembles on another branch than the '
                     f'set-point (assembly signature {branch.tolist()}, set-point '
@@ -556,6 +577,7 @@ class WallLoop:
     def _enter_fault(self, q, qd, t, now, reason):
         """Stop holding: record the fault, start the reaction, return its first torque."""
         self.mode = 'fault'
+        self._branch_solve = None         # a check under way: of a position before the fault
         self.counts['faults'] += 1
         self.faults.append({'t_s': float(t), 'reason': reason})
         self._fault_ramp = FaultRamp(self.loss.limits, t)
@@ -668,6 +690,7 @@ class WallLoop:
         self.q_full = q_full
         self.setpoint = q_full[self.mech.actuated_idx].copy()
         self._branch = None
+        self._branch_solve = None
         self._held_from = None
         self.loss.reset()
         if candidate is not None:
