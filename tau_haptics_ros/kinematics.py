@@ -226,6 +226,8 @@ def closure_newton_step(mech, q, tol=1e-12):
     a control loop spreads it over its periods (one iteration each) instead of stalling
     one period with the whole solve.
     """
+    if mech.nc == 0:
+        return True           # no closure (a serial mechanism): every q assembles
     r, jac = _closure_terms(mech, q, True)
     if np.abs(r).max() < tol:
         return True
