@@ -16,13 +16,18 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 
-__all__ = ['OK', 'WARN', 'ERROR', 'DiagnosticsPublisher', 'key_values', 'PERIOD',
+__all__ = ['OK', 'WARN', 'ERROR', 'DiagnosticsPublisher', 'key_values', 'hardware_id', 'PERIOD',
            'MIN_INTERVAL']
 
 #: The levels (DiagnosticStatus' byte constants: b'\\x00', b'\\x01', b'\\x02').
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 PERIOD = 1.0          # s: the steady publication
 MIN_INTERVAL = 0.1    # s: changes of the values alone come no faster
+
+
+def hardware_id(mech):
+    """Return a mechanism's diagnostic hardware id: the URDF's robot name, else its source."""
+    return mech.model.name or mech.source
 
 
 def key_values(values):

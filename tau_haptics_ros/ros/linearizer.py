@@ -31,18 +31,18 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from ..control.loop import SAME_POSE
 from ..linear import LinearizationError, linearize
 from ..mechanism import Mechanism
 from ..resources import urdf_path
 from .conversions import array_to_pose_msg, matrix_to_msg, pose_msg_to_array
-from .diagnostics import OK, WARN, DiagnosticsPublisher
+from .diagnostics import OK, WARN, DiagnosticsPublisher, hardware_id
 from .qos import LATCHED, SETPOINT
 from .runner import QuietShutdown, run_node, unset
 
 __all__ = ['LinearizerNode', 'main']
 
 POSE_LIMIT = 0.2  # m: |position| accepted for the operating point parameter
-SAME_POSE = 1e-9  # m, rad: a pose this close to the one served is served already
 
 
 class LinearizerNode(QuietShutdown, Node):
@@ -88,7 +88,7 @@ class LinearizerNode(QuietShutdown, Node):
         self.counts = {'served': 0, 'refused': 0}
         self.refused = None     # why the last pose was not served
         self.diagnostics = DiagnosticsPublisher(
-            self, 'linear model', self.mechanism.model.name or self.mechanism.source,
+            self, 'linear model', hardware_id(self.mechanism),
             self._diagnosis)
         start = self.get_parameter_or('operating_point', None)
         self.serve(self.mechanism.tcp_home.copy() if unset(start)

@@ -101,7 +101,7 @@ from ..sim.sensing import PRESETS, device_config
 from ..visual import WORLD_FRAME, DeviceView
 from .conversions import (JointStateReader, MarkerArrayBuffer, array_to_pose_msg,
                           pose_msg_to_array)
-from .diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
+from .diagnostics import ERROR, OK, WARN, DiagnosticsPublisher, hardware_id
 from .qos import LATCHED, SETPOINT, STATE
 from .runner import (QuietShutdown, declare_scheduling, freeze_garbage, reapply_scheduling,
                      run_node, unset)
@@ -273,7 +273,7 @@ class TauSimNode(QuietShutdown, Node):
         self._status = {}
         # stamped with simulated time, as its states are (the other nodes' use_sim_time)
         self.diagnostics = DiagnosticsPublisher(self, 'simulated device',
-                                                mech.model.name or mech.source, self._diagnosis,
+                                                hardware_id(mech), self._diagnosis,
                                                 now=lambda: self.device.t)
         self._publish_status()
         self.create_timer(MATCH_CHECK, self._watch_matching)

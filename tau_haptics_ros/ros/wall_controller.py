@@ -68,7 +68,7 @@ from ..kinematics import KinematicsError
 from ..linear import LinearModel
 from ..mechanism import Mechanism
 from ..resources import urdf_path
-from .diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
+from .diagnostics import ERROR, OK, WARN, DiagnosticsPublisher, hardware_id
 from .conversions import JointStateReader, msg_to_matrix, pose_msg_to_array
 from .qos import LATCHED, SETPOINT
 from .runner import (QuietShutdown, declare_scheduling, freeze_garbage, reapply_scheduling,
@@ -135,7 +135,7 @@ class WallControllerNode(QuietShutdown, Node):
         self._last_fault = None
         self._warned = {}
         self._said_waiting = -np.inf
-        self.diagnostics = DiagnosticsPublisher(self, 'wall', mech.model.name or mech.source,
+        self.diagnostics = DiagnosticsPublisher(self, 'wall', hardware_id(mech),
                                                 self._diagnosis)
         self._publish_status()
         self.watchdog_timer = None
