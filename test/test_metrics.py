@@ -146,8 +146,49 @@ def test_step_tests_report_each_joint(tau):
     assert [s['joint'] for s in steps] == NAMES
     for s in steps:
         assert 0.01 < s['max_torque_nm'] <= 2.0
-        assert set(s) == {'joint', 'overshoot_pct', 'rise_s', 'settling_s', 'max_torque_nm'}
+        assert set(s) == {'joint', 'step_rad', 'overshoot_pct', 'rise_s', 'settling_s',
+                          'max_torque_nm'}
+        assert s['step_rad'] == 0.01
     assert np.array_equal(controller.feedforward, ff)     # left as it found it
+
+
+def test_steps_go_toward_the_workspace(tau):
+    """Up from inside the box; at its corner, down for a joint whose step up leaves it.
+
+    At [-25, +25, -25 mm; +10, -10, -10 deg] chain2_azimuth's +0.01 rad step ends 6.8 deg
+    past the box's yaw limit (68 % of the half-angle: a set-point the wall loop refuses), its
+    -0.01 rad step 2.1 mm past x's (8 % of the half-side): the step goes down. At a corner
+    most steps leave the box either way; each goes where it leaves less (in half-widths).
+    """
+    from tau_haptics_ros import kinematics
+    from tau_haptics_ros.control.config import build_controller, load_params
+    from tau_haptics_ros.control.requirements import step_directions
+    from tau_haptics_ros.linear import linearize
+    from tau_haptics_ros.resources import config_path
+    box = tau.workspace
+    assert step_directions(tau).tolist() == [1.0] * 6             # home: all up
+    corner = kinematics.inverse_kinematics(
+        tau, box.check(box.centre + box.limits * np.array([-1, 1, -1, 1, -1, -1])))
+    signs = step_directions(tau, corner)
+    q0 = corner[tau.actuated_idx]
+
+    def end(j, sign):
+        return kinematics.forward_kinematics(tau, q0 + sign * 0.01 * np.eye(6)[j], corner)[0]
+
+    def excess(pose):
+        return max(0.0, (np.abs(pose - box.centre) / box.limits - 1.0).max())
+    assert signs[2] == -1.0
+    assert 0.6 < excess(end(2, 1.0)) < 0.75 and 0.05 < excess(end(2, -1.0)) < 0.1
+    assert np.degrees(end(2, 1.0)[5] - box.centre[5]) < -16.5         # 6.8 deg past -10
+    for j in range(6):
+        up, down = excess(end(j, 1.0)), excess(end(j, -1.0))
+        assert signs[j] == (-1.0 if up > 0 and down < up else 1.0), (j, up, down)
+    assert 0 < (signs < 0).sum() < 6
+    # step_tests steps the way it is told, and says so
+    controller = build_controller(load_params(config_path('pid.yaml')), linearize(tau))
+    steps = step_tests(tau, controller, duration=0.05, directions=-np.ones(6))
+    assert [s['step_rad'] for s in steps] == [-0.01] * 6
+    assert all(s['overshoot_pct'] < 50 for s in steps)         # judged against the step down
 
 
 def _metrics(dev, torque):

@@ -28,7 +28,8 @@ from tau_haptics_ros.studies.grid import pose_case
 PAPER = load_params(config_path('lqr.yaml'))
 PAPER_PID = load_params(config_path('pid.yaml'))
 WORKSPACE = config_path('lqr_workspace.yaml')
-#: the grid pose where the paper's LQR settles slowest (0.111 s > 0.1 s) and turns most
+#: the grid pose where the paper's LQR turns most (its slowest settling, 0.111 s, was a step
+#: out of the box: the steps go toward it now)
 HARDEST = [0.025, 0.025, 0.025, -np.radians(10), np.radians(10), -np.radians(10)]
 
 
@@ -144,7 +145,7 @@ def test_at_rest_on_the_set_point_the_trajectory_changes_nothing(tau, kind):
 
 
 #: (controller, pose, parameter file, Table II met, the checks the paper's design fails)
-CASES = [('lqr', HARDEST, 'lqr.yaml', False, ('settling', 'tcp_orientation')),
+CASES = [('lqr', HARDEST, 'lqr.yaml', False, ('tcp_orientation',)),
          ('lqr', HARDEST, 'lqr_workspace.yaml', True, ()),
          ('pid', PID_HARD, 'pid.yaml', False, ('tcp_orientation',)),
          ('pid', PID_HARD, 'pid_workspace.yaml', True, ())]

@@ -18,7 +18,7 @@ from tau_haptics_ros.control.base import ControllerError
 from tau_haptics_ros.control.config import build_controller, load_params
 from tau_haptics_ros.control.loop import WallLoop
 from tau_haptics_ros.control.lqr import LqrWeights
-from tau_haptics_ros.control.requirements import TABLE_II
+from tau_haptics_ros.control.requirements import TABLE_II, step_directions
 from tau_haptics_ros.linear import linearize
 from tau_haptics_ros.resources import config_path
 from tau_haptics_ros.sim import scenario
@@ -118,13 +118,15 @@ def test_at_the_hardest_corner_the_tcp_weight_holds_the_orientation_on_the_reali
 
 
 def test_near_a_closure_singularity_a_step_leaves_the_designs_stable_region(tau):
-    """[-25, +25, -25 mm; +10, -10, -10 deg]: the grid's one step the realistic LQR fails.
+    """[-25, +25, -25 mm; +10, -10, -10 deg]: the step out of the box the realistic LQR fails.
 
     chain2_azimuth's +0.01 rad step of Table II takes the passive joints' closure Jacobian
     from a condition number of 29 (8.2 at home) to 81: the linear model there differs from
     the one at the pose by 6.8x in A's largest entry, and the sampled loop designed at the
     pose is unstable on it (spectral radius 1.009 joint-space, 1.022 with the TCP weight),
     the largest of the 12 step ends' (next: chain2_elevation's +step, 0.995 and 1.001).
+    That step's end lies 6.8 deg outside the box, a set-point the wall loop refuses; Table
+    II's step there goes down (step_directions), where the design stays stable.
     """
     from tau_haptics_ros.control import sampled
     pose = tau.workspace.check(tau.workspace.centre + tau.workspace.limits
@@ -146,9 +148,11 @@ def test_near_a_closure_singularity_a_step_leaves_the_designs_stable_region(tau)
                 radius[j, sign] = sampled.spectral_radius(linearize(tau, q), controller, 1)
         assert radius[2, 1] > 1.0 and radius[2, 1] == max(radius.values())
         assert sum(v > 1.0 for v in radius.values()) <= 2         # chain2 up, chain2_elevation
+        assert radius[2, -1] < 1.0        # the step toward the box: the one Table II takes
     q = model.q_full.copy()
     q[tau.actuated_idx[2]] += 0.01
     assert cond(kinematics.solve_closure(tau, q[tau.actuated_idx], q)) > 70
+    assert step_directions(tau, model.q_full)[2] == -1.0
 
 
 @pytest.mark.ros

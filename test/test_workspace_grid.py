@@ -8,6 +8,7 @@ experiment's. The cases run in this process, in local processes or on a Dask clu
 import numpy as np
 import pytest
 
+from tau_haptics_ros.control.requirements import step_directions
 from tau_haptics_ros.resources import urdf_path
 from tau_haptics_ros.sim import scenario
 from tau_haptics_ros.studies.grid import LIMITS, pose_case, run_grid, summarize
@@ -24,6 +25,10 @@ def test_a_case_is_the_experiment_at_the_pose(tau):
     assert case['tcp_rot_rad'] == max(metrics['tcp_max_rot_rad'])
     steps, checks = scenario.step_compliance(tau, loop)
     assert case['settling_s'] == max(s['settling_s'] for s in steps)
+    # at the corner some steps go down, toward the box, as step_directions has them
+    down = [s['step_rad'] < 0 for s in steps]
+    assert case['steps_down'] == sum(down) > 0
+    assert down == (step_directions(tau, loop.q_full) < 0).tolist()
     assert case['checks'] == {**checks, **metrics['disturbance_checks']}
     assert case['meets_table_ii'] == all(case['checks'].values())
     assert case['ratios']['tcp_rot_rad'] == case['tcp_rot_rad'] / LIMITS['tcp_rot_rad']
@@ -54,6 +59,7 @@ def test_a_case_that_cannot_run_is_counted_not_raised():
                                                     'tcp_rot_rad', 'overshoot_pct',
                                                     'torque_floor_nm')}}])
     assert summary['errors'] == 1 and summary['meets'] == 1 and summary['physics_limited'] == 0
+    assert summary['steps_down'] == 0               # the case that ran has none; the other none
     beyond = {**case, 'error': None, 'checks': {'torque_limit': False}, 'physics_limited': True,
               'ratios': {'torque_nm': 1.0}, 'torque_nm': 2.0,
               **{k: 0.0 for k in ('joint_dev_rad', 'tcp_dev_mm', 'tcp_rot_rad', 'settling_s',

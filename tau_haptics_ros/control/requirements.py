@@ -12,8 +12,8 @@ from .. import dynamics, kinematics
 from ..sim.closed_loop import run_closed_loop
 from ..sim.device import SUBSTEPS, WrenchProfile
 
-__all__ = ['TABLE_II', 'step_metrics', 'step_tests', 'step_checks', 'disturbance_metrics',
-           'disturbance_test', 'evaluate']
+__all__ = ['TABLE_II', 'step_metrics', 'step_directions', 'step_tests', 'step_checks',
+           'disturbance_metrics', 'disturbance_test', 'evaluate']
 
 TABLE_II = {
     'overshoot_pct': 2.0,
@@ -64,24 +64,60 @@ def _hold(mech, controller, q_act, start=None):
     controller.reset(q_act, q=start[mech.actuated_idx])
 
 
-def step_tests(mech, controller, step=STEP_RAD, duration=STEP_DURATION, substeps=SUBSTEPS,
-               q_full=None, config=None):
-    """Step of each joint's set-point alone by ``step`` rad, on the nonlinear plant.
+def _box_excess(mech, pose):
+    """How far ``pose`` lies outside the mechanism's workspace box, in half-widths (0 inside)."""
+    box = mech.workspace
+    rel = np.abs(np.asarray(pose, float) - box.centre) / box.limits - 1.0
+    return float(max(0.0, rel[list(box.axes)].max()))
 
-    From rest at ``q_full`` (every joint, rad; default home), the operating point, on the
-    device ``config`` (a DeviceConfig or preset name; None: ideal).
+
+def step_directions(mech, q_full=None, step=STEP_RAD):
+    """The sign (+1 or -1) of each actuated joint's Table II step from ``q_full``.
+
+    +1 (a step up by ``step`` rad) unless that step's end leaves the mechanism's workspace
+    box (``mech.workspace``: the set-points the wall loop accepts) and the step down leaves
+    it less (measured in half-widths of the box past its boundary): at a pose on the box's
+    boundary the step goes toward the set-points the product accepts. Inside the box, at
+    home for instance, every step is up. ``q_full``: every joint (rad), default home.
     """
     q_full = mech.q_home if q_full is None else np.asarray(q_full, float)
     q0 = q_full[mech.actuated_idx]
+    signs = []
+    for i in range(len(q0)):
+        excess = {}
+        for sign in (1.0, -1.0):
+            try:
+                pose, _ = kinematics.forward_kinematics(
+                    mech, q0 + sign * step * np.eye(len(q0))[i], q_full)
+                excess[sign] = _box_excess(mech, pose)
+            except ValueError:                                 # no assembly there
+                excess[sign] = float('inf')
+        signs.append(-1.0 if excess[1.0] > 0.0 and excess[-1.0] < excess[1.0] else 1.0)
+    return np.array(signs)
+
+
+def step_tests(mech, controller, step=STEP_RAD, duration=STEP_DURATION, substeps=SUBSTEPS,
+               q_full=None, config=None, directions=None):
+    """Step of each joint's set-point alone by ``step`` rad, on the nonlinear plant.
+
+    From rest at ``q_full`` (every joint, rad; default home), the operating point, on the
+    device ``config`` (a DeviceConfig or preset name; None: ideal). ``directions``: the
+    sign of each joint's step (default +1 for every joint; :func:`step_directions` gives
+    the ones toward the workspace). Each result carries its signed ``step_rad``.
+    """
+    q_full = mech.q_home if q_full is None else np.asarray(q_full, float)
+    q0 = q_full[mech.actuated_idx]
+    directions = np.ones(controller.n) if directions is None else np.asarray(directions, float)
     tau0 = controller.feedforward.copy()
     results = []
     for i, name in enumerate(controller.joint_names):
-        target = q0 + step * np.eye(controller.n)[i]
+        target = q0 + directions[i] * step * np.eye(controller.n)[i]
         _hold(mech, controller, target, q_full)
         run = run_closed_loop(mech, controller, duration, q0=q_full, substeps=substeps,
                               config=config)
         metrics = step_metrics(run['t'], run['q'][:, i], q0[i], target[i])
         metrics['joint'] = name
+        metrics['step_rad'] = float(directions[i] * step)
         metrics['max_torque_nm'] = float(np.abs(run['tau']).max())
         results.append(metrics)
     controller.set_feedforward(tau0)

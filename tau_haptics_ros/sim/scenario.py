@@ -20,7 +20,8 @@ from .. import dynamics, kinematics
 from ..control.config import load_params
 from ..control.loop import WallLoop
 from ..control.requirements import (PUSH_END, PUSH_N, PUSH_START, PUSH_STOP,
-                                    disturbance_metrics, step_checks, step_tests)
+                                    disturbance_metrics, step_checks, step_directions,
+                                    step_tests)
 from ..linear import linearize
 from ..resources import config_path
 from .closed_loop import run_device
@@ -284,10 +285,13 @@ def step_compliance(mech, loop, sensing='ideal'):
     """Table II's step-reference part for the loop's controller (offline, nonlinear plant).
 
     The steps start at rest at the loop's wall (its set-point's configuration), on the
-    ``sensing`` device (a preset name or DeviceConfig): the one the push ran on.
+    ``sensing`` device (a preset name or DeviceConfig): the one the push ran on; each toward
+    the workspace (:func:`~tau_haptics_ros.control.requirements.step_directions`: up, except
+    where a step up would leave the box of set-points the loop accepts and a step down less).
     """
     steps = step_tests(mech, loop.controller, q_full=loop.q_full,
-                       config=device_config(sensing))
+                       config=device_config(sensing),
+                       directions=step_directions(mech, loop.q_full))
     return steps, step_checks(steps)
 
 

@@ -4,8 +4,9 @@ At each pose of the mechanism's grid (:func:`~tau_haptics_ros.kinematics.workspa
 3 levels per axis, 729 poses for TAU; a mechanism of lower mobility, 3 levels on each
 coordinate it sets) the wall is put at the pose with the device at rest there, the paper's push
 is run through the wall loop (:func:`~tau_haptics_ros.sim.scenario.run_experiment`) and the
-0.01 rad step of each joint is run from rest at the pose
-(:func:`~tau_haptics_ros.sim.scenario.step_compliance`): the same as
+0.01 rad step of each joint is run from rest at the pose, toward the box (up, or down
+where up would leave it more: :func:`~tau_haptics_ros.control.requirements.step_directions`;
+:func:`~tau_haptics_ros.sim.scenario.step_compliance`): the same as
 ``experiment --pose``. A *policy* says where the LQR's model comes from:
 
 - ``redesign``: linearised at the pose (what the linearizer serves for a set-point there);
@@ -90,7 +91,9 @@ def pose_case(urdf, kind, pose, sensing='ideal', policy='redesign', params=None)
         ``pose``, ``kind``, ``meets_table_ii``, ``checks`` (per Table II check), the worst
         joint's ``overshoot_pct``, ``rise_s``, ``settling_s``, ``joint_dev_rad``, the worst
         axis' ``tcp_dev_mm`` and ``tcp_rot_rad``, ``torque_nm``, ``ratios`` (each / its
-        limit), ``faults`` (count), ``torque_floor_nm`` (the largest torque any controller
+        limit), ``faults`` (count), ``steps_down`` (the joints whose step goes down, toward
+        the box: :func:`~tau_haptics_ros.control.requirements.step_directions`),
+        ``torque_floor_nm`` (the largest torque any controller
         that holds the TCP still through the push needs there:
         :func:`~tau_haptics_ros.sim.scenario.torque_floor`), ``physics_limited`` (the
         torque limit failed and that floor is at or above it: no controller meets it), and
@@ -125,6 +128,7 @@ def pose_case(urdf, kind, pose, sensing='ideal', policy='redesign', params=None)
     checks = {**step_checks, **metrics['disturbance_checks']}
     floor = float(scenario.torque_floor(mech, loop.q_full, sensing=sensing).max())
     out.update(values)
+    out['steps_down'] = sum(s['step_rad'] < 0 for s in steps)
     out['torque_floor_nm'] = floor
     out['physics_limited'] = bool(not checks['torque_limit'] and
                                   floor >= float(loop.controller.torque_limits.min()))
@@ -143,7 +147,8 @@ def summarize(cases):
 
     Returns ``{'meets_table_ii_fraction', 'meets', 'failures' (per check: count),
     'physics_limited' (cases whose torque limit no controller can meet: see
-    :func:`pose_case`), 'errors', 'worst' ({pose, check, value, limit}: the largest value /
+    :func:`pose_case`), 'errors', 'steps_down' (of the cases' steps, those toward the box
+    that go down), 'worst' ({pose, check, value, limit}: the largest value /
     limit of any case),
     'worst_joint_dev_rad', 'worst_tcp_dev_mm', 'worst_tcp_rot_rad', 'worst_settling_s',
     'worst_overshoot_pct', 'worst_torque_floor_nm'}``.
@@ -164,6 +169,7 @@ def summarize(cases):
            'failures': failures,
            'physics_limited': sum(bool(c.get('physics_limited')) for c in cases),
            'errors': len(cases) - len(ran),
+           'steps_down': sum(c.get('steps_down', 0) for c in ran),
            'worst': None if worst is None else {
                'pose': worst[1]['pose'], 'check': worst[2],
                'value': worst[1][worst[2]], 'limit': LIMITS[worst[2]]}}
