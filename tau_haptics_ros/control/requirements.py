@@ -72,7 +72,7 @@ def _box_excess(mech, pose):
 
 
 def step_directions(mech, q_full=None, step=STEP_RAD):
-    """The sign (+1 or -1) of each actuated joint's Table II step from ``q_full``.
+    """Return the sign (+1 or -1) of each actuated joint's Table II step from ``q_full``.
 
     +1 (a step up by ``step`` rad) unless that step's end leaves the mechanism's workspace
     box (``mech.workspace``: the set-points the wall loop accepts) and the step down leaves
