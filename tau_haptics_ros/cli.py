@@ -28,6 +28,11 @@ robustness
     The wall controllers designed for the realistic device, on it, with a delay of 0 to 5
     control periods and an encoder 1, 2, 4 and 8 times coarser: stability (simulated, and
     the spectral radius of the linear sampled loop), deviation, stiffness, rest noise.
+compare
+    The conventional impedance wall (config/impedance.yaml) beside the LQR and the PIDs,
+    per sensing preset: its largest stiffness stable at 1 kHz (a sweep) and its penetration
+    under the 5 N press there; the position controllers' penetration, rendered stiffness and
+    stability under the same press.
 soak
     The three nodes as separate processes in free (real-time) mode on the realistic device,
     with busy processes beside them and a 5 N push every few seconds: was the wall lost?
@@ -552,8 +557,53 @@ def _experiment_move(args, kinds, progress, start):
     return 0 if all(e['arrived'] and e['meets_table_ii_push'] for e in entries) else 1
 
 
+def _experiment_touch(args):
+    """``experiment --scenario touch``: the plane wall touched, pressed, slid on, let go."""
+    import os
+    from .sim.touch import TOUCH_CONTROLLERS, touch_report
+    other = [name for name, value in (('--ros', args.ros), ('--move', args.move is not None),
+                                      ('--wrench', args.wrench is not None),
+                                      ('--params', args.params is not None),
+                                      ('--pose', args.pose is not None),
+                                      ('--gain-schedule', args.gain_schedule is not None),
+                                      ('--sensing both', args.sensing == 'both')) if value]
+    if other:
+        raise ValueError(f"--scenario touch runs offline, one device (--sensing ideal or "
+                         f"realistic), the wall at the TCP's home; drop {', '.join(other)}")
+    kinds = list(TOUCH_CONTROLLERS) if args.controller == 'all' else [args.controller]
+    progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
+    figure = args.figure or os.path.join(args.out, f'touch_{args.sensing}.png')
+    os.makedirs(os.path.dirname(figure) or '.', exist_ok=True)
+    report = touch_report(_load(args), kinds, args.sensing, figure, progress)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        rows = [('engagements', 'engagements'), ('releases', 'releases'),
+                ('max penetration (mm)', 'max_penetration_mm'), ('stable', 'stable'),
+                ('free-motion force (N)', 'free_motion_force_n'),
+                ('apparent mass (kg)', 'apparent_mass_kg'),
+                ('apparent damping (N s/m)', 'apparent_damping_n_s_per_m'),
+                ('bare mass along n (kg)', 'bare_mass_normal_kg'),
+                ('slide force (N)', 'slide_force_n'), ('slide (mm)', 'slide_mm'),
+                ('contact stiffness (N/mm)', 'contact_stiffness_n_per_mm')]
+        ran = report['controllers']
+        print(f"Touch scenario ({args.sensing} sensing)")
+        print(f"  {'':28}" + ''.join(f'{k.upper():>12}' for k in ran))
+        for label, key in rows:
+            print(f'  {label:28}' + ''.join(f'{_num(e[key]):>12.4g}' for e in ran.values()))
+        print(f"Figure: {report.get('figure')}")
+    # the position controllers must render the wall; the impedance baseline reports what it does
+    ok = all(e['stable'] and e['engagements'] == 1 and e['releases'] == 1
+             for k, e in report['controllers'].items() if k != 'impedance')
+    return 0 if ok else 1
+
+
 def _cmd_experiment(args):
     import time
+    if args.scenario == 'touch':
+        return _experiment_touch(args)
+    if args.controller == 'impedance':
+        raise ValueError("--controller impedance: the touch scenario's (--scenario touch)")
     kinds = ['lqr', 'pid'] if args.controller == 'all' else [args.controller]
     start = time.monotonic()
     progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
@@ -711,6 +761,20 @@ def _cmd_workspace(args):
     return 0
 
 
+def _cmd_compare(args):
+    from .studies.compare import RESOLUTION, SWEEP_DURATION, compare, format_compare
+    sensings = ('ideal', 'realistic') if args.sensing == 'all' else (args.sensing,)
+    resolution, duration = (0.1, 1.0) if args.quick else (RESOLUTION, SWEEP_DURATION)
+    progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
+    report = compare(_load(args), sensings, resolution=resolution, duration=duration,
+                     progress=progress)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(format_compare(report))
+    return 0
+
+
 def _cmd_soak(args):
     from .ros.soak import DEFAULT_REALTIME_PRIORITY, run_soaks
     kinds = ['lqr', 'pid'] if args.controller == 'all' else [args.controller]
@@ -805,7 +869,11 @@ def build_parser():
     exp = verbs.add_parser('experiment', help="the paper's experiment: Tables II and III")
     exp.add_argument('--ros', action='store_true',
                      help='run the nodes over ROS 2 and record rosbag2 files')
-    exp.add_argument('--controller', choices=('lqr', 'pid', 'all'), default='all')
+    exp.add_argument('--controller', choices=('lqr', 'pid', 'impedance', 'all'), default='all')
+    exp.add_argument('--scenario', choices=('paper', 'touch'), default='paper',
+                     help="'paper': the 5 N push on the wall held at a point (default); "
+                          "'touch': the plane wall (wall_mode plane) approached at 50 mm/s, "
+                          "pressed with 5 N, slid on for 10 mm and let go (offline)")
     exp.add_argument('--out', default='out', help='folder for bags and the figure (out/)')
     exp.add_argument('--figure', help='PNG of Figure 3 (default: in --out)')
     exp.add_argument('--sensing', choices=('ideal', 'realistic', 'both'), default='ideal',
@@ -892,6 +960,15 @@ def build_parser():
     grid.add_argument('--figure', help='PNG of the failures over the grid')
     grid.add_argument('--json', action='store_true', help='print one JSON object')
     grid.set_defaults(func=_cmd_workspace)
+
+    cmp = verbs.add_parser('compare', help='the impedance wall beside the LQR and the PIDs: '
+                                           'largest stable stiffness, penetration under 5 N')
+    cmp.add_argument('--sensing', choices=('ideal', 'realistic', 'all'), default='all')
+    cmp.add_argument('--urdf', help='URDF with loop closures (default: installed TAU)')
+    cmp.add_argument('--quick', action='store_true',
+                     help='a coarser sweep (10 %% resolution, 1 s per stiffness), for tests')
+    cmp.add_argument('--json', action='store_true', help='print one JSON object')
+    cmp.set_defaults(func=_cmd_compare)
 
     soak = verbs.add_parser('soak', help='the three nodes in real time under load, pushed')
     soak.add_argument('--seconds', type=float, default=60.0, help='simulated s (default 60)')

@@ -39,6 +39,16 @@ The parameters of the sampled-data designs (see control/lqr.py, estimator.py, sa
     through its Jacobian at the operating point, a translation of l theta weighing as a
     rotation of theta (control/lqr.py); 0 is the paper's, the joints alone.
 
+The impedance wall (``controller: impedance``, control/impedance.py; config/impedance.yaml),
+the conventional force-rendered baseline, designed on nothing (no linear model):
+
+``impedance.stiffness`` (N/m, default 300), ``impedance.damping`` (N s/m, default 0)
+    K and B of the force n (K d + B d') pushing the TCP out of the wall's half-space (d the
+    penetration along the set-point pose's z axis n), zero on the free side, through the TCP
+    Jacobian's transpose, with gravity compensation at the measured configuration. 300 N/m
+    lies under TAU's sampled-data bound at 1 kHz, 2 b_n / T = 332 N/m for its damping along
+    z (``python -m tau_haptics_ros compare``).
+
 And of the gains over the workspace (control/schedule.py):
 
 ``gain_schedule`` (path, read-only in the node, default '': none)
@@ -48,6 +58,19 @@ And of the gains over the workspace (control/schedule.py):
     file is refused at start-up unless it was built for this URDF's text and these design
     parameters (its key, :func:`~tau_haptics_ros.control.schedule.schedule_key`); PIDs, or
     an LQR with delay states or an estimator, refuse any schedule.
+
+And of the wall's shape (control/wall.py; LQR and PIDs):
+
+``wall_mode`` ('point' | 'plane', default 'point')
+    'point': the TCP held at the set-point's pose (the paper's). 'plane': the set-point's
+    position and z axis (the outward normal) are a plane; on its free side a proxy, a
+    mass-damper (``wall.proxy_mass`` kg, ``wall.proxy_damping`` N s/m) driven by the user's
+    force estimated from the model and the motion (a disturbance observer,
+    ``wall.observer_hz``, ``wall.friction_compensation``), is followed by position control;
+    at the plane the proxy stops (an impact braked within the motors' headroom) and is
+    held, slides along it (``wall.friction``), and lets go when the user pulls by more than
+    ``wall.release_force`` N (a new contact counts after ``wall.rearm_distance`` m off).
+    ``wall.orientation`` 'hold' | 'free' (``wall.proxy_inertia``, ``wall.proxy_rot_damping``).
 """
 
 import math
@@ -56,14 +79,18 @@ import yaml
 
 from .base import ControllerError
 from .estimator import KalmanSettings
+from .impedance import ImpedanceController, ImpedanceGains
 from .lqr import LqrController, LqrWeights
 from .pid import PidController, PidTargets
 from .sampled import ENCODER_RESOLUTION
+from .wall import ORIENTATIONS, WALL_MODES
 
 __all__ = ['DEFAULTS', 'RANGES', 'DESCRIPTIONS', 'READ_ONLY', 'ESTIMATORS', 'load_params',
            'flatten', 'validate_params', 'build_controller', 'lqr_weights', 'pid_targets',
-           'kalman_settings']
+           'kalman_settings', 'impedance_gains', 'CONTROLLERS']
 
+#: Accepted values of ``controller``.
+CONTROLLERS = ('lqr', 'pid', 'impedance')
 #: Accepted values of ``lqr.estimator``.
 ESTIMATORS = ('none', 'kalman')
 
@@ -99,6 +126,8 @@ DEFAULTS = {
     'pid.derivative_filter_n': 20.0,
     'pid.tracking_ratio': 1.0,
     'pid.reference_headroom': 0.0,
+    'impedance.stiffness': 300.0,
+    'impedance.damping': 0.0,
     'state_timeout': 0.05,
     'setpoint_speed': 0.2,
     'workspace.half_side': 0.0,      # m; 0: the URDF's <workspace> (may only narrow it)
@@ -110,6 +139,17 @@ DEFAULTS = {
     'fault.hold_time': 1.0,
     'fault.ramp_time': 1.0,
     'gain_schedule': '',             # path of a GainSchedule file; '': none
+    'wall_mode': 'point',            # 'point': the TCP held at the set-point; 'plane'
+    'wall.proxy_mass': 0.5,          # kg: apparent mass of the free side (plane)
+    'wall.proxy_damping': 10.0,      # N s/m: apparent damping of the free side
+    'wall.orientation': 'hold',      # 'hold' | 'free': the proxy's orientation
+    'wall.proxy_inertia': 1e-3,      # kg m^2 (free orientation)
+    'wall.proxy_rot_damping': 0.05,  # N m s/rad (free orientation)
+    'wall.release_force': 0.5,       # N: pulling away by more releases the contact
+    'wall.rearm_distance': 2e-4,     # m: off the plane before a new engagement counts
+    'wall.friction': 0.0,            # Coulomb coefficient of the sliding (0: frictionless)
+    'wall.observer_hz': 100.0,       # Hz: the force observer's low-pass
+    'wall.friction_compensation': False,  # the URDF's motor friction off the estimate
 }
 
 #: Parameters fixed at start-up (read-only in the node).
@@ -119,7 +159,9 @@ READ_ONLY = ('urdf', 'gain_schedule')
 #: (``ros2 param describe``); ranges come from :data:`RANGES`, enumerations from the text.
 DESCRIPTIONS = {
     'controller': "the control law: 'lqr' (the centralised LQR with integral action, the "
-                  "paper's MIMO design) or 'pid' (six independent 2-DOF PIDs, its SISO one)",
+                  "paper's MIMO design), 'pid' (six independent 2-DOF PIDs, its SISO one) or "
+                  "'impedance' (the conventional force-rendered wall, the baseline: "
+                  "impedance.*)",
     'urdf': 'URDF with loop closures; empty: the installed urdf/tau.urdf',
     'joint_names': "the actuated joints in command order (the URDF's actuated joints, in "
                    "its order); effort_controller/commands carries one torque per name",
@@ -168,6 +210,10 @@ DESCRIPTIONS = {
     'pid.reference_headroom': "fraction (0..1) of each joint's own motor headroom a set-point "
                               "change may use to accelerate the reference trajectory; 0: "
                               "the set-point as it is (the paper's law)",
+    'impedance.stiffness': 'N/m: K, the wall force per metre of penetration along the '
+                           "set-point pose's z axis (controller: impedance)",
+    'impedance.damping': 'N s/m: B, the wall force per m/s of penetration rate, only while '
+                         'penetrating and never pulling (controller: impedance)',
     'state_timeout': 's (steady clock) without a trusted joint state before the safe torque '
                      '(gravity holding only)',
     'setpoint_speed': 'rad/s: a new set-point is approached at this speed (fastest joint)',
@@ -186,6 +232,27 @@ DESCRIPTIONS = {
                       "empty: none. The LQR takes K interpolated at each new set-point from "
                       "it at once; refused at start-up if built for another URDF or other "
                       "design parameters"),
+    'wall_mode': ("'point' (the TCP held at the wall set-point's pose) or 'plane' (the "
+                  "set-point's position and z axis, the outward normal, define a plane: on "
+                  "its free side the device follows the user, at it position control holds "
+                  "the contact; control/wall.py)"),
+    'wall.proxy_mass': 'kg: plane wall, the apparent mass of the free side (the proxy)',
+    'wall.proxy_damping': 'N s/m: plane wall, the apparent damping of the free side',
+    'wall.orientation': ("plane wall: 'hold' (the TCP's orientation at take-over held) or "
+                         "'free' (driven by the estimated moment)"),
+    'wall.proxy_inertia': 'kg m^2: plane wall, the proxy\'s inertia (free orientation)',
+    'wall.proxy_rot_damping': ('N m s/rad: plane wall, the proxy\'s rotational damping (free '
+                               'orientation)'),
+    'wall.release_force': ('N: plane wall, the contact ends when the estimated force pulls '
+                           'away from the plane by more'),
+    'wall.rearm_distance': ('m: plane wall, the proxy leaves the plane by this before a new '
+                            'engagement is counted (hysteresis)'),
+    'wall.friction': ('plane wall, Coulomb coefficient of the virtual sliding friction (0: '
+                      'frictionless)'),
+    'wall.observer_hz': ("Hz: plane wall, cut-off of the force observer's low-pass (the "
+                         "user's force estimated from the model and the motion)"),
+    'wall.friction_compensation': ("plane wall: true takes the URDF's motor Coulomb friction "
+                                   "off the force estimate (a device with friction)"),
 }
 
 #: Accepted closed ranges of the numeric parameters (SI units), checked by
@@ -213,6 +280,8 @@ RANGES = {
     'pid.derivative_filter_n': (1.0, 1000.0),
     'pid.tracking_ratio': (0.01, 100.0),
     'pid.reference_headroom': (0.0, 1.0),
+    'impedance.stiffness': (1.0, 1e7),
+    'impedance.damping': (0.0, 1e4),
     'state_timeout': (1e-3, 10.0),
     'setpoint_speed': (1e-3, 10.0),
     'workspace.half_side': (0.0, 0.2),
@@ -223,6 +292,14 @@ RANGES = {
     'loss.settle_time': (0.0, 10.0),
     'fault.hold_time': (0.0, 60.0),
     'fault.ramp_time': (0.0, 60.0),
+    'wall.proxy_mass': (0.01, 100.0),
+    'wall.proxy_damping': (0.0, 1e4),
+    'wall.proxy_inertia': (1e-6, 1.0),
+    'wall.proxy_rot_damping': (0.0, 100.0),
+    'wall.release_force': (0.0, 100.0),
+    'wall.rearm_distance': (0.0, 0.01),
+    'wall.friction': (0.0, 10.0),
+    'wall.observer_hz': (0.1, 1000.0),
 }
 
 _UNITS = {
@@ -240,12 +317,18 @@ _UNITS = {
                       "of theta (1: Table II's 1 mm against 1 mrad)",
     'pid.reference_headroom': "fraction of each joint's own motor headroom a set-point "
                               "change may use (0: no reference trajectory, the paper's law)",
+    'impedance.stiffness': 'N/m (the wall stiffness K)',
+    'impedance.damping': 'N s/m (the wall damping B)',
     'pid.natural_frequency': 'rad/s', 'state_timeout': 's', 'setpoint_speed': 'rad/s',
     'workspace.half_side': "m (0: the URDF's <workspace>)",
     'workspace.half_angle': "rad (0: the URDF's <workspace>)", 'loss.deviation': 'rad',
     'loss.deviation_time': 's', 'loss.saturation_time': 's', 'loss.settle_time': 's',
     'fault.hold_time': 's',
     'fault.ramp_time': 's',
+    'wall.proxy_mass': 'kg', 'wall.proxy_damping': 'N s/m', 'wall.proxy_inertia': 'kg m^2',
+    'wall.proxy_rot_damping': 'N m s/rad', 'wall.release_force': 'N',
+    'wall.rearm_distance': 'm', 'wall.friction': '(Coulomb coefficient)',
+    'wall.observer_hz': 'Hz',
 }
 
 
@@ -302,8 +385,22 @@ def validate_params(params):
     if unknown:
         raise ControllerError(f'unknown parameters {unknown}; known: {sorted(DEFAULTS)}')
     out = {**DEFAULTS, **params}
-    if out['controller'] not in ('lqr', 'pid'):
-        raise ControllerError(f"controller: {out['controller']!r}, expected 'lqr' or 'pid'")
+    if out['controller'] not in CONTROLLERS:
+        raise ControllerError(f"controller: {out['controller']!r}, expected "
+                              f"{', '.join(repr(c) for c in CONTROLLERS)}")
+    if out['wall_mode'] not in WALL_MODES:
+        raise ControllerError(f"wall_mode: {out['wall_mode']!r}, expected one of "
+                              f"{', '.join(repr(m) for m in WALL_MODES)}")
+    if out['controller'] == 'impedance' and out['wall_mode'] != 'point':
+        raise ControllerError(f"wall_mode: {out['wall_mode']!r} with controller 'impedance', "
+                              f"expected 'point' (the impedance wall is a plane of its own: "
+                              f"the set-point's position and z axis)")
+    if out['wall.orientation'] not in ORIENTATIONS:
+        raise ControllerError(f"wall.orientation: {out['wall.orientation']!r}, expected one "
+                              f"of {', '.join(repr(m) for m in ORIENTATIONS)}")
+    if not isinstance(out['wall.friction_compensation'], bool):
+        raise ControllerError(f"wall.friction_compensation: "
+                              f"{out['wall.friction_compensation']!r}, expected true or false")
     if out['lqr.estimator'] not in ESTIMATORS:
         raise ControllerError(f"lqr.estimator: {out['lqr.estimator']!r}, expected one of "
                               f"{', '.join(repr(e) for e in ESTIMATORS)}")
@@ -370,8 +467,18 @@ def kalman_settings(params):
                           disturbance_noise=float(params['lqr.disturbance_noise']))
 
 
-def build_controller(params, model=None, anti_windup=True):
+def impedance_gains(params):
+    """Build the impedance wall's K (N/m) and B (N s/m) from flat parameters."""
+    return ImpedanceGains(stiffness=float(params['impedance.stiffness']),
+                          damping=float(params['impedance.damping']))
+
+
+def build_controller(params, model=None, anti_windup=True, mech=None):
     """Make the controller the parameters describe; design it on ``model`` if given.
+
+    The impedance wall needs no model (``model`` is only checked against its joints) but
+    the mechanism its law computes the TCP on: ``mech``, else it comes unbound
+    (:meth:`~tau_haptics_ros.control.impedance.ImpedanceController.bind`).
 
     Raises
     ------
@@ -389,6 +496,10 @@ def build_controller(params, model=None, anti_windup=True):
         controller = LqrController(names, period, limit, lqr_weights(params), model,
                                    anti_windup, delay_samples=delay,
                                    estimator=kalman_settings(params))
+    elif kind == 'impedance':
+        controller = ImpedanceController(names, period, limit, impedance_gains(params), mech)
+        if model is not None:
+            controller.check_model(model)
     else:
         controller = PidController(names, period, limit, pid_targets(params), model,
                                    anti_windup, delay_samples=delay)

@@ -62,6 +62,7 @@ from .base import ControllerError
 from .config import READ_ONLY, build_controller, validate_params
 from .schedule import (GainSchedule, design_params, require_schedulable,
                        schedule_key)
+from .wall import PlaneWall, ProxySettings, TouchFollower
 from .watch import FaultRamp, LossDetector, LossLimits
 
 __all__ = ['WallLoop', 'MODES']
@@ -110,7 +111,7 @@ class WallLoop:
         self.mech = mech
         self.params = self._checked(params)
         self.workspace = self._workspace(self.params)
-        self.controller = build_controller(self.params)
+        self.controller = build_controller(self.params, mech=mech)
         self.kind = self.controller.kind
         self.model = None                    # last accepted linear model (LQR design)
         self.setpoint = None                 # target, actuated joints (rad)
@@ -123,7 +124,7 @@ class WallLoop:
         self.last_q = self.last_qd = self.last_tau = None
         self.last_stamp = None               # s, of the last trusted state
         self.last_valid = None               # s, caller's clock, when it arrived
-        self.designed = False
+        self.designed = self.kind == 'impedance'     # a force law: it needs no model
         self.mode = 'waiting_for_state'
         self.fault = None                    # why the safe / holding torque is commanded
         self.rejected = None                 # why the last input was refused
@@ -139,6 +140,9 @@ class WallLoop:
         self._safe_tau = None                # gravity holding at the last start
         self.fallback = False                # the LQR waits for its model: PIDs hold
         self.schedule = None                 # LQR gains over the workspace (set_schedule)
+        self.plane = None                    # wall_mode plane: the set-point's PlaneWall
+        self.touch = None                    # its TouchFollower (the proxy), once running
+        self._touch_counts = (0, 0)          # engagements, releases of followers before
         # the URDF's limits of the actuated joints (a velocity limit of 0 means none)
         act = mech.actuated_idx
         self._lower = mech.model.lowerPositionLimit[act].copy()
@@ -205,12 +209,16 @@ class WallLoop:
         ``setpoint`` is the target's actuated joints (rad), ``setpoint_pose`` the wall
         set-point's TCP pose (m, rad; None while the loop holds where it took over).
         """
-        return {'controller': self.kind, 'mode': self.mode, 'ready': self.ready,
-                'fault': self.fault, 'rejected': self.rejected, **self.counts,
-                'faults_seen': self.faults[-10:],
-                'setpoint': None if self.setpoint is None else self.setpoint.tolist(),
-                'setpoint_pose': (None if self.setpoint_pose is None
-                                  else self.setpoint_pose.tolist())}
+        out = {'controller': self.kind, 'mode': self.mode, 'ready': self.ready,
+               'fault': self.fault, 'rejected': self.rejected, **self.counts,
+               'faults_seen': self.faults[-10:],
+               'setpoint': None if self.setpoint is None else self.setpoint.tolist(),
+               'setpoint_pose': (None if self.setpoint_pose is None
+                                 else self.setpoint_pose.tolist())}
+        if self.params['wall_mode'] == 'plane':
+            # the plane wall's state: its plane, the proxy, contact and the counts
+            out['wall'] = None if self.touch is None else self.touch.describe()
+        return out
 
     # -- inputs -------------------------------------------------------------------------
     def set_model(self, model):
@@ -222,7 +230,7 @@ class WallLoop:
             The model or the design is unusable; the previous gains stay.
         """
         try:
-            candidate = build_controller(self.params)
+            candidate = build_controller(self.params, mech=self.mech)
             candidate.check_model(model)
             if self.kind == 'lqr':
                 model = self._with_jacobian(model, candidate)
@@ -345,6 +353,11 @@ class WallLoop:
             if self.setpoint_pose is not None and np.allclose(pose, self.setpoint_pose, rtol=0.0,
                                                               atol=SAME_POSE):
                 return self._rearm()
+            if self.params['wall_mode'] == 'plane':
+                self._set_plane(PlaneWall(pose))
+                self._rearm()
+                self.setpoint_pose = pose.copy()
+                return True
             q_full = kinematics.inverse_kinematics(self.mech, pose, q_guess=self.q_full)
             candidate = None
             if self.kind == 'pid':
@@ -377,7 +390,8 @@ class WallLoop:
             values and gains stay.
         """
         try:
-            fixed = [k for k in READ_ONLY if k in changes and changes[k] != self.params[k]]
+            fixed = [k for k in READ_ONLY + ('wall_mode',)
+                     if k in changes and changes[k] != self.params[k]]
             if fixed:
                 raise ControllerError(f'{", ".join(fixed)}: fixed at start-up (read-only), '
                                       f'stays {[self.params[k] for k in fixed]}')
@@ -389,7 +403,7 @@ class WallLoop:
                                       f'for the present values; build one for the new ones '
                                       f'and restart with it')
             workspace = self._workspace(params)
-            candidate = build_controller(params)
+            candidate = build_controller(params, mech=self.mech)
             scheduled = (candidate.kind == 'lqr' and self.schedule is not None
                          and self.setpoint_pose is not None and not self._model_at_setpoint())
             if scheduled:
@@ -407,8 +421,13 @@ class WallLoop:
         self.params = params
         self.workspace = workspace
         self.kind = candidate.kind
+        if self.touch is not None:          # the proxy's new wall.* parameters
+            self._keep_counts()
+            self.touch = self._make_follower(self.touch.q_ref.copy())
         if self.kind == 'pid':
             designed = self.setpoint is not None
+        elif self.kind == 'impedance':
+            designed = True
         else:
             designed = self.model is not None or scheduled
         self.fallback = False
@@ -488,6 +507,8 @@ class WallLoop:
         else:
             if self._ramp is not None:
                 self._advance_reference()
+            elif self.plane is not None:
+                self._follow(q)
             self._bound_reference_speed()
             tau = self.controller.law(q, qd, t)      # q, qd checked above
             self.fault = self.controller.fault
@@ -505,6 +526,8 @@ class WallLoop:
                     self.mode = 'waiting_for_model'
                     self.fault = ('waiting for a linear model (linear_model/*) to design the '
                                   'LQR; PIDs hold the set-point meanwhile')
+                if self.touch is not None:
+                    self.touch.sent(tau)         # the force observer's applied torque
         self.rejected = None
         self.last_q, self.last_qd, self.last_tau = q, qd, tau
         return tau
@@ -538,7 +561,10 @@ class WallLoop:
         elif self._held_from is None:
             self._held_from = t
         if self._held_from is not None and t - self._held_from >= self.loss.limits.settle_s:
-            lost = self.loss.update(t, q, self.setpoint, self.controller.saturated)
+            # the impedance wall lets the device move (and sink F / K into the wall): no
+            # joint deviation is a lost wall for it, only the torque held at the limit
+            held = q if self.kind == 'impedance' else self.setpoint
+            lost = self.loss.update(t, q, held, self.controller.saturated)
             if lost is not None:
                 return lost
         else:
@@ -605,6 +631,122 @@ class WallLoop:
         self._fault_ramp = None
         return True
 
+    # -- the plane wall (wall_mode: plane, control/wall.py) -------------------------------
+    def _set_plane(self, plane):
+        """Take a new plane; a running proxy behind it is brought onto it at the bounded speed."""
+        if self.taking_over or self.touch is None:
+            self._keep_counts()
+            self.plane = plane          # the next start (or the approach's end) takes it
+            self.touch = None
+            return
+        old = self.plane
+        self.plane = plane
+        try:
+            start = self.touch.q_ref.copy()
+            if plane.distance(kinematics.tcp_pose(self.mech, start)[:3]) >= 0.0:
+                self._keep_counts()
+                self.touch = self._make_follower(start)
+                return
+            q_full, candidate = self._plane_target(start)
+        except (ValueError, kinematics.KinematicsError, ControllerError):
+            self.plane = old
+            raise
+        self._keep_counts()
+        self.touch = None                # made again when the approach ends
+        self._set_target(q_full, candidate)
+
+    def _keep_counts(self):
+        if self.touch is not None:
+            proxy = self.touch.proxy
+            self._touch_counts = (proxy.engagements, proxy.releases)
+
+    def _plane_target(self, q_full):
+        """Return (configuration, controller or None) of the proxy's start at ``q_full``.
+
+        The TCP's pose there, moved onto the plane if it is behind it (by inverse
+        kinematics); PIDs are designed there (or stand in for an LQR without a model).
+        """
+        pose = kinematics.tcp_pose(self.mech, q_full)
+        depth = self.plane.distance(pose[:3])
+        if depth < 0.0:
+            pose[:3] -= depth * self.plane.normal
+            q_full = kinematics.inverse_kinematics(self.mech, pose, q_guess=q_full)
+        candidate = None
+        if self.kind == 'pid':
+            candidate = build_controller(self.params, linearize(self.mech, q_full))
+        elif not self.designed:
+            candidate, self.fallback = self._fallback_pid(q_full), True
+        return q_full, candidate
+
+    def _start_plane(self, q, qd, hold, running, continued):
+        """Start the plane wall at the measured state: the proxy at the TCP, free side."""
+        self.controller.set_feedforward(hold)
+        self.last_q, self.last_qd = q, qd
+        self._keep_counts()
+        self.touch = None
+        try:
+            q_full, candidate = self._plane_target(self.q_measured.copy())
+        except kinematics.KinematicsError as err:
+            raise ControllerError(f'plane wall: the TCP cannot be put on the plane: '
+                                  f'{err}') from err
+        self.reference = q.copy()
+        self._set_target(q_full, candidate)
+        if running:
+            self.controller.reset(self.reference, q, qd, continued)
+
+    def _make_follower(self, q_full):
+        follower = TouchFollower(self.mech, self.plane, ProxySettings.from_params(self.params),
+                                 self.period, q_full,
+                                 (self.workspace.centre[:3], self.workspace.half_sides),
+                                 int(self.params['delay_samples']),
+                                 self.controller.torque_limits)
+        follower.proxy.engagements, follower.proxy.releases = self._touch_counts
+        return follower
+
+    def _follow(self, q):
+        """Move the reference with the proxy (one period); the controller tracks it."""
+        touch = self.touch
+        if touch is None:
+            try:
+                touch = self.touch = self._make_follower(self.q_full)
+            except ControllerError:      # the approach ended behind a newer plane
+                try:
+                    self._set_target(*self._plane_target(self.q_full))
+                except (kinematics.KinematicsError, ControllerError) as err:
+                    self.fault = f'plane wall: the TCP cannot be put on the plane: {err}'
+                return
+        ref = touch.step(q)
+        self.reference = self.setpoint = ref
+        self.q_full = touch.q_ref
+        self._track_moving(ref, *touch.rates())
+        self.mode = 'holding'
+
+    def _track_moving(self, ref, rate, accel):
+        """Hand the controller a moving reference (rad, rad/s, rad/s^2), without lag.
+
+        ``track`` puts a reference's move through the integrator (set-point weight b = 0:
+        no kick at a set-point step), which a ramp then lags by v K_q / K_i (5 mrad at
+        0.5 rad/s for the LQR): for the proxy's motion the whole error acts instead (b = 1;
+        the PIDs' derivative too, c = 1), the LQR's velocity gain on qd - r' (K_v r' fed
+        forward), and the reference's inverse dynamics M r'' + D r' fed forward with the
+        gravity at the reference. The gains are the designed ones.
+        """
+        controller, touch = self.controller, self.touch
+        extra = touch.mass @ accel + touch.damping @ rate
+        if controller.kind == 'lqr':             # (PIDs stand in while an LQR waits)
+            # LqrController.track without its integral shift (b = 1 for the moving
+            # reference): the set-point moves, and the Kalman estimate of q - r with it
+            estimator = controller.estimator
+            if estimator is not None and controller.trajectory is None:
+                estimator.shift(ref - controller.setpoint)
+            controller.setpoint = ref
+            n = controller.n
+            extra += controller.gain[:, n:2 * n] @ rate
+        else:
+            controller.track(ref)
+            controller.origin = ref                 # b = c = 1 about the moving reference
+        controller.set_feedforward(touch.gravity + extra)
+
     # -- internals ----------------------------------------------------------------------
     def reject_setpoint(self, reason):
         """Count a set-point refused before it reached the loop (not a pose, another frame)."""
@@ -653,6 +795,9 @@ class WallLoop:
         self.fault = None
         self.loss.reset()
         self._held_from = None
+        if self.plane is not None:
+            self._start_plane(q, qd, hold, running, continued)
+            return
         if self.setpoint is None:
             # nothing to hold yet: hold here
             self.controller.set_feedforward(hold)
