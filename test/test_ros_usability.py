@@ -189,8 +189,14 @@ def test_each_node_reports_on_diagnostics(ros_node, nodes):
     ros_node.create_subscription(DiagnosticArray, '/diagnostics', on, 50)
     names = {'wall_controller: wall', 'linearizer: linear model',
              'tau_sim: simulated device'}
+
+    def stepped():
+        # tau_sim's first 'running' status goes out at once, before its first step: wait
+        # for one that has stepped (the next change or the 1 Hz timer)
+        last = {kv.key: kv.value for kv in seen['tau_sim: simulated device'][-1].values}
+        return int(last.get('steps', 0)) > 0
     assert _spin(executor, lambda: names <= set(seen) and
-                 all(len(seen[n]) >= 2 for n in names), 15.0), sorted(seen)
+                 all(len(seen[n]) >= 2 for n in names) and stepped(), 15.0), sorted(seen)
     # before the device ran: the controller and the device wait, each saying for what
     assert initial['wall_controller'][0] == DiagnosticStatus.WARN
     assert 'joint_states' in initial['wall_controller'][1]
