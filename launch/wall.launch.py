@@ -1,12 +1,13 @@
 """Bring up the stiff virtual wall: linearizer, wall_controller and (simulated) tau_sim.
 
-    ros2 launch tau_haptics_ros wall.launch.py [controller:=lqr|pid]
+    ros2 launch tau_haptics_ros wall.launch.py [controller:=lqr|pid|impedance]
         [sensing:=realistic|ideal] [sim:=true|false] [sim_mode:=lockstep|free]
         [duration:=SECONDS]
 
-``controller``: the wall controller's design (default ``lqr``); ``sensing``: the device it
-is designed for (default ``realistic``: ``config/<controller>_realistic.yaml``; ``ideal``:
-``config/<controller>.yaml``), and with the simulator the simulated device's preset;
+``controller``: the wall controller's design (default ``lqr``; ``impedance``: the
+conventional force-rendered wall, ``config/impedance.yaml`` on either device); ``sensing``:
+the device it is designed for (default ``realistic``: ``config/<controller>_realistic.yaml``;
+``ideal``: ``config/<controller>.yaml``), and with the simulator the simulated device's preset;
 ``sim``: ``true`` (default) runs ``tau_sim`` (``config/tau_sim.yaml``, the paper's push in
 lockstep), which publishes ``/clock``, and the other nodes on it (``use_sim_time``);
 ``false`` is the real-device variant: no tau_sim, the device's ros2_control
@@ -49,7 +50,8 @@ def generate_launch_description():
             'controller', default_value=system.CONTROLLERS[0],
             choices=list(system.CONTROLLERS),
             description="The wall controller's design: the LQR with integral action (the "
-                        "paper's MIMO design) or six 2-DOF PIDs (SISO)"),
+                        "paper's MIMO design), six 2-DOF PIDs (SISO) or the impedance "
+                        "(force-rendered) wall, the baseline"),
         DeclareLaunchArgument(
             'sensing', default_value=system.SENSINGS[0], choices=list(system.SENSINGS),
             description='The device the controller is designed for (realistic: encoder '

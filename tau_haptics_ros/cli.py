@@ -561,20 +561,29 @@ def _experiment_touch(args):
     """``experiment --scenario touch``: the plane wall touched, pressed, slid on, let go."""
     import os
     from .sim.touch import TOUCH_CONTROLLERS, touch_report
-    other = [name for name, value in (('--ros', args.ros), ('--move', args.move is not None),
+    other = [name for name, value in (('--move', args.move is not None),
                                       ('--wrench', args.wrench is not None),
                                       ('--params', args.params is not None),
                                       ('--pose', args.pose is not None),
                                       ('--gain-schedule', args.gain_schedule is not None),
                                       ('--sensing both', args.sensing == 'both')) if value]
     if other:
-        raise ValueError(f"--scenario touch runs offline, one device (--sensing ideal or "
+        raise ValueError(f"--scenario touch runs one device (--sensing ideal or "
                          f"realistic), the wall at the TCP's home; drop {', '.join(other)}")
-    kinds = list(TOUCH_CONTROLLERS) if args.controller == 'all' else [args.controller]
     progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
-    figure = args.figure or os.path.join(args.out, f'touch_{args.sensing}.png')
+    figure = args.figure or os.path.join(args.out, f"touch_{args.sensing}"
+                                         f"{'_ros' if args.ros else ''}.png")
     os.makedirs(os.path.dirname(figure) or '.', exist_ok=True)
-    report = touch_report(_load(args), kinds, args.sensing, figure, progress)
+    if args.ros:
+        # the nodes (lqr, pid, impedance) in lockstep, each run's bag in --out, every number
+        # from it
+        from .ros.touch import ROS_TOUCH_CONTROLLERS, ros_touch_report
+        kinds = list(ROS_TOUCH_CONTROLLERS) if args.controller == 'all' else [args.controller]
+        report = ros_touch_report(_load(args), kinds, args.sensing, args.out, figure,
+                                  progress)
+    else:
+        kinds = list(TOUCH_CONTROLLERS) if args.controller == 'all' else [args.controller]
+        report = touch_report(_load(args), kinds, args.sensing, figure, progress)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -587,7 +596,7 @@ def _experiment_touch(args):
                 ('slide force (N)', 'slide_force_n'), ('slide (mm)', 'slide_mm'),
                 ('contact stiffness (N/mm)', 'contact_stiffness_n_per_mm')]
         ran = report['controllers']
-        print(f"Touch scenario ({args.sensing} sensing)")
+        print(f"Touch scenario ({args.sensing} sensing{', over ROS 2' if args.ros else ''})")
         print(f"  {'':28}" + ''.join(f'{k.upper():>12}' for k in ran))
         for label, key in rows:
             print(f'  {label:28}' + ''.join(f'{_num(e[key]):>12.4g}' for e in ran.values()))
@@ -873,7 +882,8 @@ def build_parser():
     exp.add_argument('--scenario', choices=('paper', 'touch'), default='paper',
                      help="'paper': the 5 N push on the wall held at a point (default); "
                           "'touch': the plane wall (wall_mode plane) approached at 50 mm/s, "
-                          "pressed with 5 N, slid on for 10 mm and let go (offline)")
+                          "pressed with 5 N, slid on for 10 mm and let go (with --ros: the "
+                          "LQR and the PIDs through the nodes, computed from the bags)")
     exp.add_argument('--out', default='out', help='folder for bags and the figure (out/)')
     exp.add_argument('--figure', help='PNG of Figure 3 (default: in --out)')
     exp.add_argument('--sensing', choices=('ideal', 'realistic', 'both'), default='ideal',

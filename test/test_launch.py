@@ -160,8 +160,10 @@ def test_node_set_of_each_variant(controller, sensing, sim):
     specs = {spec.name: spec for spec in system.node_specs(controller, sensing, sim)}
     expected = ['linearizer', 'wall_controller'] + (['tau_sim'] if sim else [])
     assert list(specs) == expected
+    # the impedance wall's one file serves either device (a law designed for no model)
     assert specs['wall_controller'].parameter_files == (
-        scenario.controller_file(controller, sensing),)
+        'impedance.yaml' if controller == 'impedance'
+        else scenario.controller_file(controller, sensing),)
     assert specs['linearizer'].parameter_files == ('linearizer.yaml',)
     for name in ('linearizer', 'wall_controller'):
         assert specs[name].parameter_dict == ({'use_sim_time': True} if sim else {})
@@ -174,7 +176,8 @@ def test_node_set_of_each_variant(controller, sensing, sim):
 
 def test_variant_errors_name_the_choices():
     """An unknown controller, sensing or node is refused with the values allowed."""
-    with pytest.raises(ValueError, match=r"controller: expected one of \('lqr', 'pid'\)"):
+    with pytest.raises(ValueError,
+                       match=r"controller: expected one of \('lqr', 'pid', 'impedance'\)"):
         system.node_specs('mpc')
     with pytest.raises(ValueError, match='sensing: expected one of'):
         system.node_specs('lqr', 'noisy')
@@ -294,7 +297,7 @@ def test_launch_arguments_declared(launch_module):
     declared = {entity.name: entity for entity in description.entities
                 if isinstance(entity, _DeclareLaunchArgument)}
     assert {name: (arg.default_value, arg.choices) for name, arg in declared.items()} == {
-        'controller': ('lqr', ['lqr', 'pid']),
+        'controller': ('lqr', ['lqr', 'pid', 'impedance']),
         'sensing': ('realistic', ['realistic', 'ideal']),
         'sim': ('true', ['true', 'false']),
         'sim_mode': ('', ['', 'lockstep', 'free']),

@@ -86,6 +86,32 @@ def test_lqr_node_designs_on_the_linearizer_model(tau, ros_node, tmp_path):
         assert len(probe.commands) == 10
 
 
+def test_impedance_node_from_its_parameter_file_renders_the_wall(tau, ros_node, tmp_path):
+    """``--params-file config/impedance.yaml``: the offline loop's commands, pushing out."""
+    log = tmp_path / 'impedance.log'
+    wall = [0.0, 0.0, 0.005, 0.0, 0.0, 0.0]       # 5 mm above home: the states 5 mm deep
+    with node_process('tau_haptics_ros.ros.wall_controller', '--params-file',
+                      str(config_path('impedance.yaml')), *LOCKSTEP, log_path=log):
+        probe = Probe(ros_node, tau)
+        assert probe.wait_for_node(30.0), log.read_text()
+        msg = PoseStamped(pose=array_to_pose_msg(wall))
+        msg.header.frame_id = 'world'
+        probe.setpoint_pub.publish(msg)
+        assert probe.spin_until(lambda: (probe.status or {}).get('setpoint_pose') is not None,
+                                10.0), log.read_text()
+        loop = WallLoop(tau, load_params(config_path('impedance.yaml')))
+        loop.set_target_pose(wall)
+        states = list(_states(tau, 10))
+        _lockstep(probe, loop, tau, states)
+        assert probe.spin_until(lambda: probe.status.get('mode') == 'holding', 5.0)
+    status = probe.status
+    assert status['controller'] == 'impedance' and status['designed'] and status['ready']
+    assert status['fault'] is None and status['faults'] == 0
+    commands = np.array(probe.commands)
+    assert commands.shape == (10, 6) and np.all(np.isfinite(commands))
+    assert 4e-3 < loop.controller.penetration < 6e-3 and loop.controller.normal_force > 1.0
+
+
 def test_a_gain_schedule_made_for_other_weights_stops_the_node_at_start_up(tau, tmp_path):
     """The node exits with the reason, naming the weight that differs; no command is sent."""
     import subprocess

@@ -44,6 +44,7 @@ TOPICS = {
     '/joint_commands': (JointState, 'sensor_msgs/msg/JointState', False),
     '/tcp_pose': (PoseStamped, 'geometry_msgs/msg/PoseStamped', True),
     '/tcp_wrench': (WrenchStamped, 'geometry_msgs/msg/WrenchStamped', False),
+    '/tau_sim/handle_wrench': (WrenchStamped, 'geometry_msgs/msg/WrenchStamped', True),
     '/clock': (Clock, 'rosgraph_msgs/msg/Clock', True),
     '/wall_setpoint': (PoseStamped, 'geometry_msgs/msg/PoseStamped', False),
     '/linear_model/A': (Float64MultiArray, 'std_msgs/msg/Float64MultiArray', True),
@@ -303,7 +304,8 @@ def experiment_commands(kind, controller_params=None, sim_params=None, sim_args=
 
 def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, timeout=120.0,
                        progress=None, sim_args=(), pose=None, node_args=None, name=None,
-                       linearizer=None, during=None, sensing='ideal'):
+                       linearizer=None, during=None, sensing='ideal', setpoint=None,
+                       ready=None):
     """Run the experiment for one controller over ROS 2; return the bag path and a summary.
 
     Parameters
@@ -337,8 +339,17 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
     sensing : {'ideal', 'realistic'}
         The system description's variant (:func:`.system.node_specs`): the controller's
         default file and tau_sim's preset (``sim_args`` go over it).
+    setpoint : array_like, optional
+        The wall set-point published (TCP pose, m and rad), when it is not ``pose`` (the
+        touch scenario: the device starts off the wall); default ``pose``.
+    ready : callable, optional
+        ``ready(status)``: whether the wall controller's status (parsed) lets tau_sim start;
+        default its ``ready`` (a plane wall has no set-point in joints before the first
+        state: the touch scenario asks for the plane held and the law designed).
 
-    The nodes' command lines are :func:`experiment_commands`'.
+    The nodes' command lines are :func:`experiment_commands`'. With a hand on the device
+    (tau_sim's status ``hand``) the run also waits for one ``/tau_sim/handle_wrench`` per
+    period.
     """
     say = progress or (lambda line: None)
     out_dir = pathlib.Path(out_dir)
@@ -373,7 +384,8 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
             procs.append(start_node(commands['wall_controller'], log_dir, 'wall_controller',
                                     env))
             say(f'{name}: started {"linearizer and " if linearizer else ""}wall_controller')
-            home = PoseStamped(pose=array_to_pose_msg([0.0] * 6 if pose is None else pose))
+            held = pose if setpoint is None else setpoint
+            home = PoseStamped(pose=array_to_pose_msg([0.0] * 6 if held is None else held))
             home.header.frame_id = 'world'
             last_pub = [0.0]
 
@@ -382,7 +394,7 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
                     setpoint_pub.publish(home)
                     last_pub[0] = time.monotonic()
                 status = recorder.status('/wall_controller/status')
-                return bool(status and status['ready'])
+                return bool(status and (status['ready'] if ready is None else ready(status)))
             wait_for(controller_ready, 60.0, 'the wall controller was not ready')
             say(f'{kind}: wall_controller ready (holding the TCP at home); starting tau_sim')
             procs.append(start_node(commands['tau_sim'], log_dir, 'tau_sim', env))
@@ -403,8 +415,14 @@ def run_ros_experiment(kind, out_dir, controller_params=None, sim_params=None, t
             # every state (steps + the initial one) and its answer, however late the
             # recorder's share of the CPU brings them in (a lockstep run loses none)
             states = status['steps'] + 1
-            if not spin_until(executor, lambda: recorder.has(states), 15.0):
-                counts = {t: recorder.counts[t] for t in PER_STATE}
+            # and, with a hand, its wrench over each period (one fewer: none after the last)
+            wrenches = status['steps'] if status.get('hand') else 0
+
+            def complete():
+                return (recorder.has(states)
+                        and recorder.has(wrenches, ('/tau_sim/handle_wrench',)))
+            if not spin_until(executor, complete, 15.0):
+                counts = {t: recorder.counts[t] for t in (*PER_STATE, '/tau_sim/handle_wrench')}
                 raise RuntimeError(f'{kind}: the recording lost messages of the lockstep run: '
                                    f'{states} states, recorded {counts}; logs in {log_dir}')
         finally:

@@ -10,8 +10,10 @@ One description of the running system, read by everything that starts it:
 
 So what the tests start is what the launch file starts. A variant is chosen by
 
-``controller`` (``'lqr'`` | ``'pid'``)
-    the wall controller's design: its parameter file ``config/<controller>.yaml``;
+``controller`` (``'lqr'`` | ``'pid'`` | ``'impedance'``)
+    the wall controller's design: its parameter file ``config/<controller>.yaml``
+    (``impedance``: the conventional force-rendered wall, the baseline; one file for either
+    device, and the linearizer runs beside it unused, as beside the PIDs);
 ``sensing`` (``'realistic'`` | ``'ideal'``)
     the device the controller is designed for and, with the simulator, the simulated
     device's preset: ``realistic`` takes ``config/<controller>_realistic.yaml``;
@@ -38,8 +40,9 @@ __all__ = ['PACKAGE_NAME', 'CONTROLLERS', 'SENSINGS', 'SIM_MODES', 'NODE_NAMES',
            'NodeSpec', 'NODES', 'controller_file', 'node_specs', 'node_spec',
            'parameter_paths', 'parameter_argument', 'node_command', 'launch_arguments']
 
-#: The wall controller's designs (``controller`` of :func:`node_specs`).
-CONTROLLERS = ('lqr', 'pid')
+#: The wall controller's designs (``controller`` of :func:`node_specs`): the paper's position
+#: controllers and the impedance wall (control/impedance.py, ``wall_mode: point`` only).
+CONTROLLERS = ('lqr', 'pid', 'impedance')
 #: The devices a design is made for (``sensing``): the first is the default.
 SENSINGS = ('realistic', 'ideal')
 #: Every node of the system, in the order it is started.
@@ -98,18 +101,21 @@ def controller_file(controller, sensing):
 
     Parameters
     ----------
-    controller : {'lqr', 'pid'}
+    controller : {'lqr', 'pid', 'impedance'}
     sensing : {'realistic', 'ideal'}
 
     Returns
     -------
     str
         ``'<controller>.yaml'`` for the ideal device, ``'<controller>_realistic.yaml'``
-        for the realistic one (as :func:`tau_haptics_ros.sim.scenario.controller_file`).
+        for the realistic one (as :func:`tau_haptics_ros.sim.scenario.controller_file`);
+        ``'impedance.yaml'`` for either (a law designed for no device model).
     """
     _check_choice('controller', controller, CONTROLLERS)
     _check_choice('sensing', sensing, SENSINGS)
-    return f'{controller}.yaml' if sensing == 'ideal' else f'{controller}_{sensing}.yaml'
+    if controller == 'impedance' or sensing == 'ideal':
+        return f'{controller}.yaml'
+    return f'{controller}_{sensing}.yaml'
 
 
 #: tau_sim's run modes (``sim_mode`` of :func:`node_specs`).
@@ -121,7 +127,7 @@ def node_specs(controller='lqr', sensing='realistic', sim=True, sim_mode=None, d
 
     Parameters
     ----------
-    controller : {'lqr', 'pid'}
+    controller : {'lqr', 'pid', 'impedance'}
         The wall controller's design.
     sensing : {'realistic', 'ideal'}
         The device: the controller's file designed for it, and tau_sim's preset.

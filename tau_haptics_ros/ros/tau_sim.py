@@ -62,7 +62,12 @@ velocity); the passive joints', ``tcp_pose`` and the status are the simulation's
 analysis. The status adds ``sensing``, ``physics_engine`` (``native``: the simulator's C++
 hot path, ``python`` where it is not built), ``at_stops`` (joints at a URDF limit now),
 ``stop_events`` and ``assembly_changed_s`` (simulated time the device left the assembly
-branch it started on, or null).
+branch it started on, or null). With a hand (``hand`` in the status), ``tau_sim/handle_wrench``
+(geometry_msgs/WrenchStamped, world frame, at the TCP) gives the wrench that acted on the
+handle over each period (the hand's coupling force, mean over the period's physics steps,
+with any scripted moments and ``tcp_wrench``), stamped with the state that period
+followed: one per period, after the device's step (in free mode only while it has
+subscribers).
 
 Parameters: ``urdf``, ``initial_pose`` (the TCP pose [px, py, pz, alpha, beta, gamma], m and
 rad, the device starts at rest at, inside the mechanism's workspace; unset: the TCP's home),
@@ -70,7 +75,13 @@ rad, the device starts at rest at, inside the mechanism's workspace; unset: the 
 ``duration`` (s of simulated time, 0 = forever), ``wait_for_subscribers`` (start once
 ``joint_states`` has this many subscribers and a commands publisher exists), ``start_timeout``
 (s), the scripted disturbance ``disturbance.start_times`` (s) with
-``disturbance.wrenches`` (6 values per start time: fx fy fz mx my mz, N and N m), and the
+``disturbance.wrenches`` (6 values per start time: fx fy fz mx my mz, N and N m), or
+``scenario`` ``touch`` in their place (sim/touch.py's user: the hand approaches the plane
+wall at ``touch.wall_pose``, unset the TCP's home, from 20 mm off it at 50 mm/s, presses
+5 N, slides 10 mm and pulls away; the device starts at rest at the hand, ``initial_pose``
+unset, with the preset's hand or sim/hand.py's; the status adds ``touch``: the wall pose,
+when the user felt the wall ``t_touch_s``, the script's ``phase``, its start, normal and
+tangent), and the
 process's scheduling ``niceness`` and ``realtime_priority`` (see :mod:`.runner`; the status's
 ``scheduling`` says whether they were granted).
 """
@@ -98,6 +109,7 @@ from ..mechanism import Mechanism
 from ..resources import urdf_path
 from ..sim.device import SUBSTEPS, VirtualDevice, WrenchProfile
 from ..sim.sensing import PRESETS, device_config
+from ..sim.touch import touch_device_config, touch_start
 from ..visual import WORLD_FRAME, DeviceView
 from .conversions import (JointStateReader, MarkerArrayBuffer, array_to_pose_msg,
                           pose_msg_to_array)
@@ -106,7 +118,11 @@ from .qos import LATCHED, SETPOINT, STATE
 from .runner import (QuietShutdown, declare_scheduling, freeze_garbage, reapply_scheduling,
                      run_node, unset)
 
-__all__ = ['TauSimNode', 'main']
+__all__ = ['TauSimNode', 'SCENARIOS', 'touch_scenario', 'main']
+
+#: tau_sim's users (``scenario``): '' the scripted ``disturbance.*`` wrenches; 'touch'
+#: sim/touch.py's hand touching the plane wall.
+SCENARIOS = ('', 'touch')
 
 START_SETTLE = 0.5  # s between seeing the subscribers and publishing the first state
 MATCH_CHECK = 0.02  # s between looks at this node's side of discovery (status on a change)
@@ -139,6 +155,32 @@ def initial_configuration(mech, parameter):
                          f'gamma] (m, rad)')
     pose = mech.workspace.check(pose)
     return kinematics.inverse_kinematics(mech, pose)
+
+
+def touch_scenario(mech, sensing, initial_pose, wall_pose):
+    """Return ``(script, q0, config, wall_pose)`` of ``scenario: touch`` (sim/touch.py).
+
+    ``wall_pose`` is the ``touch.wall_pose`` parameter (unset: the TCP's home); the device
+    starts at rest where :func:`~tau_haptics_ros.sim.touch.touch_start` puts the hand, 20 mm
+    off the wall, with ``sensing``'s preset and a hand
+    (:func:`~tau_haptics_ros.sim.touch.touch_device_config`).
+
+    Raises
+    ------
+    ValueError
+        ``initial_pose`` is set too (the wall sets the start), or the wall pose is not 6
+        numbers, is outside the mechanism's workspace or unreachable.
+    """
+    if not unset(initial_pose):
+        raise ValueError('initial_pose: scenario touch starts the device 20 mm off '
+                         'touch.wall_pose; leave initial_pose unset')
+    pose = mech.tcp_home.copy() if unset(wall_pose) else list(wall_pose.value)
+    if len(pose) != 6:
+        raise ValueError(f'touch.wall_pose: {pose}, expected 6 numbers [px, py, pz, alpha, '
+                         f'beta, gamma] (m, rad)')
+    pose = mech.workspace.check(pose)
+    script, _, q0 = touch_start(mech, pose)
+    return script, q0, touch_device_config(sensing), [float(v) for v in pose]
 
 
 class TauSimNode(QuietShutdown, Node):
@@ -186,18 +228,36 @@ class TauSimNode(QuietShutdown, Node):
         d('disturbance.wrenches', [0.0] * 6, ParameterDescriptor(
             description='6 values per start time: fx fy fz (N) mx my mz (N m)',
             read_only=True))
+        d('scenario', '', ParameterDescriptor(
+            description="the user: '' (the disturbance.* wrenches) or 'touch' (sim/touch.py's "
+                        "hand approaching the plane wall at touch.wall_pose, pressing, "
+                        "sliding, pulling away; the device starts at rest 20 mm off it)",
+            read_only=True))
+        d('touch.wall_pose', Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
+            description="scenario touch: the wall set-point [px, py, pz, alpha, beta, gamma] "
+                        "(m, rad; its z axis the plane's outward normal); unset: the TCP's "
+                        "home", read_only=True))
         declare_scheduling(self)
         p = {name: self.get_parameter(name).value for name in (
             'urdf', 'sensing', 'period', 'substeps', 'mode', 'command_timeout', 'duration',
             'wait_for_subscribers', 'start_timeout', 'disturbance.start_times',
-            'disturbance.wrenches')}
+            'disturbance.wrenches', 'scenario')}
         if p['mode'] not in ('lockstep', 'free'):
             raise ValueError(f"mode: {p['mode']!r}, expected 'lockstep' or 'free'")
+        if p['scenario'] not in SCENARIOS:
+            raise ValueError(f"scenario: {p['scenario']!r}, expected one of {SCENARIOS}")
         self.p = p
         mech = Mechanism.from_urdf(p['urdf'] or urdf_path())
-        q0 = initial_configuration(mech, self.get_parameter_or('initial_pose', None))
-        profile = WrenchProfile(p['disturbance.start_times'], p['disturbance.wrenches'])
-        config = device_config(p['sensing'])
+        self.script = None            # scenario touch: sim/touch.py's TouchScript
+        if p['scenario'] == 'touch':
+            self.script, q0, config, self._wall_pose = touch_scenario(
+                mech, p['sensing'], self.get_parameter_or('initial_pose', None),
+                self.get_parameter_or('touch.wall_pose', None))
+            profile = self.script
+        else:
+            q0 = initial_configuration(mech, self.get_parameter_or('initial_pose', None))
+            profile = WrenchProfile(p['disturbance.start_times'], p['disturbance.wrenches'])
+            config = device_config(p['sensing'])
         # free mode with a delay: the state goes out at its tick and the command in hand
         # then acts over the next period, which is one period of delay already
         self._free = p['mode'] == 'free'
@@ -206,6 +266,8 @@ class TauSimNode(QuietShutdown, Node):
             config = replace(config, delay_samples=config.delay_samples - 1)
         self.device = VirtualDevice(mech, p['period'], p['substeps'], q0=q0, profile=profile,
                                     config=config)
+        if self.script is not None:
+            self.script.hand = self.device.hand
         self._ideal = self.device.config.is_ideal
         self._act = mech.actuated_idx
         self._assembly_reported = False
@@ -248,6 +310,14 @@ class TauSimNode(QuietShutdown, Node):
         self._clock_msg = Clock()
         self.pose_pub = self.create_publisher(PoseStamped, 'tcp_pose', STATE)
         self.clock_pub = self.create_publisher(Clock, '/clock', STATE)
+        # with a hand: the wrench it put on the handle over each period (stamped with the
+        # state that period followed); the hand's force is the simulation's, nothing else has it
+        self.handle_pub = None
+        if self.device.hand is not None:
+            self.handle_pub = self.create_publisher(WrenchStamped, 'tau_sim/handle_wrench',
+                                                    STATE)
+            self._handle_msg = WrenchStamped()
+            self._handle_msg.header.frame_id = WORLD_FRAME
         self.status_pub = self.create_publisher(String, 'tau_sim/status', LATCHED)
         # what a viewer draws (RViz, Foxglove): the URDF, latched, and the device with the
         # wall as markers in the world frame (see _publish_markers)
@@ -406,8 +476,21 @@ class TauSimNode(QuietShutdown, Node):
         freeze_garbage()
         reapply_scheduling(self)
 
-    def _advance(self):
+    def _step(self):
+        # one period with the command in hand; then the hand's wrench over it, if any
+        t = self.device.t
         self.device.advance(self.command, self.external)
+        if self.handle_pub is not None and (not self._free
+                                            or self.handle_pub.get_subscription_count()):
+            msg = self._handle_msg
+            _stamp(msg.header.stamp, t)
+            fx, fy, fz, mx, my, mz = self.device.tcp_wrench.tolist()
+            f, m = msg.wrench.force, msg.wrench.torque
+            f.x, f.y, f.z, m.x, m.y, m.z = fx, fy, fz, mx, my, mz
+            self.handle_pub.publish(msg)
+
+    def _advance(self):
+        self._step()
         if self._finished():
             self._publish_state(final=True)
             self.done = True
@@ -435,7 +518,7 @@ class TauSimNode(QuietShutdown, Node):
             else:
                 self._late_run = 0
             if not self._ahead:
-                self.device.advance(self.command, self.external)
+                self._step()
         self._publish_state()
         if self._finished():
             self.done = True
@@ -450,7 +533,7 @@ class TauSimNode(QuietShutdown, Node):
         elif self._ahead:
             # the state of the next tick, computed now: the command in hand acts from this
             # tick on (the preset's first period of delay is this tick's timing itself)
-            self.device.advance(self.command, self.external)
+            self._step()
 
     def _publish_state(self, final=False):
         dev = self.device
@@ -538,7 +621,15 @@ class TauSimNode(QuietShutdown, Node):
             'pid': self.pid, 'sensing': self.p['sensing'], 'scheduling': self.scheduling,
             'physics_engine': self.device.sim.engine, 'at_stops': list(self.device.at_stops),
             'stop_events': self.device.stop_events,
-            'assembly_changed_s': self.device.assembly_changed_at}
+            'assembly_changed_s': self.device.assembly_changed_at,
+            'hand': self.handle_pub is not None}
+        if self.script is not None:
+            script = self.script
+            self._status['touch'] = {'wall_pose': self._wall_pose, 't_touch_s': script.t_touch,
+                                     'phase': script.phase(self.device.t),
+                                     'start_m': script.start.tolist(),
+                                     'normal': script.normal.tolist(),
+                                     'tangent': script.tangent.tolist()}
         self.status_pub.publish(String(data=json.dumps(self._status)))
         self.diagnostics.update()
 

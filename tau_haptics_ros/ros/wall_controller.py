@@ -26,13 +26,19 @@ non-finite or uncontrollable is refused and the previous gains kept. The latched
 ``wall_controller/status`` (std_msgs/String, JSON) gives the mode (waiting_for_state,
 waiting_for_model, approaching, holding, safe), readiness, the fault, the last rejection,
 counters, ``matched`` (the joint_states publishers and commands subscribers this node has
-matched: its own side of discovery) and the node's process id (``pid``: a restarted
-controller's status is told from the latched one its predecessor left).
+matched: its own side of discovery), the node's process id (``pid``: a restarted
+controller's status is told from the latched one its predecessor left), ``stamp_s`` (the
+stamp of the last trusted state, s) and ``designed`` (the law has its gains: the LQR once
+designed on a model, the PIDs once designed at their set-point). It is published at each
+change of these and, with ``wall_mode: plane``, of the contact (``wall``: the proxy
+engaged or not, its engagements and releases), right after the command answering the state
+it changed at.
 
 Parameters (each described, with its unit and range, by ``ros2 param describe``; the files
-are config/lqr.yaml, config/pid.yaml): ``controller`` ('lqr' | 'pid'), ``urdf``
-(read-only), ``gain_schedule`` (read-only; a gain schedule file, '' none: the LQR gives a new
-set-point K interpolated at its pose at once; a file made for another URDF or other design
+are config/lqr.yaml, config/pid.yaml, config/impedance.yaml): ``controller`` ('lqr' | 'pid'
+| 'impedance'), ``wall_mode`` ('point' | 'plane', read-only), ``urdf`` (read-only),
+``gain_schedule`` (read-only; a gain schedule file, '' none: the LQR gives a new set-point
+K interpolated at its pose at once; a file made for another URDF or other design
 parameters is refused at start-up, see :mod:`~tau_haptics_ros.control.schedule`),
 ``joint_names`` (must be the URDF's actuated joints), ``period`` (s), ``torque_limit``
 (N m, at most the URDF's effort limit of every actuated joint), ``world_frame``,
@@ -316,14 +322,18 @@ class WallControllerNode(QuietShutdown, Node):
     def _status_key(self):
         # what a status change is: mode, readiness, fault or a counter (per message), or a
         # match (looked at by the watchdog's timer only, every few ms)
+        # the plane wall's contact too: its starts and ends, each at the state it came at
         loop = self.loop
-        return loop.mode, loop.ready, loop.fault, tuple(loop.counts.values())
+        proxy = None if loop.touch is None else loop.touch.proxy
+        contact = None if proxy is None else (proxy.engaged, proxy.engagements, proxy.releases)
+        return loop.mode, loop.ready, loop.fault, tuple(loop.counts.values()), contact
 
     def _publish_status(self):
         self._status = self._status_key()
         self._matched_seen = self._matched()
         status = {**self.loop.status(), 'matched': self._matched_seen, 'pid': self._pid,
-                  'scheduling': self.scheduling}
+                  'scheduling': self.scheduling, 'stamp_s': self.loop.last_stamp,
+                  'designed': self.loop.designed}
         self.status_pub.publish(String(data=json.dumps(status)))
         self.diagnostics.update()
 
