@@ -104,6 +104,25 @@ def test_law_is_zero_on_the_free_side_and_never_pulls(tau):
     assert np.allclose(tau_cmd, dynamics.equilibrium_torque(tau, q_in), atol=1e-12)
 
 
+def test_a_setpoint_that_does_not_assemble_leaves_the_wall_where_it_was(tau):
+    """track() is called every period of an approach: it never raises, it keeps the wall."""
+    controller = _wall(tau)
+    point, normal = controller.wall_point.copy(), controller.normal.copy()
+    setpoint = controller.setpoint.copy()
+    controller.track(setpoint + 3.0)              # 3 rad on every motor: no assembly
+    assert 'does not assemble' in controller.fault
+    assert np.array_equal(controller.wall_point, point)
+    assert np.array_equal(controller.normal, normal)
+    assert np.array_equal(controller.setpoint, setpoint)
+    # a later set-point that assembles moves the wall, warm-started from far off
+    controller.q_full = kinematics.inverse_kinematics(tau, [0.02, 0.02, -0.02, 0.15, 0.0, 0.0])
+    moved = kinematics.inverse_kinematics(tau, [0.0, 0.0, 0.01, 0.0, 0.0, 0.0])
+    controller.track(moved[tau.actuated_idx])
+    assert np.allclose(controller.wall_point, kinematics.tcp_pose(tau, moved)[:3], atol=1e-9)
+    tau_cmd = controller.step(moved[tau.actuated_idx], np.zeros(6), 0.0)
+    assert controller.fault is None and np.all(np.isfinite(tau_cmd))
+
+
 def test_law_saturates_and_refuses_bad_states(tau):
     """A deep penetration saturates at the torque limit; a non-finite state gets the safe one."""
     controller = _wall(tau, stiffness=1e6)

@@ -259,3 +259,26 @@ def test_virtual_sliding_friction_is_felt(tau, lqr_touch):
     assert 0.3 * 5.0 * 0.9 < metrics['slide_force_n'] < 0.3 * 5.0 + 0.7
     frictionless = lqr_touch[2]
     assert metrics['slide_mm'] < frictionless['slide_mm'] - 2.0   # the arm's PD sticks
+
+
+@pytest.mark.parametrize('rpy, normal', [((0.0, np.pi / 2, 0.0), (1.0, 0.0, 0.0)),
+                                         ((np.pi, 0.0, 0.0), (0.0, 0.0, -1.0))],
+                         ids=['side_wall', 'ceiling'])
+def test_a_wall_faces_any_direction(tau, rpy, normal):
+    """The set-point's orientation is the plane's normal, beyond the box's +-10 degrees.
+
+    The handle keeps its home orientation; the TCP meets a side wall (normal +x) and a
+    ceiling (normal -z) once each, within Table II, and slides along it.
+    """
+    pose = tau.tcp_home + np.array([0.0, 0.0, 0.0, *rpy])
+    with pytest.raises(ValueError, match='outside the workspace'):
+        tau.workspace.check(pose)                       # not a TCP pose the box accepts ...
+    record, loop, script = run_touch(tau, 'lqr', wall_pose=pose)   # ... but a plane
+    metrics = touch_metrics(record, loop, tau)
+    assert np.allclose(record['normal'], normal, atol=1e-12)
+    assert metrics['engagements'] == 1 and metrics['releases'] == 1 and metrics['stable']
+    assert metrics['max_penetration_mm'] < TABLE_II_M * 1e3
+    assert metrics['free_motion_force_n'] <= FREE_FORCE_N
+    assert metrics['slide_mm'] == pytest.approx(SLIDE_M * 1e3, abs=1.0)
+    tcp = np.asarray(record['tcp'])
+    assert np.abs(tcp[:, 3:] - tau.tcp_home[3:]).max() < 1e-3   # the handle's orientation held

@@ -142,7 +142,12 @@ class ImpedanceController(Controller):
 
     def _wall_at(self, setpoint):
         self._require_mech()
-        q_full = kinematics.solve_closure(self.mech, setpoint, self.q_full)
+        try:
+            q_full = kinematics.solve_closure(self.mech, setpoint, self.q_full)
+        except kinematics.KinematicsError:
+            # warm-started from a configuration far from the set-point's (deep in the wall,
+            # or mid-approach): from home's, the branch the wall loop's set-points are on
+            q_full = kinematics.solve_closure(self.mech, setpoint, self.mech.q_home)
         self.set_wall(*wall_of_pose(kinematics.tcp_pose(self.mech, q_full)))
         return q_full
 
@@ -169,9 +174,19 @@ class ImpedanceController(Controller):
             self.check('tau', tau)
 
     def track(self, setpoint):
-        """Move the wall to the set-point's TCP pose (rad); the law has no memory to keep."""
-        self.setpoint = self.check('setpoint', setpoint)
-        self._wall_at(self.setpoint)
+        """Move the wall to the set-point's TCP pose (rad); the law has no memory to keep.
+
+        Never raises on a set-point that does not assemble (the wall loop calls it every
+        period of an approach): the wall stays where it was, and :attr:`fault` says why
+        until the next command.
+        """
+        setpoint = self.check('setpoint', setpoint)
+        try:
+            self._wall_at(setpoint)
+        except kinematics.KinematicsError as err:
+            self.fault = f'impedance: the set-point does not assemble, the wall stays: {err}'
+            return
+        self.setpoint = setpoint
 
     def gains(self):
         """JSON-ready description: K (N/m) and B (N s/m), as the other controllers' gains."""

@@ -344,12 +344,21 @@ class WallLoop:
         ------
         ValueError
             The pose is not finite or outside the workspace box (:attr:`workspace`: the
-            mechanism's, narrowed by ``workspace.half_side`` and ``workspace.half_angle``).
+            mechanism's, narrowed by ``workspace.half_side`` and ``workspace.half_angle``);
+            with ``wall_mode: plane`` its position only (its orientation is the plane's
+            normal, any direction).
         KinematicsError
             The pose is unreachable. In every case the previous set-point stays.
         """
         try:
-            pose = self.workspace.check(pose)
+            if self.params['wall_mode'] == 'plane':
+                # a plane's orientation is its normal, not the TCP's: any normal; its point
+                # must lie in the box
+                box = self.workspace
+                pose = kinematics.check_workspace(pose, box.half_sides, box.half_angles,
+                                                  box.centre, axes=[i for i in box.axes if i < 3])
+            else:
+                pose = self.workspace.check(pose)
             if self.setpoint_pose is not None and np.allclose(pose, self.setpoint_pose, rtol=0.0,
                                                               atol=SAME_POSE):
                 return self._rearm()
@@ -817,8 +826,10 @@ class WallLoop:
             self.fallback = True
         self.reference = q.copy()
         target_ff = dynamics.equilibrium_torque(self.mech, self.q_full)
-        if np.abs(self.setpoint - q).max() <= self._max_step():
-            self._snap(target_ff)      # at the set-point already (the paper's experiment)
+        if self.kind == 'impedance' or np.abs(self.setpoint - q).max() <= self._max_step():
+            # at the set-point already (the paper's experiment); or the impedance wall's
+            # set-point, a half-space there before control starts (no reference to step)
+            self._snap(target_ff)
         else:
             self._ramp = (q.copy(), hold, target_ff)
             self.controller.set_feedforward(hold)

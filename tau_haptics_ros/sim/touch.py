@@ -40,7 +40,8 @@ from .hand import HandModel
 from .scenario import params_for
 from .sensing import device_config
 
-__all__ = ['TouchScript', 'run_touch', 'touch_metrics', 'touch_params', 'START_DISTANCE',
+__all__ = ['TouchScript', 'run_touch', 'touch_metrics', 'touch_params', 'touch_start',
+           'touch_device_config', 'START_DISTANCE',
            'APPROACH_SPEED', 'PRESS_N', 'PRESS_S', 'SLIDE_M', 'SLIDE_SPEED', 'ARM_STIFFNESS',
            'ARM_DAMPING', 'OVERSHOOT', 'TOUCH_CONTROLLERS']
 
@@ -188,7 +189,10 @@ def touch_params(mech, kind, sensing='ideal', **overrides):
     wall's are config/impedance.yaml's (the same file on either device).
     """
     if kind == 'impedance':
-        return {**params_for(mech, kind, 'ideal'), **overrides}
+        # the wall loop (over ROS) watches its saturation: the impact's (53 ms on the ideal
+        # device) is no lost wall; the law itself (run_touch's) reads no loss.* parameter
+        return {**params_for(mech, kind, 'ideal'),
+                'loss.saturation_time': IMPACT_SATURATION_S, **overrides}
     config = device_config(sensing)
     params = {**params_for(mech, kind, sensing), 'wall_mode': 'plane',
               'loss.saturation_time': IMPACT_SATURATION_S,
@@ -198,14 +202,49 @@ def touch_params(mech, kind, sensing='ideal', **overrides):
     return {**params, **overrides}
 
 
-def run_touch(mech, kind='lqr', sensing='ideal', params=None, substeps=SUBSTEPS):
+def touch_start(mech, wall_pose):
+    """Return ``(script, start, q_start)``: the touch scenario's user for a plane wall.
+
+    ``wall_pose`` (m, rad) is the wall set-point: its position and z axis (the outward
+    normal n) the plane, its x axis the slide's tangent. ``start`` is the TCP pose
+    ``START_DISTANCE`` along n from it, with the TCP's home orientation (the hand's and the
+    device's start, at rest) and
+    ``q_start`` every joint there (inverse kinematics from the mechanism's home). The
+    script's :attr:`~TouchScript.hand` is left for the caller to set once the device is made
+    (:func:`run_touch`, and ``tau_sim`` with ``scenario: touch``).
+    """
+    wall_pose = np.asarray(wall_pose, dtype=float)
+    rotation = kinematics.pose_to_se3(wall_pose).rotation
+    normal, tangent = rotation[:, 2].copy(), rotation[:, 0].copy()
+    start = mech.tcp_home.copy()                 # the handle as at home: any normal
+    start[:3] = wall_pose[:3] + START_DISTANCE * normal
+    q_start = kinematics.inverse_kinematics(mech, start, q_guess=mech.q_home)
+    return TouchScript(start[:3], normal, tangent), start, q_start
+
+
+def touch_device_config(sensing):
+    """Return the device configuration of the touch scenario: ``sensing``'s, with a hand.
+
+    The preset's hand where it has one (``realistic``), else sim/hand.py's default one.
+    """
+    config = device_config(sensing)
+    if config.hand is None:
+        config = device_config(config, hand=HandModel())
+    return config
+
+
+def run_touch(mech, kind='lqr', sensing='ideal', params=None, substeps=SUBSTEPS, model=None,
+              wall_pose=None):
     """Run the touch scenario for one controller; return ``(record, runner, script)``.
 
     ``kind``: 'lqr' or 'pid' (the wall loop, ``wall_mode: plane``; ``runner`` is the
     :class:`~tau_haptics_ros.control.loop.WallLoop`) or 'impedance' (the force-rendered
     wall of control/impedance.py, its half-space through the wall's pose; ``runner`` is
     the controller: a law with no loop around it). ``params``: flat controller parameters
-    (default :func:`touch_params`). The record is
+    (default :func:`touch_params`). ``model``: the LQR's linear model (default: linearised
+    at the start pose; over ROS the linearizer serves the wall set-point's). ``wall_pose``:
+    the wall set-point (m, rad; default the TCP's home): its z axis is the outward normal,
+    its x axis the slide's direction. The record is
     :func:`~tau_haptics_ros.sim.closed_loop.run_device`'s, with per sample ``engaged``
     (bool, after the command: the proxy in contact, or the impedance wall pushing),
     ``proxy_distance`` (m; NaN without a proxy), ``estimated_force`` (N, 3; 0 without an
@@ -213,28 +252,22 @@ def run_touch(mech, kind='lqr', sensing='ideal', params=None, substeps=SUBSTEPS)
     ``tangent``, ``phase`` (the script's phase names per sample).
     """
     params = touch_params(mech, kind, sensing) if params is None else params
-    wall_pose = mech.tcp_home.copy()
-    rotation = kinematics.pose_to_se3(wall_pose).rotation
-    normal, tangent = rotation[:, 2].copy(), rotation[:, 0].copy()
-    start = wall_pose.copy()
-    start[:3] += START_DISTANCE * normal
-    q_start = kinematics.inverse_kinematics(mech, start, q_guess=mech.q_home)
+    wall_pose = mech.tcp_home.copy() if wall_pose is None else np.asarray(wall_pose, float)
+    script, _, q_start = touch_start(mech, wall_pose)
+    normal, tangent = script.normal, script.tangent
     if kind == 'impedance':
         runner = build_controller(params, mech=mech)
-        runner.reset(mech.q_home[mech.actuated_idx])       # the wall at the TCP's home
+        q_wall = kinematics.inverse_kinematics(mech, wall_pose, q_guess=mech.q_home)
+        runner.reset(q_wall[mech.actuated_idx])             # the wall at its pose
         law = runner.step
     else:
         runner = WallLoop(mech, params)
         if runner.kind == 'lqr':
-            runner.set_model(linearize(mech, q_start))
+            runner.set_model(linearize(mech, q_start) if model is None else model)
         runner.set_target_pose(wall_pose)
         law = runner.command
-    config = device_config(sensing)
-    if config.hand is None:
-        config = device_config(config, hand=HandModel())
-    script = TouchScript(start[:3], normal, tangent)
     device = VirtualDevice(mech, runner.period, substeps, q0=q_start, profile=script,
-                           config=config)
+                           config=touch_device_config(sensing))
     script.hand = device.hand
     log = {'engaged': [], 'proxy_distance': [], 'estimated_force': [], 'cost_s': []}
     clock = time.perf_counter
@@ -310,7 +343,8 @@ def touch_metrics(record, loop, mech=None):
     tangent from the slide's start to the pull's); ``press_force_n`` (mean normal F_c over the
     press's last half) and ``contact_stiffness_n_per_mm`` (it over the largest penetration
     then; None without penetration); ``period_cost_us`` (mean, 99th percentile and largest
-    time of the loop's command); with ``mech``, the bare device's masses at the TCP
+    time of the loop's command; None for a record without ``cost_s``, a bag's); with
+    ``mech``, the bare device's masses at the TCP
     (``bare_mass_kg``, eigenvalues, and ``bare_mass_normal_kg``) and damping.
     """
     t = record['t']
@@ -356,7 +390,8 @@ def touch_metrics(record, loop, mech=None):
     stable = bool(not faults and record.get('assembly_changed') is None
                   and np.all(np.isfinite(tcp)) and np.abs(distance).max() < 0.05
                   and speed[tail].max() < TAIL_SPEED)
-    cost = np.asarray(record['cost_s']) * 1e6
+    # the command's time: measured in this process offline; a bag does not hold it (None)
+    cost = None if record.get('cost_s') is None else np.asarray(record['cost_s']) * 1e6
     params = getattr(loop, 'params', {})
     out = {'engagements': (proxy.engagements if proxy
                            else int(np.count_nonzero(edges == 1) + engaged[0])),
@@ -375,9 +410,9 @@ def touch_metrics(record, loop, mech=None):
            'contact_stiffness_n_per_mm': stiffness,
            'saturated_fraction': saturated,
            'faults': faults,
-           'period_cost_us': {'mean': float(cost.mean()),
-                              'p99': float(np.percentile(cost, 99)),
-                              'max': float(cost.max())}}
+           'period_cost_us': None if cost is None else {'mean': float(cost.mean()),
+                                                        'p99': float(np.percentile(cost, 99)),
+                                                        'max': float(cost.max())}}
     if mech is not None:
         masses, dampings = bare_device(mech, record['q_start'])
         along, d_along = bare_device(mech, record['q_start'], n)
