@@ -63,6 +63,9 @@ LET_GO_S, SETTLE_S = 0.1, 0.4
 #: (``loss.saturation_time``): stopping the device's 10.7 kg (along n at the start) from
 #: 50 mm/s takes its motors' whole torque for tens of ms (about 20 N along z within 2 N m).
 IMPACT_SATURATION_S = 0.1
+#: (the same bound on ``loss.deviation_time``: while the proxy is braked the device lags its
+#: reference by about 1 mrad, ``loss.deviation``, for tens of ms: the realistic LQR at a
+#: side wall facing +x, 1.06 mrad for 51 ms, was called lost at the point mode's 50 ms)
 #: m/s: the TCP's largest speed over the run's last 0.1 s (the hand holding it) in a stable run.
 TAIL_SPEED = 0.02
 #: Hz: the force observer's cut-off on a device with encoders (the default's 100 Hz on exact
@@ -196,6 +199,7 @@ def touch_params(mech, kind, sensing='ideal', **overrides):
     config = device_config(sensing)
     params = {**params_for(mech, kind, sensing), 'wall_mode': 'plane',
               'loss.saturation_time': IMPACT_SATURATION_S,
+              'loss.deviation_time': IMPACT_SATURATION_S,
               'wall.friction_compensation': bool(config.coulomb_friction)}
     if config.encoder_counts_per_rev is not None:
         params['wall.observer_hz'] = REALISTIC_OBSERVER_HZ
