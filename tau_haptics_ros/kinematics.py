@@ -136,7 +136,8 @@ def closure_jacobian(mech, q):
     return _closure_terms(mech, np.asarray(q, float), True)[1]
 
 
-def solve_closure(mech, q_act, q_guess=None, tol=1e-12, max_iter=50, globalise=False):
+def solve_closure(mech, q_act, q_guess=None, tol=1e-12, max_iter=50, globalise=False,
+                  within_limits=False):
     """Solve the passive joints for given actuated joint positions.
 
     Parameters
@@ -154,6 +155,11 @@ def solve_closure(mech, q_act, q_guess=None, tol=1e-12, max_iter=50, globalise=F
         (the home configuration from a ``<home>`` that lists only the actuated joints). Off
         by default: the control loop's solves start at the last solution, and a state that
         does not assemble must be refused at once.
+    within_limits : bool
+        Accept only a solution whose joints lie within their URDF limits once the passive
+        revolute joints are brought back by whole turns (the solution returned so): closure
+        equations have solutions the device cannot take (passive joints past their limits),
+        and which of them an undamped iteration from a far guess reaches depends on rounding.
 
     Returns
     -------
@@ -163,7 +169,8 @@ def solve_closure(mech, q_act, q_guess=None, tol=1e-12, max_iter=50, globalise=F
     Raises
     ------
     KinematicsError
-        Newton's method did not reach ``tol`` (the actuated position is not assemblable).
+        Newton's method did not reach ``tol`` (the actuated position is not assemblable);
+        with ``within_limits``, the solution lies outside the joint limits.
     """
     q_act = np.asarray(q_act, float)
     if q_act.shape != (len(mech.actuated_idx),):
@@ -174,6 +181,21 @@ def solve_closure(mech, q_act, q_guess=None, tol=1e-12, max_iter=50, globalise=F
     q[mech.actuated_idx] = q_act
     if mech.nc == 0:
         return q
+    if within_limits:
+        q = solve_closure(mech, q_act, q, tol, max_iter, globalise)
+        wrapped = _wrapped(mech, q)
+        if not _within_limits(mech, wrapped):
+            model = mech.model
+            lower, upper = model.lowerPositionLimit, model.upperPositionLimit
+            names = [model.names[j] for j in range(1, model.njoints)
+                     for i in range(model.joints[j].idx_q,
+                                    model.joints[j].idx_q + model.joints[j].nq)
+                     if not lower[i] - 1e-9 <= wrapped[i] <= upper[i] + 1e-9]
+            raise KinematicsError(
+                f'closure solve for actuated joints '
+                f'{dict(zip(mech.actuated_joints, q_act.tolist()))}: the closures close only '
+                f'with {names} outside their URDF limits')
+        return wrapped
     start = q.copy() if globalise else None
     q, r = _gauss_newton(mech, q, tol, max_iter)
     if np.abs(r).max() < tol and (not globalise or _within_limits(mech, q)):

@@ -109,7 +109,9 @@ def test_a_setpoint_that_does_not_assemble_leaves_the_wall_where_it_was(tau):
     controller = _wall(tau)
     point, normal = controller.wall_point.copy(), controller.normal.copy()
     setpoint = controller.setpoint.copy()
-    controller.track(setpoint + 3.0)              # 3 rad on every motor: no assembly
+    # 3 rad on every motor: the closures close only with a passive joint past its limit
+    # (or not at all: which, an undamped solve from home decides by rounding)
+    controller.track(setpoint + 3.0)
     assert 'does not assemble' in controller.fault
     assert np.array_equal(controller.wall_point, point)
     assert np.array_equal(controller.normal, normal)

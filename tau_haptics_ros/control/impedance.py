@@ -142,12 +142,16 @@ class ImpedanceController(Controller):
 
     def _wall_at(self, setpoint):
         self._require_mech()
+        # the device's own configuration: within the joints' limits (an undamped solve from a
+        # far guess can close the loops with passive joints turned past them)
         try:
-            q_full = kinematics.solve_closure(self.mech, setpoint, self.q_full)
+            q_full = kinematics.solve_closure(self.mech, setpoint, self.q_full,
+                                              within_limits=True)
         except kinematics.KinematicsError:
             # warm-started from a configuration far from the set-point's (deep in the wall,
             # or mid-approach): from home's, the branch the wall loop's set-points are on
-            q_full = kinematics.solve_closure(self.mech, setpoint, self.mech.q_home)
+            q_full = kinematics.solve_closure(self.mech, setpoint, self.mech.q_home,
+                                              within_limits=True)
         self.set_wall(*wall_of_pose(kinematics.tcp_pose(self.mech, q_full)))
         return q_full
 

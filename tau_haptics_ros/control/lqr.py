@@ -192,6 +192,21 @@ def _continuous_equivalent(eig, period):
     return (np.log(mag) + 1j * np.angle(eig)) / period
 
 
+def _riccati_gain(solve, aa, bb, q, r):
+    """Return the LQR gain of ``solve`` (control.dlqr or control.lqr); ControllerError if none.
+
+    A Riccati equation without a finite stabilising solution (a joint no motor moves, say)
+    makes the solver raise; where rounding lets it return, the sampled-stability check
+    refuses the gains instead. Either way the design is refused as not stable.
+    """
+    try:
+        gain, _, _ = solve(aa, bb, q, r)
+    except (ValueError, np.linalg.LinAlgError) as err:
+        raise ControllerError(f'LQR design: the closed loop is not stable with any gain: the '
+                              f'Riccati equation has no finite stabilising solution ({err})')
+    return gain
+
+
 class LqrController(Controller):
     """Centralised (MIMO) wall controller: LQR state feedback with integral action.
 
@@ -267,15 +282,15 @@ class LqrController(Controller):
             q = block_diag(*blocks)
             if w.discrete:
                 aa, bb = augmented_model(model.A, model.B, self.period)
-                gain, _, _ = control.dlqr(aa, bb, q, r)
+                gain = _riccati_gain(control.dlqr, aa, bb, q, r)
             else:
                 aa, bb = augmented_model(model.A, model.B)
-                gain, _, _ = control.lqr(aa, bb, q, r)
+                gain = _riccati_gain(control.lqr, aa, bb, q, r)
         else:
             ad, bd = discrete_plant(model, self.period)
             aa, bb = delay_integral_model(ad, bd, self.period, d)
             q = block_diag(*blocks, np.zeros((n * d, n * d)))
-            gain, _, _ = control.dlqr(aa, bb, q, r)
+            gain = _riccati_gain(control.dlqr, aa, bb, q, r)
             if self.estimator_settings is not None:
                 estimator = KalmanEstimator(ad, bd, d, self.estimator_settings, self.period)
         previous = (self.gain, self.estimator, getattr(self, '_aa', None),
@@ -572,7 +587,7 @@ class LqrController(Controller):
             self.trajectory.advance(self.setpoint)
             u += self.trajectory.torque                 # M r_f'' over this period
         tau = self.saturate(self.feedforward + u)
-        if not (self.anti_windup and self.saturated.any()):
+        if not (self.anti_windup and np.count_nonzero(self.saturated)):
             self.xi = self.xi - self.period * self.integral_error(e)
         return tau
 
@@ -601,7 +616,7 @@ class LqrController(Controller):
             delta = self.trajectory.advance(self.setpoint)
             u = u + self.trajectory.torque              # M r_f'' over this period
         tau = self.saturate(ff + u)
-        if not (self.anti_windup and self.saturated.any()):
+        if not (self.anti_windup and np.count_nonzero(self.saturated)):
             self.xi = self.xi - self.period * self.integral_error(e)
         if self.delay_samples:
             applied = self.inflight[0] - ff
