@@ -412,3 +412,19 @@ def test_states_outside_the_urdf_limits_never_reach_the_law(tau, model, kind):
     for k in range(5, 10):                           # the law never saw them
         assert np.array_equal(loop.command(q0, np.zeros(6), k * 1e-3),
                               twin.command(q0, np.zeros(6), k * 1e-3))
+
+
+def test_integral_action_needs_every_joint_moved(model):
+    """[[A, B], [C, 0]] full rank at home; a motor that moves nothing is refused at once.
+
+    Without the rank check the design was refused or accepted by rounding (the augmented
+    loop's uncontrollable integrator sits at exactly z = 1): refused on one CPU, accepted
+    on another (a clean clone on AMD EPYC, 2026-12-17).
+    """
+    from tau_haptics_ros.control.lqr import check_integral_action
+    check_integral_action(model.A, model.B)
+    lame_b = model.B.copy()
+    lame_b[:, 2] = 0.0
+    with pytest.raises(ControllerError, match=r'integral action is not stable .* relative '
+                                              r'singular value \d'):
+        check_integral_action(model.A, lame_b)

@@ -2,8 +2,12 @@
 
 A case is ``experiment --pose``'s push and step tests at one pose; its numbers are the
 experiment's. The cases run in this process, in local processes or on a Dask cluster
-(``LocalCluster``): the same numbers whichever runs them.
+(``LocalCluster``): the same numbers whichever runs them, to the last digits that BLAS's
+thread count moves (a Dask worker runs with one OpenBLAS thread, this process with one per
+core: 1e-13 apart on an AMD EPYC, bit for bit on the machines before it).
 """
+
+import math
 
 import numpy as np
 import pytest
@@ -73,6 +77,25 @@ def test_a_case_that_cannot_run_is_counted_not_raised():
 
 @pytest.mark.subprocess
 @pytest.mark.timeout(600)
+def _differences(a, b, path='', rel=1e-9):
+    """Yield where two JSON-like results differ: floats beyond ``rel``, anything else at all."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        if a.keys() != b.keys():
+            yield path, sorted(a), sorted(b)
+        for key in a.keys() & b.keys():
+            yield from _differences(a[key], b[key], f'{path}.{key}', rel)
+    elif isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        if len(a) != len(b):
+            yield path, len(a), len(b)
+        for i, (x, y) in enumerate(zip(a, b)):
+            yield from _differences(x, y, f'{path}[{i}]', rel)
+    elif type(a) is float and type(b) is float:
+        if not (a == b or math.isclose(a, b, rel_tol=rel, abs_tol=1e-15)):
+            yield path, a, b
+    elif type(a) is not type(b) or a != b:
+        yield path, a, b
+
+
 def test_local_processes_and_dask_return_the_same_cases(tau):
     from distributed import Client, LocalCluster
     poses = tau.workspace.grid()[[0, 364, 728]]
@@ -83,8 +106,9 @@ def test_local_processes_and_dask_return_the_same_cases(tau):
         dask = run_grid(URDF, ['lqr', 'pid'], poses=poses, scheduler=client)
     assert dask['runner']['kind'] == 'dask' and dask['runner']['workers'] == 2
     assert pooled['runner'] == {'kind': 'local', 'workers': 2}
-    assert inline['cases'] == pooled['cases'] == dask['cases']
-    assert inline['controllers'] == dask['controllers']
+    for other in (pooled, dask):
+        for key in ('cases', 'controllers'):
+            assert not list(_differences(inline[key], other[key])), key
     # the grid's centre is home, where both meet Table II; the corners are measured
     assert inline['cases']['lqr'][1]['meets_table_ii'] and inline['cases']['pid'][1][
         'meets_table_ii']

@@ -192,6 +192,40 @@ def _continuous_equivalent(eig, period):
     return (np.log(mag) + 1j * np.angle(eig)) / period
 
 
+#: Smallest singular value of [[A, B], [C, 0]] relative to its largest for integral action
+#: to be possible (TAU at home: 7.3e-3; a motor that moves nothing: 2.5e-18).
+INTEGRAL_ACTION_RANK_TOL = 1e-9
+
+
+def check_integral_action(a, b):
+    """Refuse a plant whose joints cannot all be held at a set-point by integral action.
+
+    Integral action on every joint's position error settles only if the square matrix
+    [[A, B], [C, 0]] (C the positions of x = [q; qd]) has full rank: as many independent
+    torques as joints, and no transmission zero at s = 0 (z = 1 sampled). Where it is
+    rank-deficient the augmented loop has an uncontrollable mode at exactly s = 0, which a
+    Riccati solver and a spectral-radius check then accept or refuse by rounding alone.
+
+    Raises
+    ------
+    ControllerError
+        The rank condition fails (with the relative singular value found).
+    """
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    n2, m = b.shape
+    n = n2 // 2
+    c = np.hstack([np.eye(n), np.zeros((n, n))])
+    full = np.block([[a, b], [c, np.zeros((n, m))]])
+    sv = np.linalg.svd(full, compute_uv=False)
+    if full.shape[0] != full.shape[1] or not sv[-1] > INTEGRAL_ACTION_RANK_TOL * sv[0]:
+        raise ControllerError(
+            f'linear model: the LQR\'s integral action is not stable on it: [[A, B], [C, 0]] '
+            f'({full.shape[0]} x {full.shape[1]}) has relative singular value '
+            f'{sv[-1] / sv[0]:.3g} (expected > {INTEGRAL_ACTION_RANK_TOL:g}): the motors cannot '
+            f'hold every joint at its set-point (fewer independent torques than joints, or a '
+            f'transmission zero at s = 0)')
+
+
 def _riccati_gain(solve, aa, bb, q, r):
     """Return the LQR gain of ``solve`` (control.dlqr or control.lqr); ControllerError if none.
 
@@ -272,6 +306,7 @@ class LqrController(Controller):
             sampled closed loop is unstable at ``delay_samples``; the previous gains stay.
         """
         self.check_model(model)
+        check_integral_action(model.A, model.B)
         w = self.weights
         n, d = self.n, self.delay_samples
         q_pos, q_int = w.position_blocks(n, model.tcp_jacobian)
@@ -587,7 +622,7 @@ class LqrController(Controller):
             self.trajectory.advance(self.setpoint)
             u += self.trajectory.torque                 # M r_f'' over this period
         tau = self.saturate(self.feedforward + u)
-        if not (self.anti_windup and np.count_nonzero(self.saturated)):
+        if not (self.anti_windup and self.saturated.any()):
             self.xi = self.xi - self.period * self.integral_error(e)
         return tau
 
@@ -616,7 +651,7 @@ class LqrController(Controller):
             delta = self.trajectory.advance(self.setpoint)
             u = u + self.trajectory.torque              # M r_f'' over this period
         tau = self.saturate(ff + u)
-        if not (self.anti_windup and np.count_nonzero(self.saturated)):
+        if not (self.anti_windup and self.saturated.any()):
             self.xi = self.xi - self.period * self.integral_error(e)
         if self.delay_samples:
             applied = self.inflight[0] - ff
