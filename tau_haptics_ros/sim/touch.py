@@ -66,7 +66,11 @@ IMPACT_SATURATION_S = 0.1
 #: (the same bound on ``loss.deviation_time``: while the proxy is braked the device lags its
 #: reference by about 1 mrad, ``loss.deviation``, for tens of ms: the realistic LQR at a
 #: side wall facing +x, 1.06 mrad for 51 ms, was called lost at the point mode's 50 ms)
-#: m/s: the TCP's largest speed over the run's last 0.1 s (the hand holding it) in a stable run.
+#: m/s: the TCP's rms speed over the run's last 0.1 s (the hand holding it) in a stable run.
+#: Its rms, not its peak: the realistic LQR's free side jitters there with encoder counts
+#: (0.4-0.7 mm, 7-11 mm/s rms, peaks 15-21 mm/s that a rounding difference moves), which
+#: is no growing oscillation; an unstable wall (the impedance wall past its bound) runs
+#: off by metres per second.
 TAIL_SPEED = 0.02
 #: Hz: the force observer's cut-off on a device with encoders (the default's 100 Hz on exact
 #: measurements).
@@ -338,8 +342,9 @@ def touch_metrics(record, loop, mech=None):
     largest distance behind the plane); ``stable`` (bounded and no growing oscillation:
     no fault, whose detector also calls a torque held at its limit a loss, no assembly
     change, the TCP within 50 mm of the plane and, held by the hand over the last 0.1 s,
-    slower than ``TAIL_SPEED``); ``saturated_fraction`` (of the samples with a torque at
-    its limit); ``tail_speed_mm_s`` (that largest speed); ``free_motion_force_n`` (the
+    slower than ``TAIL_SPEED`` rms); ``saturated_fraction`` (of the samples with a torque
+    at its limit); ``tail_speed_mm_s`` (that rms speed) and ``tail_peak_speed_mm_s`` (the
+    largest there); ``free_motion_force_n`` (the
     largest |F_c| while not in contact); ``apparent_mass_kg``,
     ``apparent_damping_n_s_per_m`` (F_c . n = m a + b v fitted on the TCP's normal motion
     while not in contact); ``slide_force_n`` (the largest
@@ -390,10 +395,11 @@ def touch_metrics(record, loop, mech=None):
     saturated = float(np.mean(np.any(np.abs(tau) >= limit - 1e-9, axis=1)))
     tail = t >= t[-1] - 0.1
     speed = np.linalg.norm(np.gradient(tcp, t, axis=0), axis=1)
+    tail_rms = float(np.sqrt(np.mean(speed[tail] ** 2)))
     faults = record.get('faults', [])
     stable = bool(not faults and record.get('assembly_changed') is None
                   and np.all(np.isfinite(tcp)) and np.abs(distance).max() < 0.05
-                  and speed[tail].max() < TAIL_SPEED)
+                  and tail_rms < TAIL_SPEED)
     # the command's time: measured in this process offline; a bag does not hold it (None)
     cost = None if record.get('cost_s') is None else np.asarray(record['cost_s']) * 1e6
     params = getattr(loop, 'params', {})
@@ -402,7 +408,8 @@ def touch_metrics(record, loop, mech=None):
            'releases': proxy.releases if proxy else int(np.count_nonzero(edges == -1)),
            'max_penetration_mm': float(max(-distance.min(), 0.0) * 1e3),
            'stable': stable,
-           'tail_speed_mm_s': float(speed[tail].max() * 1e3),
+           'tail_speed_mm_s': tail_rms * 1e3,
+           'tail_peak_speed_mm_s': float(speed[tail].max() * 1e3),
            'free_motion_force_n': free_force,
            'apparent_mass_kg': mass,
            'apparent_damping_n_s_per_m': damping,
