@@ -44,10 +44,7 @@ WORKSPACE_TOL = 1e-9
 #: roll-pitch-yaw angle around the TCP's home (TAU's, where its conditioning is verified).
 DEFAULT_HALF_SIDE = 0.025
 DEFAULT_HALF_ANGLE = float(np.deg2rad(10.0))
-
-
-def _skew(v):
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 def _update(mech, q, jacobians):
@@ -77,30 +74,30 @@ def _closure_terms(mech, q, with_jacobian):
 
 
 def _closure_terms_at(mech, q, with_jacobian):
+    # each closure end is a point (and frame) fixed to a joint: its placement oMi * placement,
+    # its Jacobian Pinocchio's of that offset frame (LOCAL_WORLD_ALIGNED: the point's linear
+    # velocity and the joint's angular velocity, world axes), one C++ call per end
     _update(mech, q, with_jacobian)
+    model, data = mech.model, mech.data
+    o_mi = data.oMi
     res, jac = [], []
-    for spec, ends in zip(mech.closures, mech._closure_frames):
-        frames = [mech.data.oMi[j] * placement for j, placement in ends]
-        jlin, jang = [], []
+    for spec, ((j1, p1), (j2, p2)) in zip(mech.closures, mech._closure_frames):
+        f1, f2 = o_mi[j1] * p1, o_mi[j2] * p2
+        res.append(f1.translation - f2.translation)
         if with_jacobian:
-            for (j, _), oMc in zip(ends, frames):
-                jj = pin.getJointJacobian(mech.model, mech.data, j,
-                                          pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-                lever = oMc.translation - mech.data.oMi[j].translation
-                jlin.append(jj[:3] - _skew(lever) @ jj[3:])
-                jang.append(jj[3:])
-        res.append(frames[0].translation - frames[1].translation)
-        if with_jacobian:
-            jac.append(jlin[0] - jlin[1])
+            diff = (pin.getFrameJacobian(model, data, j1, p1, _LWA)
+                    - pin.getFrameJacobian(model, data, j2, p2, _LWA))
+            jac.append(diff[:3])
         if spec.size == 6:
-            rel = frames[1].rotation.T @ frames[0].rotation
+            r1 = f1.rotation
+            rel = f2.rotation.T @ r1
             res.append(pin.log3(rel))
             if with_jacobian:
-                jac.append(pin.Jlog3(rel) @ frames[0].rotation.T @ (jang[0] - jang[1]))
+                jac.append(pin.Jlog3(rel) @ r1.T @ diff[3:])
     r = np.concatenate(res) if res else np.zeros(0)
     if not with_jacobian:
         return r, None
-    return r, (np.vstack(jac) if jac else np.zeros((0, mech.nv)))
+    return r, (np.concatenate(jac) if jac else np.zeros((0, mech.nv)))
 
 
 def _point_ends(mech):
@@ -238,6 +235,18 @@ def _wrapped(mech, q):
     return q
 
 
+def _passive_step(mech, jac, r):
+    # the Gauss-Newton step of the passive joints: the least-squares solution of
+    # J_p dq_p = -r; an LU solve where J_p is square and regular (TAU: 6 x 6; half the cost)
+    jp = jac[:, mech.passive_idx]
+    if jp.shape[0] == jp.shape[1]:
+        try:
+            return np.linalg.solve(jp, -r)
+        except np.linalg.LinAlgError:
+            pass                    # singular: the least-squares step, as for a non-square J_p
+    return np.linalg.lstsq(jp, -r, rcond=None)[0]
+
+
 def closure_newton_step(mech, q, tol=1e-12):
     """Take one Gauss-Newton step of the closure solve on ``q`` in place; tell if it had converged.
 
@@ -253,7 +262,7 @@ def closure_newton_step(mech, q, tol=1e-12):
     r, jac = _closure_terms(mech, q, True)
     if np.abs(r).max() < tol:
         return True
-    q[mech.passive_idx] += np.linalg.lstsq(jac[:, mech.passive_idx], -r, rcond=None)[0]
+    q[mech.passive_idx] += _passive_step(mech, jac, r)
     return False
 
 
@@ -263,8 +272,7 @@ def _gauss_newton(mech, q, tol, max_iter):
         r, jac = _closure_terms(mech, q, True)
         if np.abs(r).max() < tol:
             return q, r
-        step = np.linalg.lstsq(jac[:, mech.passive_idx], -r, rcond=None)[0]
-        q[mech.passive_idx] += step
+        q[mech.passive_idx] += _passive_step(mech, jac, r)
     return q, closure_residual(mech, q)
 
 

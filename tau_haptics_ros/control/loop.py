@@ -70,7 +70,6 @@ __all__ = ['WallLoop', 'MODES']
 #: The loop's modes, as reported on the node's status topic.
 MODES = ('waiting_for_state', 'waiting_for_model', 'approaching', 'holding', 'safe', 'fault')
 
-#: Flat parameter names of the wall-loss limits and the fault reaction (see LossLimits).
 #: The assembly check's closure solve (one Gauss-Newton iteration per period): the largest
 #: closure error accepted (m / rad) and the iterations before the position is said not to
 #: assemble (as :func:`~tau_haptics_ros.kinematics.solve_closure`'s).
@@ -79,6 +78,9 @@ BRANCH_ITERATIONS = 50
 #: m, rad: a set-point this close to the one held is the same one (re-arms only).
 SAME_POSE = 1e-9
 
+_count = np.count_nonzero
+
+#: Flat parameter names of the wall-loss limits and the fault reaction (see LossLimits).
 _LOSS_PARAMS = {'loss.deviation': 'deviation_rad', 'loss.deviation_time': 'deviation_time_s',
                 'loss.saturation_time': 'saturation_time_s', 'loss.settle_time': 'settle_s',
                 'fault.hold_time': 'hold_s', 'fault.ramp_time': 'ramp_s'}
@@ -481,8 +483,9 @@ class WallLoop:
                 raise ValueError(f'stamp: {t!r} s is not finite')
         except (ValueError, TypeError) as err:
             return self.reject(f'joint state rejected: {err}')
-        if ((q < self._lower).any() or (q > self._upper).any()
-                or (np.abs(qd) > self._vmax).any()):
+        # count_nonzero: C, where ndarray.any() goes through a Python wrapper (3x the cost)
+        if (_count(q < self._lower) or _count(q > self._upper)
+                or _count(np.abs(qd) > self._vmax)):
             return self.reject(f'joint state rejected: {self._outside_limits(q, qd)}')
         restart = self.taking_over
         if not restart and self.last_stamp is not None and t < self.last_stamp:
@@ -905,7 +908,7 @@ class WallLoop:
         trajectory = getattr(self.controller, 'trajectory', None)
         if trajectory is None or not self._approaching:
             return
-        if (self._ramp is None and not trajectory.rate.any()
+        if (self._ramp is None and not _count(trajectory.rate)
                 and np.array_equal(trajectory.position, self.controller.setpoint)):
             self._approaching = False
             trajectory.max_rate = None      # arrived: steps are the acceleration's alone

@@ -622,7 +622,7 @@ class LqrController(Controller):
             self.trajectory.advance(self.setpoint)
             u += self.trajectory.torque                 # M r_f'' over this period
         tau = self.saturate(self.feedforward + u)
-        if not (self.anti_windup and self.saturated.any()):
+        if not (self.anti_windup and np.count_nonzero(self.saturated)):
             self.xi = self.xi - self.period * self.integral_error(e)
         return tau
 
@@ -651,7 +651,7 @@ class LqrController(Controller):
             delta = self.trajectory.advance(self.setpoint)
             u = u + self.trajectory.torque              # M r_f'' over this period
         tau = self.saturate(ff + u)
-        if not (self.anti_windup and self.saturated.any()):
+        if not (self.anti_windup and np.count_nonzero(self.saturated)):
             self.xi = self.xi - self.period * self.integral_error(e)
         if self.delay_samples:
             applied = self.inflight[0] - ff

@@ -98,7 +98,7 @@ class ReferenceTrajectory:
         self.rate = np.zeros(len(self.accel)) if rate is None else np.array(rate, dtype=float)
         self.torque = np.zeros(len(self.accel))
         self.max_rate = None     # a new start: the wall loop bounds an approach's own again
-        if setpoint is not None and not self.rate.any():
+        if setpoint is not None and not np.count_nonzero(self.rate):
             setpoint = np.asarray(setpoint, dtype=float)
             near = SNAP_PERIODS * self.accel * self.period ** 2
             if np.all(np.abs(setpoint - self.position) <= near):

@@ -105,7 +105,7 @@ class LossDetector:
         """
         lim = self.limits
         dev = np.abs(q - reference)
-        worst = int(np.argmax(dev))
+        worst = int(dev.argmax())
         if dev[worst] > lim.deviation_rad:
             if self._deviating_since is None:
                 self._deviating_since = t
@@ -116,7 +116,7 @@ class LossDetector:
                         f'{lim.deviation_time_s:g} s)')
         else:
             self._deviating_since = None
-        if saturated.any():
+        if np.count_nonzero(saturated):
             if self._saturated_since is None:
                 self._saturated_since = t
             elif t - self._saturated_since > lim.saturation_time_s + _NS:

@@ -15,6 +15,8 @@ __all__ = ['matrix_to_msg', 'msg_to_matrix', 'pose_msg_to_array',
            'array_to_pose_msg', 'joint_state_to_arrays', 'JointStateReader', 'markers_to_msg',
            'MarkerArrayBuffer']
 
+_add_reduce = np.add.reduce    # the ufunc's method: np.sum without its Python wrapper
+
 
 def matrix_to_msg(matrix):
     """2-D array -> Float64MultiArray with ``rows`` and ``cols`` layout dimensions."""
@@ -105,10 +107,12 @@ class JointStateReader:
         q = np.asarray(msg.position, dtype=float)[idx]
         v = (np.asarray(msg.velocity, dtype=float)[idx] if len(msg.velocity)
              else np.zeros(len(self.names)))
-        if not (np.isfinite(q).all() and np.isfinite(v).all()):
+        # a sum is finite only if every term is (or overflows: then look value by value)
+        if not math.isfinite(_add_reduce(q) + _add_reduce(v)):
             bad = [n for n, a, b in zip(self.names, q, v)
                    if not (math.isfinite(a) and math.isfinite(b))]
-            raise ValueError(f'JointState has non-finite position or velocity for {bad}')
+            if bad:
+                raise ValueError(f'JointState has non-finite position or velocity for {bad}')
         return q, v
 
     def effort(self, msg):

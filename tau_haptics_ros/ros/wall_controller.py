@@ -52,6 +52,7 @@ with it; at run time (``ros2 param set``) the node keeps running with the old va
 valid change re-designs the controller, which takes over bumplessly.
 """
 
+import array
 import json
 import os
 import sys
@@ -126,6 +127,7 @@ class WallControllerNode(QuietShutdown, Node):
         self._command = Float64MultiArray()    # reused: publish() serialises at once
         self.stamped_pub = self.create_publisher(JointState, 'joint_commands', 10)
         self._stamped = JointState(name=list(self.loop.controller.joint_names))
+        self._live = [False, False]            # commands, joint_commands seen subscribed
         self.state_sub = self.create_subscription(JointState, 'joint_states',
                                                   self._on_joint_state, 10)
         self.setpoint_sub = self.create_subscription(PoseStamped, 'wall_setpoint',
@@ -270,6 +272,7 @@ class WallControllerNode(QuietShutdown, Node):
         if waiting and now - self._said_waiting >= SAY_WAITING_EVERY:
             self._said_waiting = now
             self.get_logger().info(f'waiting for {waiting}')
+        self._live = [False, False]      # asked again at the next command (see _publish)
         tau = self.loop.watchdog(now)
         if tau is not None:
             self._publish(tau, self.get_clock().now().to_msg())
@@ -278,12 +281,22 @@ class WallControllerNode(QuietShutdown, Node):
             self._publish_status()
 
     def _publish(self, tau, stamp):
-        # to the topics someone listens to (each publication costs ~0.1 ms of CPU here)
-        values = tau.tolist()
-        if self.pub.get_subscription_count():
+        # to the topics someone listens to (each publication costs ~0.1 ms of CPU here). A
+        # topic seen subscribed stays so until the watchdog's timer looks again (every few
+        # ms): the per-state path asks DDS only while nobody listens
+        live = self._live
+        if not live[0]:
+            live[0] = self.pub.get_subscription_count() > 0
+        if not live[1]:
+            live[1] = self.stamped_pub.get_subscription_count() > 0
+        if not (live[0] or live[1]):
+            return
+        # an array.array('d') is taken by the message as it is (a list is checked per value)
+        values = array.array('d', np.asarray(tau, dtype=float).tobytes())
+        if live[0]:
             self._command.data = values
             self.pub.publish(self._command)
-        if self.stamped_pub.get_subscription_count():    # a simulator pairs by stamp
+        if live[1]:                                        # a simulator pairs by stamp
             self._stamped.header.stamp = stamp
             self._stamped.effort = values
             self.stamped_pub.publish(self._stamped)
