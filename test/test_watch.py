@@ -118,6 +118,43 @@ def test_a_push_the_motors_cannot_hold_is_a_fault_within_50_ms(tau, kind):
         pytest.fail('no state after the fault')
 
 
+def test_loss_times_are_the_walls_own_and_act_when_set(tau, model):
+    """0 (the default) is the wall's own limits; a value set at run time acts at once.
+
+    The plane wall is met at speed (the impact holds the motors' limit for tens of ms): its
+    own limits are 0.1 s; the point wall keeps the paper's 50 ms / 20 ms; a torque-limit
+    push that the point wall calls lost within 50 ms is still lost, later, with 0.1 s.
+    """
+    from tau_haptics_ros.control.loop import WALL_LOSS_TIMES, loss_limits
+    from tau_haptics_ros.sim.scenario import params_for
+    for kind in ('lqr', 'pid', 'impedance'):
+        params = params_for(tau, kind)
+        assert params['loss.deviation_time'] == params['loss.saturation_time'] == 0.0
+        wall = 'impedance' if kind == 'impedance' else 'point'
+        limits = loss_limits(params)
+        assert (limits.deviation_time_s, limits.saturation_time_s) == WALL_LOSS_TIMES[wall]
+    plane = loss_limits({**params_for(tau, 'lqr'), 'wall_mode': 'plane'})
+    assert (plane.deviation_time_s, plane.saturation_time_s) == (0.1, 0.1)
+    assert WALL_LOSS_TIMES['point'] == (0.05, 0.02)
+    explicit = loss_limits({**params_for(tau, 'lqr'), 'wall_mode': 'plane',
+                            'loss.saturation_time': 0.03})
+    assert (explicit.deviation_time_s, explicit.saturation_time_s) == (0.1, 0.03)
+    # at run time: the 40 N push's saturation is a loss 20 ms after it starts, or 0.1 s
+    times = {}
+    for saturation in (0.0, 0.1):
+        push = {'force_n': 40.0, 'start_s': PUSH_AT, 'stop_s': 0.35, 'duration_s': 0.35,
+                'axis': 2}
+        loop, device = paper_setup(tau, 'pid', push=push)
+        loop.update_params({'loss.saturation_time': saturation,
+                            'loss.deviation_time': 0.5})
+        assert loop.loss.limits.saturation_time_s == (saturation or 0.02)
+        run_device(device, loop.command, 0.35)
+        assert len(loop.faults) == 1, loop.faults
+        assert 'torque at its limit' in loop.faults[0]['reason']
+        times[saturation] = loop.faults[0]['t_s']
+    assert times[0.1] - times[0.0] == pytest.approx(0.08, abs=2e-3)
+
+
 def test_the_fault_reaction_ramps_down_and_a_setpoint_rearms(tau):
     params = {**load_params(config_path('pid.yaml')), 'fault.hold_time': 0.2,
               'fault.ramp_time': 0.2}

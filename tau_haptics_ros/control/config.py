@@ -133,8 +133,8 @@ DEFAULTS = {
     'workspace.half_side': 0.0,      # m; 0: the URDF's <workspace> (may only narrow it)
     'workspace.half_angle': 0.0,     # rad; 0: the URDF's
     'loss.deviation': 1e-3,
-    'loss.deviation_time': 0.05,
-    'loss.saturation_time': 0.02,
+    'loss.deviation_time': 0.0,      # s; 0: the wall's own (point 0.05; plane, impedance 0.1)
+    'loss.saturation_time': 0.0,     # s; 0: the wall's own (point 0.02; plane, impedance 0.1)
     'loss.settle_time': 0.1,
     'fault.hold_time': 1.0,
     'fault.ramp_time': 1.0,
@@ -223,8 +223,14 @@ DESCRIPTIONS = {
                             "URDF's, which a value may only narrow",
     'loss.deviation': 'rad: a joint further than this from its set-point (for '
                       'loss.deviation_time) is a loss of the wall',
-    'loss.deviation_time': 's: how long a joint may stay beyond loss.deviation',
-    'loss.saturation_time': 's: how long a torque may stay at torque_limit before a loss',
+    'loss.deviation_time': ("s: how long a joint may stay beyond loss.deviation; 0: the "
+                            "wall's own, 0.05 s for a point wall and 0.1 s for a plane wall "
+                            "or the impedance wall (their impacts lag by about 1 mrad for "
+                            "tens of ms)"),
+    'loss.saturation_time': ("s: how long a torque may stay at torque_limit before a loss; 0: "
+                             "the wall's own, 0.02 s for a point wall and 0.1 s for a plane "
+                             "wall or the impedance wall (braking an impact at 50 mm/s holds "
+                             "the motors' limit for tens of ms)"),
     'loss.settle_time': 's after a take-over or an approach before losses are looked for',
     'fault.hold_time': 's: after a loss, the gravity torque held before the ramp down',
     'fault.ramp_time': 's: then the torque ramped down to zero over this time',
@@ -287,8 +293,8 @@ RANGES = {
     'workspace.half_side': (0.0, 0.2),
     'workspace.half_angle': (0.0, 1.5707963267948966),
     'loss.deviation': (1e-6, 1.0),
-    'loss.deviation_time': (1e-3, 10.0),
-    'loss.saturation_time': (1e-3, 10.0),
+    'loss.deviation_time': (0.0, 10.0),
+    'loss.saturation_time': (0.0, 10.0),
     'loss.settle_time': (0.0, 10.0),
     'fault.hold_time': (0.0, 60.0),
     'fault.ramp_time': (0.0, 60.0),

@@ -86,10 +86,31 @@ _LOSS_PARAMS = {'loss.deviation': 'deviation_rad', 'loss.deviation_time': 'devia
                 'fault.hold_time': 'hold_s', 'fault.ramp_time': 'ramp_s'}
 
 
+#: s: ``loss.deviation_time`` and ``loss.saturation_time`` where they are 0 (or absent),
+#: by wall: the point wall's (the paper's push) and the touchable walls'. A plane wall or
+#: the impedance wall is met at speed: braking a 50 mm/s impact holds the motors' limit
+#: for tens of ms (53 ms, the impedance wall on the ideal device) and lags the reference by
+#: about 1 mrad as long (the realistic LQR at a side wall facing +x: 1.06 mrad for 51 ms,
+#: called lost at the point wall's 50 ms, then pressed 333 mm through by the fault reaction)
+WALL_LOSS_TIMES = {'point': (0.05, 0.02), 'plane': (0.1, 0.1), 'impedance': (0.1, 0.1)}
+
+
 def loss_limits(params):
-    """Return the LossLimits of flat parameters (defaults where they name none)."""
-    return LossLimits(**{field: float(params[name]) for name, field in _LOSS_PARAMS.items()
-                         if name in params})
+    """Return the LossLimits of flat parameters (defaults where they name none).
+
+    A ``loss.deviation_time`` or ``loss.saturation_time`` of 0, or none, is the wall's own
+    (:data:`WALL_LOSS_TIMES`, by ``wall_mode``, or ``impedance`` for that controller).
+    """
+    values = {field: float(params[name]) for name, field in _LOSS_PARAMS.items()
+              if name in params}
+    wall = 'impedance' if params.get('controller') == 'impedance' else \
+        params.get('wall_mode', 'point')
+    deviation, saturation = WALL_LOSS_TIMES.get(wall, WALL_LOSS_TIMES['point'])
+    if not values.get('deviation_time_s'):
+        values['deviation_time_s'] = deviation
+    if not values.get('saturation_time_s'):
+        values['saturation_time_s'] = saturation
+    return LossLimits(**values)
 
 
 class WallLoop:
@@ -432,6 +453,7 @@ class WallLoop:
         self.params = params
         self.workspace = workspace
         self.kind = candidate.kind
+        self.loss.limits = loss_limits(params)      # loss.* and fault.* act at once
         if self.touch is not None:          # the proxy's new wall.* parameters
             self._keep_counts()
             self.touch = self._make_follower(self.touch.q_ref.copy())

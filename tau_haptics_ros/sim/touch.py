@@ -59,13 +59,6 @@ ARM_STIFFNESS, ARM_DAMPING = 300.0, 15.0
 OVERSHOOT = 0.002
 #: s: the press ramped down to 0 over this before the pull-away; s the run ends after it.
 LET_GO_S, SETTLE_S = 0.1, 0.4
-#: s: how long the torques may stay at their limit before the loop calls the wall lost
-#: (``loss.saturation_time``): stopping the device's 10.7 kg (along n at the start) from
-#: 50 mm/s takes its motors' whole torque for tens of ms (about 20 N along z within 2 N m).
-IMPACT_SATURATION_S = 0.1
-#: (the same bound on ``loss.deviation_time``: while the proxy is braked the device lags its
-#: reference by about 1 mrad, ``loss.deviation``, for tens of ms: the realistic LQR at a
-#: side wall facing +x, 1.06 mrad for 51 ms, was called lost at the point mode's 50 ms)
 #: m/s: the TCP's rms speed over the run's last 0.1 s (the hand holding it) in a stable run.
 #: Its rms, not its peak: the realistic LQR's free side jitters there with encoder counts
 #: (0.4-0.7 mm, 7-11 mm/s rms, peaks 15-21 mm/s that a rounding difference moves), which
@@ -196,14 +189,13 @@ def touch_params(mech, kind, sensing='ideal', **overrides):
     wall's are config/impedance.yaml's (the same file on either device).
     """
     if kind == 'impedance':
-        # the wall loop (over ROS) watches its saturation: the impact's (53 ms on the ideal
-        # device) is no lost wall; the law itself (run_touch's) reads no loss.* parameter
-        return {**params_for(mech, kind, 'ideal'),
-                'loss.saturation_time': IMPACT_SATURATION_S, **overrides}
+        # the wall loop (over ROS) watches its saturation with the impedance wall's own
+        # limit (the impact's 53 ms on the ideal device is no lost wall); the law itself
+        # (run_touch's) reads no loss.* parameter
+        return {**params_for(mech, kind, 'ideal'), **overrides}
     config = device_config(sensing)
+    # the loss detector's limits are the plane wall's own (control/loop.py WALL_LOSS_TIMES)
     params = {**params_for(mech, kind, sensing), 'wall_mode': 'plane',
-              'loss.saturation_time': IMPACT_SATURATION_S,
-              'loss.deviation_time': IMPACT_SATURATION_S,
               'wall.friction_compensation': bool(config.coulomb_friction)}
     if config.encoder_counts_per_rev is not None:
         params['wall.observer_hz'] = REALISTIC_OBSERVER_HZ
