@@ -564,12 +564,13 @@ def _experiment_touch(args):
     other = [name for name, value in (('--move', args.move is not None),
                                       ('--wrench', args.wrench is not None),
                                       ('--params', args.params is not None),
-                                      ('--pose', args.pose is not None),
                                       ('--gain-schedule', args.gain_schedule is not None),
                                       ('--sensing both', args.sensing == 'both')) if value]
     if other:
         raise ValueError(f"--scenario touch runs one device (--sensing ideal or "
-                         f"realistic), the wall at the TCP's home; drop {', '.join(other)}")
+                         f"realistic), the wall at --pose (default the TCP's home); drop "
+                         f"{', '.join(other)}")
+    wall_pose = None if args.pose is None else np.array(args.pose, dtype=float)
     progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
     figure = args.figure or os.path.join(args.out, f"touch_{args.sensing}"
                                          f"{'_ros' if args.ros else ''}.png")
@@ -580,10 +581,11 @@ def _experiment_touch(args):
         from .ros.touch import ROS_TOUCH_CONTROLLERS, ros_touch_report
         kinds = list(ROS_TOUCH_CONTROLLERS) if args.controller == 'all' else [args.controller]
         report = ros_touch_report(_load(args), kinds, args.sensing, args.out, figure,
-                                  progress)
+                                  progress, wall_pose=wall_pose)
     else:
         kinds = list(TOUCH_CONTROLLERS) if args.controller == 'all' else [args.controller]
-        report = touch_report(_load(args), kinds, args.sensing, figure, progress)
+        report = touch_report(_load(args), kinds, args.sensing, figure, progress,
+                              wall_pose=wall_pose)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -900,7 +902,9 @@ def build_parser():
                                       "config/<controller>[_realistic].yaml, the joints and "
                                       "torque limit of --urdf's)")
     _pose_argument(exp, "the wall's TCP pose (m, rad) in the mechanism's workspace, the "
-                        "device at rest there (default the TCP's home)")
+                        "device at rest there (default the TCP's home); with --scenario "
+                        "touch the plane's pose, its z axis the outward normal (the user "
+                        "starts 20 mm off it)")
     exp.add_argument('--move', type=float, nargs=6,
                      metavar=('X', 'Y', 'Z', 'ALPHA', 'BETA', 'GAMMA'),
                      help="the wall held at the TCP's home (or at --pose), then moved to "

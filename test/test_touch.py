@@ -215,8 +215,43 @@ def test_experiment_touch_command_line(tmp_path, capsys):
                 'slide_force_n', 'contact_stiffness_n_per_mm'):
         assert key in entry
     assert (tmp_path / 'touch_ideal.png').stat().st_size > 10000
+    assert report['wall_pose'] == pytest.approx([0.0] * 6, abs=1e-12)     # TAU's home
     assert main(['experiment', '--scenario', 'touch', '--move', '0', '0', '0', '0', '0',
                  '0']) == 2
+
+
+def test_the_free_side_has_no_wall_to_lose(tau):
+    """On the free side the device lags the user's proxy; only contact is watched for a loss.
+
+    The plane 10 mm up and tilted 10 deg about x, y and z: the user starts 29 mm up, 4 mm
+    outside the box, and at 50 mm/s the device lagged its reference by 1.8 mrad for 0.1 s
+    before any contact, which the loss detector called a lost wall (the fault reaction then
+    let the press sink the handle 258 mm). The PIDs now meet the wall once, within 1 mm.
+    """
+    pose = tau.tcp_home + np.array([0.0, 0.0, 0.010, *np.full(3, np.deg2rad(10.0))])
+    record, loop, script = run_touch(tau, 'pid', wall_pose=pose)
+    metrics = touch_metrics(record, loop, tau)
+    assert not metrics['faults'] and metrics['stable']
+    assert metrics['engagements'] == 1 and metrics['releases'] == 1
+    assert metrics['max_penetration_mm'] < TABLE_II_M * 1e3
+
+
+def test_experiment_touch_at_another_wall(tmp_path, capsys):
+    # --pose is the plane: a ceiling (normal -z) for the PIDs, met and left once, within 1 mm
+    import json
+    from tau_haptics_ros.cli import main
+    ceiling = ['0', '0', '0', str(np.pi), '0', '0']
+    status = main(['experiment', '--scenario', 'touch', '--controller', 'pid', '--json',
+                   '--pose', *ceiling, '--out', str(tmp_path)])
+    report = json.loads(capsys.readouterr().out)
+    assert status == 0 and report['wall_pose'] == pytest.approx([0, 0, 0, np.pi, 0, 0])
+    entry = report['controllers']['pid']
+    assert entry['engagements'] == 1 and entry['releases'] == 1 and entry['stable']
+    assert entry['max_penetration_mm'] < TABLE_II_M * 1e3
+    # a plane whose point lies outside the workspace box is refused, with the reason
+    assert main(['experiment', '--scenario', 'touch', '--controller', 'pid', '--pose',
+                 '0', '0', '0.04', '0', '0', '0', '--out', str(tmp_path)]) == 2
+    assert 'workspace' in capsys.readouterr().err
 
 
 def test_plane_wall_runs_with_stand_in_pids_until_the_lqr_has_a_model(tau):

@@ -594,7 +594,12 @@ class WallLoop:
             self._held_from = None
         elif self._held_from is None:
             self._held_from = t
-        if self._held_from is not None and t - self._held_from >= self.loss.limits.settle_s:
+        # a plane wall is there to be lost only in contact: on the free side the device
+        # follows the user's proxy, and lags it at speed (1.8 mrad for 0.1 s at 50 mm/s, 29 mm
+        # up a compound-tilted wall) without any wall to lose
+        free = self.touch is not None and not self.touch.proxy.engaged
+        if (not free and self._held_from is not None
+                and t - self._held_from >= self.loss.limits.settle_s):
             # the impedance wall lets the device move (and sink F / K into the wall): no
             # joint deviation is a lost wall for it, only the torque held at the limit
             held = q if self.kind == 'impedance' else self.setpoint

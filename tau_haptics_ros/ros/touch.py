@@ -311,23 +311,24 @@ def _touch_fields(record, engaged, wall, touch, q_start, statuses):
 
 
 def ros_touch_report(mech, kinds=ROS_TOUCH_CONTROLLERS, sensing='ideal', out_dir='out',
-                     figure=None, progress=None, timeout=300.0):
+                     figure=None, progress=None, timeout=300.0, wall_pose=None):
     """Run the touch scenario over ROS 2 for each controller; the report from the bags.
 
     The offline report's shape (:func:`~tau_haptics_ros.sim.touch.touch_report`: the same
     ``script`` and, per controller, :func:`~tau_haptics_ros.sim.touch.touch_metrics`'
     keys), every number computed from the controller's bag, plus ``ros``: per controller
-    the bag, steps, missed steps and wall time (s) of the run.
+    the bag, steps, missed steps and wall time (s) of the run. ``wall_pose``: the plane's
+    pose (m, rad), default the TCP's home.
     """
-    report = {**touch_report(mech, (), sensing), 'ros': {}}
+    report = {**touch_report(mech, (), sensing, wall_pose=wall_pose), 'ros': {}}
     records = {}
     for kind in kinds:
         if kind not in ROS_TOUCH_CONTROLLERS:
             raise ValueError(f'controller {kind!r}: over ROS the touch scenario runs '
                              f'{ROS_TOUCH_CONTROLLERS} (the wall controller\'s designs)')
         begin = time.monotonic()
-        run = run_ros_touch(kind, pathlib.Path(out_dir), sensing, mech, timeout=timeout,
-                            progress=progress)
+        run = run_ros_touch(kind, pathlib.Path(out_dir), sensing, mech, wall_pose=wall_pose,
+                            timeout=timeout, progress=progress)
         record, loop = touch_record_from_bag(run['bag'], mech, kind, sensing)
         report['controllers'][kind] = touch_metrics(record, loop, mech)
         report['ros'][kind] = {'bag': run['bag'], 'steps': run['steps'],

@@ -426,15 +426,19 @@ def touch_metrics(record, loop, mech=None):
     return out
 
 
-def touch_report(mech, kinds=TOUCH_CONTROLLERS, sensing='ideal', figure=None, progress=None):
+def touch_report(mech, kinds=TOUCH_CONTROLLERS, sensing='ideal', figure=None, progress=None,
+                 wall_pose=None):
     """Run the touch scenario for each controller; return the JSON-ready report.
 
     ``kinds``: 'lqr', 'pid' (position control of the plane wall's proxy) and 'impedance'
     (the force-rendered wall of control/impedance.py, config/impedance.yaml's K and B: on
     the free side the device only floats, so its whole mass is felt). ``figure``: a PNG of
     the distance to the wall and the contact force against time (:func:`plot_touch`).
+    ``wall_pose``: the plane's [x, y, z, alpha, beta, gamma] (m, rad; its z axis the outward
+    normal), default the TCP's home.
     """
-    report = {'scenario': 'touch', 'sensing': sensing,
+    wall = mech.tcp_home.copy() if wall_pose is None else np.asarray(wall_pose, float)
+    report = {'scenario': 'touch', 'sensing': sensing, 'wall_pose': wall.tolist(),
               'script': {'start_distance_mm': START_DISTANCE * 1e3,
                          'approach_speed_mm_s': APPROACH_SPEED * 1e3, 'press_n': PRESS_N,
                          'press_s': PRESS_S, 'slide_mm': SLIDE_M * 1e3,
@@ -447,7 +451,7 @@ def touch_report(mech, kinds=TOUCH_CONTROLLERS, sensing='ideal', figure=None, pr
     for kind in kinds:
         if progress:
             progress(f'touch: {kind}, {sensing} sensing')
-        record, runner, _ = run_touch(mech, kind, sensing)
+        record, runner, _ = run_touch(mech, kind, sensing, wall_pose=wall)
         report['controllers'][kind] = touch_metrics(record, runner, mech)
         records[kind] = record
     if figure and records:
