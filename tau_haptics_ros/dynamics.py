@@ -116,6 +116,15 @@ def reduced_mass_matrix(mech, q, basis=None):
     return s.T @ m @ s
 
 
+def reduced_damping_matrix(mech, basis):
+    """Viscous damping seen by the actuated joints, S^T D S (N m s/rad), D the joints' own.
+
+    ``basis``: the closure's velocity basis S at the configuration
+    (:func:`~tau_haptics_ros.kinematics.tangent_basis`).
+    """
+    return (basis.T * np.asarray(mech.model.damping, dtype=float)) @ basis
+
+
 def kinetic_energy(mech, q, v):
     """Kinetic energy (J); Pinocchio includes the rotors (armature) in it."""
     return pin.computeKineticEnergy(mech.model, mech.data, np.asarray(q, float),

@@ -181,13 +181,8 @@ def solve_closure(mech, q_act, q_guess=None, tol=1e-12, max_iter=50, globalise=F
     if within_limits:
         q = solve_closure(mech, q_act, q, tol, max_iter, globalise)
         wrapped = _wrapped(mech, q)
-        if not _within_limits(mech, wrapped):
-            model = mech.model
-            lower, upper = model.lowerPositionLimit, model.upperPositionLimit
-            names = [model.names[j] for j in range(1, model.njoints)
-                     for i in range(model.joints[j].idx_q,
-                                    model.joints[j].idx_q + model.joints[j].nq)
-                     if not lower[i] - 1e-9 <= wrapped[i] <= upper[i] + 1e-9]
+        names = _outside_limits(mech, wrapped)
+        if names:
             raise KinematicsError(
                 f'closure solve for actuated joints '
                 f'{dict(zip(mech.actuated_joints, q_act.tolist()))}: the closures close only '
@@ -211,9 +206,18 @@ def solve_closure(mech, q_act, q_guess=None, tol=1e-12, max_iter=50, globalise=F
         f'{np.abs(r).max():.3g} > {tol:g} after {how}')
 
 
+def _outside_limits(mech, q):
+    # the joints whose coordinates of q lie outside their URDF limits (1e-9 of tolerance)
+    model = mech.model
+    outside = ~((q >= model.lowerPositionLimit - 1e-9) & (q <= model.upperPositionLimit + 1e-9))
+    if not outside.any():
+        return []
+    return [model.names[j] for j in range(1, model.njoints)
+            if outside[model.joints[j].idx_q:model.joints[j].idx_q + model.joints[j].nq].any()]
+
+
 def _within_limits(mech, q):
-    lower, upper = mech.model.lowerPositionLimit, mech.model.upperPositionLimit
-    return bool(np.all((q >= lower - 1e-9) & (q <= upper + 1e-9)))
+    return not _outside_limits(mech, q)
 
 
 def _wrapped(mech, q):

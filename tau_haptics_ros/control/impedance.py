@@ -31,7 +31,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pinocchio as pin
 
-from .. import kinematics
+from .. import dynamics, kinematics
 from .base import Controller, ControllerError, check_fields
 
 __all__ = ['ImpedanceGains', 'ImpedanceController', 'wall_of_pose']
@@ -206,7 +206,7 @@ class ImpedanceController(Controller):
         """
         mech = self.mech
         basis = kinematics.tangent_basis(mech, q_full)
-        jacobian = kinematics.tcp_jacobian_full(mech, q_full) @ basis
+        jacobian = kinematics.tcp_jacobian(mech, q_full, basis)
         # the frame's placement from the joints' kinematics the Jacobian computed at q_full
         p = pin.updateFramePlacement(mech.model, mech.data, mech.tcp_frame).translation
         n = self.normal
@@ -229,8 +229,7 @@ class ImpedanceController(Controller):
         self.q_full = q_full
         d, dd, f, jacobian, basis = self.wall_force(q_full, qd)
         self.penetration, self.penetration_rate, self.normal_force = d, dd, f
-        g = pin.computeGeneralizedGravity(self.mech.model, self.mech.data, q_full)
-        tau = basis.T @ g
+        tau = dynamics.equilibrium_torque(self.mech, q_full, basis=basis)
         if f > 0.0:
             tau = tau + jacobian[:3].T @ (f * self.normal)
         return self.saturate(tau)

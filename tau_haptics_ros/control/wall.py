@@ -392,7 +392,6 @@ class TouchFollower:
         friction = mech.friction if settings.friction_compensation else None
         self.observer = ForceObserver(period, settings.observer_hz, delay, friction)
         self._stage = 0
-        self._damping = np.asarray(mech.model.damping, dtype=float)
         for stage in range(4):
             self._refresh(stage)
         self._correction = np.zeros(6)      # the pose error is nil at the start
@@ -431,7 +430,7 @@ class TouchFollower:
             kinematics.closure_newton_step(mech, q)
         elif stage == 1:
             self._basis = kinematics.tangent_basis(mech, q)
-            jac = kinematics.tcp_jacobian_full(mech, q) @ self._basis
+            jac = kinematics.tcp_jacobian(mech, q, self._basis)
             try:
                 self.jinv = np.linalg.inv(jac)
             except np.linalg.LinAlgError as err:
@@ -440,11 +439,8 @@ class TouchFollower:
             self.jacobian = jac
             self.jinv_t = self.jinv.T
         elif stage == 2:
-            s = self._basis
-            m = pin.crba(mech.model, mech.data, q)
-            m = np.triu(m) + np.triu(m, 1).T
-            self.mass = s.T @ m @ s
-            self.damping = (s.T * self._damping) @ s
+            self.mass = dynamics.reduced_mass_matrix(mech, q, self._basis)
+            self.damping = dynamics.reduced_damping_matrix(mech, self._basis)
         else:
             self.gravity = dynamics.equilibrium_torque(mech, q, basis=self._basis)
             if hasattr(self, 'proxy'):
@@ -510,9 +506,9 @@ def bare_device(mech, q_full, direction=None):
     """
     q = np.asarray(q_full, dtype=float)
     basis = kinematics.tangent_basis(mech, q)
-    jac = kinematics.tcp_jacobian_full(mech, q) @ basis
+    jac = kinematics.tcp_jacobian(mech, q, basis)
     mass = dynamics.reduced_mass_matrix(mech, q, basis)
-    damping = (basis.T * np.asarray(mech.model.damping, dtype=float)) @ basis
+    damping = dynamics.reduced_damping_matrix(mech, basis)
     lam = np.linalg.inv(jac @ np.linalg.solve(mass, jac.T))
     jinv = np.linalg.inv(jac)
     d_tcp = jinv.T @ damping @ jinv

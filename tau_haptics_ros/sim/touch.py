@@ -367,9 +367,8 @@ def touch_metrics(record, loop, mech=None):
     tangential = force - np.outer(f_n, n)
     slide_force = float(np.linalg.norm(tangential[slide], axis=1).max()) if slide.any() \
         else None
-    t_slide = t[np.argmax(phase == 'slide')] if (phase == 'slide').any() else None
     slide_mm = None
-    if t_slide is not None:
+    if (phase == 'slide').any():
         at = (tcp - p_w) @ tan
         i0 = int(np.argmax(phase == 'slide'))
         i1 = int(np.argmax(phase == 'pull'))

@@ -154,7 +154,7 @@ def impedance_run(mech, stiffness, damping=0.0, sensing='ideal', duration=SWEEP_
     basis = kinematics.tangent_basis(mech, q_full)
     if tap_speed:
         twist = np.concatenate([-float(tap_speed) * normal, np.zeros(3)])
-        jacobian = kinematics.tcp_jacobian_full(mech, q_full) @ basis
+        jacobian = kinematics.tcp_jacobian(mech, q_full, basis)
         device.sim.v = basis @ np.linalg.lstsq(jacobian, twist, rcond=None)[0]
     energy_start = _kinetic(mech, q_full, device.sim.v)
     record = run_device(device, controller.step, push['duration_s'])
@@ -318,10 +318,9 @@ def normal_damping(mech, q_full, normal):
     D the joints' ``<dynamics damping>``): the 1-D device the sampled spring acts on.
     """
     basis = kinematics.tangent_basis(mech, q_full)
-    jn = np.asarray(normal, dtype=float) @ (kinematics.tcp_jacobian_full(mech, q_full)
-                                            @ basis)[:3]
+    jn = np.asarray(normal, dtype=float) @ kinematics.tcp_jacobian(mech, q_full, basis)[:3]
     m_r = dynamics.reduced_mass_matrix(mech, q_full, basis)
-    d_r = basis.T @ np.diag(np.asarray(mech.model.damping, dtype=float)) @ basis
+    d_r = dynamics.reduced_damping_matrix(mech, basis)
     u = np.linalg.solve(m_r, jn)
     along = float(jn @ u)
     return float(u @ d_r @ u) / along ** 2, 1.0 / along
@@ -448,7 +447,7 @@ def port_energy(controller, frequency, amplitude, depth, cycles, phase=0.3):
     q_w = controller.setpoint.copy()
     q_full = kinematics.solve_closure(mech, q_w, mech.q_home)
     basis = kinematics.tangent_basis(mech, q_full)
-    jn = controller.normal @ (kinematics.tcp_jacobian_full(mech, q_full) @ basis)[:3]
+    jn = controller.normal @ kinematics.tcp_jacobian(mech, q_full, basis)[:3]
     u = -np.linalg.pinv(jn[None, :])[:, 0]
     steps = int(round(cycles / (frequency * period)))
     k = np.arange(steps + 1)
@@ -461,16 +460,11 @@ def port_energy(controller, frequency, amplitude, depth, cycles, phase=0.3):
         reported = sensor.update(None, q[i])
         tau = controller.law(q[i], reported, i * period)
         if g_torque is None or mech.model.gravity.linear.any():
-            g_torque = _gravity(mech, controller.q_full, basis)
+            g_torque = dynamics.equilibrium_torque(mech, controller.q_full, basis=basis)
         work += float((tau - g_torque) @ (q[i + 1] - q[i]))
-    d_r = basis.T @ np.diag(np.asarray(mech.model.damping, dtype=float)) @ basis
+    d_r = dynamics.reduced_damping_matrix(mech, basis)
     dissipated = float(u @ d_r @ u) * float(np.sum(np.diff(d) ** 2)) / period
     return {'wall_work_j': work, 'dissipated_j': dissipated, 'user_j': dissipated - work}
-
-
-def _gravity(mech, q_full, basis):
-    import pinocchio as pin
-    return basis.T @ pin.computeGeneralizedGravity(mech.model, mech.data, q_full)
 
 
 def passive_margin(mech, stiffness, damping, frequencies=(0.1, 0.5, 0.9, 0.99),
