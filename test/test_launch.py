@@ -387,9 +387,9 @@ def test_soak_commands_are_the_description():
         assert assert_described(commands['wall_controller'],
                                 specs['wall_controller']) == realtime
         extra = assert_described(commands['tau_sim'], specs['tau_sim'])
-        assert extra[:5] == [*realtime, 'mode:=free', 'duration:=5.0',
-                             'wait_for_subscribers:=2']
-        assert [p.split(':=')[0] for p in extra[5:]] == ['disturbance.start_times',
+        assert extra[:6] == [*realtime, 'mode:=free', 'duration:=5.0',
+                             'wait_for_subscribers:=1', 'wait_for_pose_subscribers:=1']
+        assert [p.split(':=')[0] for p in extra[6:]] == ['disturbance.start_times',
                                                          'disturbance.wrenches']
 
 

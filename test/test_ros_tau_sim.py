@@ -231,3 +231,30 @@ def test_free_mode_on_time_is_lockstep_and_a_late_command_is_one_more_period(ros
     finally:
         free.destroy_node()
         lock.destroy_node()
+
+
+def test_free_mode_waits_for_its_pose_subscriber_and_sends_it_every_pose(ros_node, tmp_path):
+    """wait_for_pose_subscribers: free mode starts once tcp_pose has matched, pose 0 first.
+
+    Free mode publishes the pose only to the subscribers it has matched; a monitor that
+    tau_sim had not matched yet when it started on its joint_states subscribers lost the
+    first 620 poses of a soak in CI.
+    """
+    from geometry_msgs.msg import PoseStamped
+    with node_process('tau_haptics_ros.ros.tau_sim', '-p', 'mode:=free', '-p',
+                      'duration:=0.1', '-p', 'wait_for_pose_subscribers:=1',
+                      log_path=tmp_path / 'free.log'):
+        probe = SimProbe(ros_node)
+        # the states' subscriber and a command publisher are there: not enough
+        assert probe.spin_until(lambda: probe.matched('joint_states') >= 1
+                                and probe.matched('effort_controller/commands') >= 1, 30.0)
+        probe.spin_until(lambda: False, 2.0)       # START_SETTLE (0.5 s) four times over
+        assert probe.status['started'] is False, probe.status
+        poses = []
+        ros_node.create_subscription(PoseStamped, 'tcp_pose', poses.append, 10)
+        assert probe.spin_until(probe.all_states, 30.0), (len(probe.states), probe.status)
+        probe.spin_until(lambda: len(poses) == 101, 5.0)
+    assert probe.status['steps'] == 100
+    stamps = [p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec for p in poses]
+    assert len(poses) == 101 and stamps[0] == 0.0 and np.all(np.diff(stamps) > 0), stamps[:3]
+    assert 'tcp_pose subscriber' in (tmp_path / 'free.log').read_text()

@@ -68,7 +68,10 @@ def test_a_short_soak_under_load_runs_in_real_time(tmp_path):
         pytest.skip(f"this machine refuses the nodes' SCHED_FIFO 50: {scheduling}")
     assert result['done'] and not result['exited'], result
     assert result['pushes'] == 3                         # +z, +x, -y
-    assert result['poses'] == result['steps'] + 1 == 5001  # every TCP pose measured
+    # every TCP pose measured, from the first (tau_sim waits for the monitor's tcp_pose)
+    assert result['poses'] == result['steps'] + 1 == 5001, {
+        k: result[k] for k in ('poses', 'first_pose_s', 'steps', 'real_time_factor', 'cpu_s')}
+    assert result['first_pose_s'] == 0.0
     assert result['fault_count'] == 0, result['faults']
     assert 0.005 < result['max_tcp_dev_mm'] < 1.0        # the pushes moved it, within Table II
     # real time: most commands answer the state of the tick before (75 % did not, before

@@ -34,7 +34,6 @@ import numpy as np
 import pinocchio as pin
 from geometry_msgs.msg import PoseStamped
 from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import JointState
 
 from ..control.requirements import TABLE_II
 from . import system
@@ -162,30 +161,19 @@ class _Monitor(NodeStatuses):
     """This process's side of the graph: the set-point, the TCP poses and the statuses.
 
     The poses are kept as received (serialized) and measured at the end, so that the
-    monitor takes as little CPU from the nodes as it can while they run. ``joint_states``
-    is subscribed (raw, only counted) so that tau_sim starts once this monitor listens too,
-    and unsubscribed once it has started.
+    monitor takes as little CPU from the nodes as it can while they run. tau_sim starts once
+    its ``tcp_pose`` has matched this subscription (``wait_for_pose_subscribers``): in free
+    mode it publishes the pose only to the subscribers it has matched, so a monitor matched
+    later misses the first poses for good (620 of 5001 once in CI, where tau_sim started on
+    the monitor's ``joint_states`` subscription instead).
     """
 
     def __init__(self, node):
         self.poses = []           # serialized geometry_msgs/PoseStamped, in arrival order
-        self.states = 0
         self.mode_counts = {}     # the running controller's statuses, per mode
         super().__init__(node)
         node.create_subscription(PoseStamped, '/tcp_pose', self.poses.append, RECORD_LATCHED,
                                  raw=True)
-        self.node = node
-        self.state_sub = node.create_subscription(JointState, '/joint_states', self._on_state,
-                                                  RECORD_LATCHED, raw=True)
-
-    def _on_state(self, data):
-        self.states += 1
-
-    def stop_listening_to_states(self):
-        """Unsubscribe ``joint_states`` (once tau_sim has started: it takes CPU from it)."""
-        if self.state_sub is not None:
-            self.node.destroy_subscription(self.state_sub)
-            self.state_sub = None
 
     def _noted(self, name):
         if name == 'wall_controller' and self.current(name):
@@ -270,7 +258,8 @@ def soak_commands(kind, seconds, push_every=3.0, force=5.0, niceness=0,
     Each is the system description's (:func:`.system.node_command`: the variant ``kind``,
     realistic, with tau_sim) with the soak's parameters after the description's: the
     scheduling of ``wall_controller`` and ``tau_sim``, and tau_sim's free mode, ``seconds``
-    of simulated time (s), its subscribers to wait for (the controller and the monitor) and
+    of simulated time (s), its subscribers to wait for (the controller on ``joint_states``,
+    the monitor on ``tcp_pose``) and
     the pushes (:func:`push_profile`). The arguments are :func:`run_soak`'s (not checked
     here).
     """
@@ -284,7 +273,7 @@ def soak_commands(kind, seconds, push_every=3.0, force=5.0, niceness=0,
     commands['wall_controller'] = system.node_command(specs['wall_controller'], realtime)
     commands['tau_sim'] = system.node_command(
         specs['tau_sim'], [*realtime, 'mode:=free', f'duration:={seconds!r}',
-                           'wait_for_subscribers:=2',
+                           'wait_for_subscribers:=1', 'wait_for_pose_subscribers:=1',
                            list_param('disturbance.start_times', times),
                            list_param('disturbance.wrenches', wrenches)])
     return commands
@@ -334,7 +323,8 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
         ``wall_time_s`` (tau_sim's, first state to last), ``real_time_factor``,
         ``mode_counts`` (the controller's statuses per mode), ``controller_mode`` (its
         last), ``assembly_changed_s``, ``done``, ``poses`` (TCP poses received),
-        ``pushes``, ``exited`` (nodes that ended on their own, with their exit codes),
+        ``first_pose_s`` (the first one's stamp, s of simulated time), ``pushes``,
+        ``exited`` (nodes that ended on their own, with their exit codes),
         ``cpu_s`` (CPU seconds each node process and this monitor used, start to end),
         ``offline_period_us`` (:func:`offline_period_us`, measured before the load
         starts: this machine's speed beside :data:`REAL_TIME_BUDGET_US`),
@@ -409,7 +399,6 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
             start('tau_sim')
             wait_for(lambda: monitor.current('tau_sim').get('started'), READY_TIMEOUT,
                      'tau_sim did not start')
-            monitor.stop_listening_to_states()
             shown = [-1]
 
             def sim_done():
@@ -466,6 +455,7 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
         'mode_counts': mode_counts, 'controller_mode': controller.get('mode'),
         'assembly_changed_s': status.get('assembly_changed_s'),
         'done': bool(status.get('done')), 'poses': watch.samples,
+        'first_pose_s': float(t_trace[0]) if len(t_trace) else None,
         'pushes': len(times) // 2, 'exited': ended, 'cpu_s': cpu,
         'offline_period_us': period_us,
         'niceness': int(niceness), 'realtime_priority': int(realtime_priority),

@@ -73,7 +73,9 @@ Parameters: ``urdf``, ``initial_pose`` (the TCP pose [px, py, pz, alpha, beta, g
 rad, the device starts at rest at, inside the mechanism's workspace; unset: the TCP's home),
 ``sensing``, ``period`` (s), ``substeps``, ``mode``, ``command_timeout`` (s),
 ``duration`` (s of simulated time, 0 = forever), ``wait_for_subscribers`` (start once
-``joint_states`` has this many subscribers and a commands publisher exists), ``start_timeout``
+``joint_states`` has this many subscribers and a commands publisher exists),
+``wait_for_pose_subscribers`` (and ``tcp_pose`` this many: free mode publishes the pose only
+to the subscribers it has matched, and each side of discovery matches on its own), ``start_timeout``
 (s), the scripted disturbance ``disturbance.start_times`` (s) with
 ``disturbance.wrenches`` (6 values per start time: fx fy fz mx my mz, N and N m), or
 ``scenario`` ``touch`` in their place (sim/touch.py's user: the hand approaches the plane
@@ -219,6 +221,11 @@ class TauSimNode(QuietShutdown, Node):
             description='start once joint_states has this many subscribers (and a command '
                         'publisher exists); 0: at once', read_only=True,
             integer_range=[IntegerRange(from_value=0, to_value=100, step=1)]))
+        d('wait_for_pose_subscribers', 0, ParameterDescriptor(
+            description='start once tcp_pose has this many subscribers too (free mode '
+                        'publishes the pose only to those it has matched: a monitor that '
+                        'wants every pose from the first asks for 1); 0: do not wait',
+            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=100, step=1)]))
         d('start_timeout', 30.0, ParameterDescriptor(
             description='s to wait for those subscribers before starting anyway',
             read_only=True,
@@ -240,8 +247,8 @@ class TauSimNode(QuietShutdown, Node):
         declare_scheduling(self)
         p = {name: self.get_parameter(name).value for name in (
             'urdf', 'sensing', 'period', 'substeps', 'mode', 'command_timeout', 'duration',
-            'wait_for_subscribers', 'start_timeout', 'disturbance.start_times',
-            'disturbance.wrenches', 'scenario')}
+            'wait_for_subscribers', 'wait_for_pose_subscribers', 'start_timeout',
+            'disturbance.start_times', 'disturbance.wrenches', 'scenario')}
         if p['mode'] not in ('lockstep', 'free'):
             raise ValueError(f"mode: {p['mode']!r}, expected 'lockstep' or 'free'")
         if p['scenario'] not in SCENARIOS:
@@ -427,6 +434,7 @@ class TauSimNode(QuietShutdown, Node):
         # the first state and its answer are not lost.
         wanted = int(self.p['wait_for_subscribers'])
         ok = (self.js_pub.get_subscription_count() >= wanted
+              and self.pose_pub.get_subscription_count() >= self.p['wait_for_pose_subscribers']
               and self._command_publishers() >= 1)
         now = time.monotonic()
         if not ok:
@@ -446,10 +454,13 @@ class TauSimNode(QuietShutdown, Node):
         return now - self.matched_at >= START_SETTLE
 
     def _waiting_for(self, wanted):
+        poses = int(self.p['wait_for_pose_subscribers'])
         return (f'waiting for {wanted} joint_states subscriber(s) (have '
-                f'{self.js_pub.get_subscription_count()}) and a command publisher on '
-                f'effort_controller/commands or joint_commands (have '
-                f'{self._command_publishers()})')
+                f'{self.js_pub.get_subscription_count()}), '
+                + (f'{poses} tcp_pose subscriber(s) (have '
+                   f'{self.pose_pub.get_subscription_count()}), ' if poses else '')
+                + f'and a command publisher on effort_controller/commands or joint_commands '
+                f'(have {self._command_publishers()})')
 
     def _finished(self):
         return self.p['duration'] > 0 and self.device.t >= self.p['duration'] - 1e-12
