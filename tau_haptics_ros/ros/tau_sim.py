@@ -75,8 +75,8 @@ rad, the device starts at rest at, inside the mechanism's workspace; unset: the 
 ``duration`` (s of simulated time, 0 = forever), ``wait_for_subscribers`` (start once
 ``joint_states`` has this many subscribers and a commands publisher exists),
 ``wait_for_pose_subscribers`` (and ``tcp_pose`` this many: free mode publishes the pose only
-to the subscribers it has matched, and each side of discovery matches on its own), ``start_timeout``
-(s), the scripted disturbance ``disturbance.start_times`` (s) with
+to the subscribers it has matched, and each side of discovery matches on its own),
+``start_timeout`` (s), the scripted disturbance ``disturbance.start_times`` (s) with
 ``disturbance.wrenches`` (6 values per start time: fx fy fz mx my mz, N and N m), or
 ``scenario`` ``touch`` in their place (sim/touch.py's user: the hand approaches the plane
 wall at ``touch.wall_pose``, unset the TCP's home, from 20 mm off it at 50 mm/s, presses
