@@ -19,6 +19,8 @@
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/algorithm/constrained-dynamics.hpp>
 #include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/math.hpp>
 
 #include <pybind11/eigen.h>
 #include <pybind11/pybind11.h>
@@ -256,6 +258,19 @@ public:
     return py::make_tuple(position, velocity, jac_);
   }
 
+  // TCP pose [px, py, pz, alpha, beta, gamma] (m, rad; roll-pitch-yaw about world axes) at
+  // the positions q (kinematics.tcp_pose's, in Pinocchio's C++)
+  Vec tcp_pose(const Vec & q)
+  {
+    check(q, "q");
+    pin::forwardKinematics(model_, data_, q);
+    const pin::SE3 & placement = pin::updateFramePlacement(model_, data_, tcp_);
+    Vec pose(6);
+    pose.head<3>() = placement.translation();
+    pose.tail<3>() = pin::rpy::matrixToRpy(placement.rotation());
+    return pose;
+  }
+
 private:
   void check(const Vec & v, const char * name, int times = 1) const
   {
@@ -336,5 +351,6 @@ PYBIND11_MODULE(_physics, m)
       "friction_rk4", &Plant::friction_rk4, py::arg("x"), py::arg("tau"), py::arg("dt"),
       py::arg("guess"), py::arg("force") = std::vector<double>())
     .def("tcp_start", &Plant::tcp_start, py::arg("x"))
-    .def("tcp", &Plant::tcp, py::arg("x"));
+    .def("tcp", &Plant::tcp, py::arg("x"))
+    .def("tcp_pose", &Plant::tcp_pose, py::arg("q"));
 }

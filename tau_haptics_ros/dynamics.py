@@ -502,6 +502,16 @@ class Simulator:
         self._x = self._x.copy()
         self._x[self.mech.nv:] = value
 
+    def tcp_pose(self):
+        """Return the TCP pose [px, py, pz, alpha, beta, gamma] (m, rad) at :attr:`q`.
+
+        :func:`kinematics.tcp_pose`'s, in the native plant where it runs (one C++ call, a
+        fifth of the Python path's cost; the two agree to rounding, test_native).
+        """
+        if self._plant is not None:
+            return self._plant.tcp_pose(self._x[:self.mech.nv])
+        return kinematics.tcp_pose(self.mech, self._x[:self.mech.nv])
+
     def applied_torque(self, tau_act):
         """Return the actuator torque the device applies for a command (saturated, N m)."""
         tau = np.asarray(tau_act, float)

@@ -60,6 +60,9 @@ def test_accelerations_agree_with_the_bindings(name):
         full = np.asarray(kinematics.tcp_jacobian_full(mech, q)).reshape(6, mech.nv)
         assert np.allclose(jac, full, atol=1e-13, rtol=0)
         assert np.allclose(velocity, jac[:3] @ v, atol=1e-14, rtol=0)
+        # the pose, orientation as roll-pitch-yaw: the same function of q as the bindings'
+        assert np.allclose(plant.tcp_pose(q), kinematics.tcp_pose(mech, q), atol=1e-14,
+                           rtol=0)
 
 
 def test_bad_shapes_are_refused_with_the_expected_size():
@@ -67,6 +70,8 @@ def test_bad_shapes_are_refused_with_the_expected_size():
     sim = Simulator(mech, dt=1e-3, engine='native')
     with pytest.raises(ValueError, match='q: expected 12 values, got 3'):
         sim._plant.dynamics(np.zeros(3), np.zeros(12), np.zeros(12))
+    with pytest.raises(ValueError, match='q: expected 12 values, got 24'):
+        sim._plant.tcp_pose(sim.state)
     with pytest.raises(ValueError, match='wrench: expected 6 values or none'):
         sim._plant.rk4(sim.state, np.zeros(12), 1e-3, np.zeros(4))
 

@@ -256,7 +256,7 @@ class VirtualDevice:
 
     def tcp_pose(self):
         """TCP pose [px, py, pz, alpha, beta, gamma] (m, rad)."""
-        return kinematics.tcp_pose(self.mech, self.sim.q)
+        return self.sim.tcp_pose()
 
     def tcp_velocity(self):
         """TCP position (m) and linear velocity (m/s), world axes."""
