@@ -159,6 +159,29 @@ def test_proxy_engages_and_releases_once_with_hysteresis():
     assert proxy.engagements == 2 and proxy.releases == 1
 
 
+def test_a_proxy_outside_the_box_comes_in_and_never_jumps():
+    """The box stops the proxy going on out; one taken over outside it is not moved to it.
+
+    The ninth wall's user started 4 mm outside the box: the proxy was clipped onto the box in
+    its first period, the reference jumped 4 mm, and chain3_elevation's torque stayed at its
+    limit for 0.23 s of the approach (the LQR's wall and the realistic PIDs' were then lost).
+    """
+    wall = PlaneWall([0, 0, 0, 0, 0, 0])
+    box = (np.zeros(3), np.full(3, 0.05))
+    proxy = Proxy(wall, ProxySettings(), [0.054, 0, 0.02], np.eye(3), 1e-3, box=box)
+    proxy.step(np.zeros(6))
+    assert proxy.position.tolist() == [0.054, 0, 0.02]         # at rest where it was
+    for _ in range(100):                                       # pushed on out along +x
+        proxy.step(np.array([1.0, 0, 0, 0, 0, 0]))
+    assert proxy.position[0] == 0.054 and proxy.velocity[0] == 0.0
+    for _ in range(300):                                       # pulled in, it comes in
+        proxy.step(np.array([-1.0, 0, 0, 0, 0, 0]))
+    assert proxy.position[0] < 0.05
+    for _ in range(1000):                                      # and the box holds it now
+        proxy.step(np.array([1.0, 0, 0, 0, 0, 0]))
+    assert proxy.position[0] == 0.05
+
+
 def test_impact_is_braked_at_the_bounded_deceleration():
     wall = PlaneWall([0, 0, 0, 0, 0, 0])
     proxy = Proxy(wall, ProxySettings(damping=0.0), [0, 0, 0.0005], np.eye(3), 1e-3)
@@ -220,20 +243,24 @@ def test_experiment_touch_command_line(tmp_path, capsys):
                  '0']) == 2
 
 
-def test_the_free_side_has_no_wall_to_lose(tau):
+@pytest.mark.parametrize('kind', ['pid', 'lqr'])
+def test_the_free_side_has_no_wall_to_lose(tau, kind):
     """On the free side the device lags the user's proxy; only contact is watched for a loss.
 
     The plane 10 mm up and tilted 10 deg about x, y and z: the user starts 29 mm up, 4 mm
     outside the box, and at 50 mm/s the device lagged its reference by 1.8 mrad for 0.1 s
     before any contact, which the loss detector called a lost wall (the fault reaction then
-    let the press sink the handle 258 mm). The PIDs now meet the wall once, within 1 mm.
+    let the press sink the handle 258 mm). With the proxy clipped onto the box at the start
+    (test above), the LQR's wall was lost there even so; now both meet it once, within 1 mm,
+    with the torque at its limit in under 2 % of the periods (10.7 % for the PIDs then).
     """
     pose = tau.tcp_home + np.array([0.0, 0.0, 0.010, *np.full(3, np.deg2rad(10.0))])
-    record, loop, script = run_touch(tau, 'pid', wall_pose=pose)
+    record, loop, script = run_touch(tau, kind, wall_pose=pose)
     metrics = touch_metrics(record, loop, tau)
     assert not metrics['faults'] and metrics['stable']
     assert metrics['engagements'] == 1 and metrics['releases'] == 1
     assert metrics['max_penetration_mm'] < TABLE_II_M * 1e3
+    assert metrics['saturated_fraction'] < 0.02
 
 
 def test_experiment_touch_at_another_wall(tmp_path, capsys):

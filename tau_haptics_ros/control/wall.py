@@ -247,6 +247,9 @@ class Proxy:
                 self._stop = None
         if self.box is not None:
             low, high = self.box
+            # a proxy outside the box (the device taken over there) may come in, not go on
+            # out: its bounds take in where it is, so it never jumps to the box
+            low, high = np.minimum(low, self.position), np.maximum(high, self.position)
             if (x < low).any() or (x > high).any():
                 clipped = np.minimum(np.maximum(x, low), high)
                 v = np.where(clipped != x, 0.0, v)
