@@ -58,7 +58,7 @@ import numpy as np
 
 from .. import dynamics, kinematics
 from ..linear import linearize
-from .base import ControllerError
+from .base import ControllerError, finite_sum
 from .config import READ_ONLY, build_controller, validate_params
 from .schedule import (GainSchedule, design_params, require_schedulable,
                        schedule_key)
@@ -172,6 +172,10 @@ class WallLoop:
         self._upper = mech.model.upperPositionLimit[act].copy()
         vmax = mech.model.velocityLimit[act].copy()
         self._vmax = np.where(vmax > 0, vmax, np.inf)
+        # the same as Python floats, per joint: six comparisons of floats cost a third of
+        # three numpy comparisons and their counts (7 us a period on the 2-core VM)
+        self._bounds = list(zip(self._lower.tolist(), self._upper.tolist(),
+                                self._vmax.tolist()))
         self._urdf_text = None               # the URDF's text, read for the schedule key
         if self.params['gain_schedule']:
             self.load_schedule(self.params['gain_schedule'])
@@ -505,10 +509,9 @@ class WallLoop:
                 raise ValueError(f'stamp: {t!r} s is not finite')
         except (ValueError, TypeError) as err:
             return self.reject(f'joint state rejected: {err}')
-        # count_nonzero: C, where ndarray.any() goes through a Python wrapper (3x the cost)
-        if (_count(q < self._lower) or _count(q > self._upper)
-                or _count(np.abs(qd) > self._vmax)):
-            return self.reject(f'joint state rejected: {self._outside_limits(q, qd)}')
+        for x, v, (low, high, vmax) in zip(q.tolist(), qd.tolist(), self._bounds):
+            if x < low or x > high or v > vmax or v < -vmax:
+                return self.reject(f'joint state rejected: {self._outside_limits(q, qd)}')
         restart = self.taking_over
         if not restart and self.last_stamp is not None and t < self.last_stamp:
             return self.reject(f'joint state rejected: stamp {t:.9f} s is earlier than the '
@@ -546,7 +549,7 @@ class WallLoop:
             self._bound_reference_speed()
             tau = self.controller.law(q, qd, t)      # q, qd checked above
             self.fault = self.controller.fault
-            if not math.isfinite(np.add.reduce(tau)):
+            if not finite_sum(tau):
                 # finite but absurd inputs (1e300 rad) overflow the law, and its memory with
                 # it: the safe state, so that the next trusted state starts control afresh
                 self.mode = 'safe'

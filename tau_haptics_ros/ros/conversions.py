@@ -11,11 +11,11 @@ import pinocchio as pin
 from geometry_msgs.msg import Pose
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from ..control.base import finite_sum
+
 __all__ = ['matrix_to_msg', 'msg_to_matrix', 'pose_msg_to_array',
            'array_to_pose_msg', 'joint_state_to_arrays', 'JointStateReader', 'markers_to_msg',
            'MarkerArrayBuffer']
-
-_add_reduce = np.add.reduce    # the ufunc's method: np.sum without its Python wrapper
 
 
 def matrix_to_msg(matrix):
@@ -108,7 +108,7 @@ class JointStateReader:
         v = (np.asarray(msg.velocity, dtype=float)[idx] if len(msg.velocity)
              else np.zeros(len(self.names)))
         # a sum is finite only if every term is (or overflows: then look value by value)
-        if not math.isfinite(_add_reduce(q) + _add_reduce(v)):
+        if not (finite_sum(q) and finite_sum(v)):
             bad = [n for n, a, b in zip(self.names, q, v)
                    if not (math.isfinite(a) and math.isfinite(b))]
             if bad:
