@@ -168,14 +168,13 @@ class WallLoop:
         self._touch_counts = (0, 0)          # engagements, releases of followers before
         # the URDF's limits of the actuated joints (a velocity limit of 0 means none)
         act = mech.actuated_idx
-        self._lower = mech.model.lowerPositionLimit[act].copy()
-        self._upper = mech.model.upperPositionLimit[act].copy()
-        vmax = mech.model.velocityLimit[act].copy()
-        self._vmax = np.where(vmax > 0, vmax, np.inf)
-        # the same as Python floats, per joint: six comparisons of floats cost a third of
-        # three numpy comparisons and their counts (7 us a period on the 2-core VM)
-        self._bounds = list(zip(self._lower.tolist(), self._upper.tolist(),
-                                self._vmax.tolist()))
+        # (lower rad, upper rad, speed rad/s) per joint, as Python floats: six comparisons of
+        # floats cost a third of three numpy comparisons and their counts (7 us a period on
+        # the 2-core VM)
+        vmax = mech.model.velocityLimit[act]
+        self._bounds = list(zip(mech.model.lowerPositionLimit[act].tolist(),
+                                mech.model.upperPositionLimit[act].tolist(),
+                                np.where(vmax > 0, vmax, np.inf).tolist()))
         self._urdf_text = None               # the URDF's text, read for the schedule key
         if self.params['gain_schedule']:
             self.load_schedule(self.params['gain_schedule'])
@@ -510,7 +509,7 @@ class WallLoop:
         except (ValueError, TypeError) as err:
             return self.reject(f'joint state rejected: {err}')
         for x, v, (low, high, vmax) in zip(q.tolist(), qd.tolist(), self._bounds):
-            if x < low or x > high or v > vmax or v < -vmax:
+            if not low <= x <= high or abs(v) > vmax:
                 return self.reject(f'joint state rejected: {self._outside_limits(q, qd)}')
         restart = self.taking_over
         if not restart and self.last_stamp is not None and t < self.last_stamp:
@@ -804,10 +803,9 @@ class WallLoop:
     def _outside_limits(self, q, qd):
         names = self.controller.joint_names
         parts = [f'{n} at {v:.6g} rad (URDF limits {lo:g}..{hi:g})'
-                 for n, v, lo, hi in zip(names, q, self._lower, self._upper)
-                 if not lo <= v <= hi]
+                 for n, v, (lo, hi, _) in zip(names, q, self._bounds) if not lo <= v <= hi]
         parts += [f'{n} at {v:.6g} rad/s (URDF limit {m:g})'
-                  for n, v, m in zip(names, qd, self._vmax) if abs(v) > m]
+                  for n, v, (_, _, m) in zip(names, qd, self._bounds) if abs(v) > m]
         return 'outside the joint limits: ' + ', '.join(parts)
 
     def _limited(self, tau):
