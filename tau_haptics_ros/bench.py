@@ -19,7 +19,8 @@ measured in the same run:
   a lockstep run; the peak resident memory of each node;
 - ``rt_latency_us`` / ``rt_late_fraction`` and ``rt_loaded_*`` (:func:`rt_latency`): the
   nodes' real-time loop in free mode, from a state leaving tau_sim to its command arriving,
-  without and with two busy processes.
+  without and with two busy processes; beside them ``rt_echo_*``, the same loop with a bare
+  answering node in place of the controller: its floor on this machine.
 
 Timings are the best of several repeats (the least disturbed by other load); the ``*_in_calls``
 figures express a time in bare ``constraintDynamics`` calls timed in the same run, which
@@ -255,15 +256,25 @@ def rt_latency(quick=False, progress=None):
     ``p999``, ``max``: from a JointState leaving tau_sim to its command arriving there, us)
     and ``rt_late_fraction`` (states whose command came later than one period, or never,
     over all states), and the same under two busy processes as ``rt_loaded_latency_us`` and
-    ``rt_loaded_late_fraction``; and ``rt_seconds``.
+    ``rt_loaded_late_fraction``; and ``rt_seconds``. Beside them, the floor: the same loop
+    with the control law taken out (:func:`~tau_haptics_ros.ros.soak.run_floor`: tau_sim
+    against the bare ``echo`` node, which answers each state at once with a constant torque)
+    as ``rt_echo_latency_us`` / ``rt_echo_late_fraction`` and, under the two busy
+    processes, ``rt_echo_loaded_latency_us`` / ``rt_echo_loaded_late_fraction``.
     """
     import tempfile
 
-    from .ros.soak import run_soak
+    from .ros.soak import run_floor, run_soak
     say = progress or (lambda line: None)
     seconds = 2.0 if quick else 10.0
     out = {'rt_seconds': seconds}
     with tempfile.TemporaryDirectory(prefix='tau_rt_') as tmp:
+        for load, key in ((0, 'rt_echo'), (2, 'rt_echo_loaded')):
+            say(f'real time, the floor: tau_sim against the bare echo for {seconds:g} s, '
+                f'{load} busy processes')
+            floor = run_floor(seconds, load=load, out_dir=tmp, progress=say)
+            out[f'{key}_latency_us'] = floor['latency_us']
+            out[f'{key}_late_fraction'] = floor['late_fraction']
         for load, key in ((0, 'rt'), (2, 'rt_loaded')):
             say(f'real time: free mode for {seconds:g} s, {load} busy processes')
             run = run_soak('lqr', seconds=seconds, load=load, out_dir=tmp, progress=say)

@@ -128,8 +128,9 @@ def test_bench_json_reports_every_figure():
     # the controller and the device load Pinocchio and the model; the echo node does not
     assert min(rss['wall_controller'], rss['tau_sim']) > rss['echo']
     assert data['machine']['nproc'] >= 1 and data['machine']['python']
-    # the real-time loop in free mode: percentiles in order, fractions of the states
-    for key in ('rt', 'rt_loaded'):
+    # the real-time loop in free mode, and its floor with the bare echo in the controller's
+    # place: percentiles in order, fractions of the states
+    for key in ('rt', 'rt_loaded', 'rt_echo', 'rt_echo_loaded'):
         lat = data[f'{key}_latency_us']
         assert 0 < lat['p50'] <= lat['p99'] <= lat['p999'] <= lat['max'], (key, lat)
         assert 0.0 <= data[f'{key}_late_fraction'] <= 1.0

@@ -46,7 +46,7 @@ from .runner import NICENESS_RANGE, REALTIME_PRIORITY_RANGE
 __all__ = ['KINDS', 'PUSH_DIRECTIONS', 'PUSH_DURATION', 'FIRST_PUSH', 'SETTLE_S',
            'DEFAULT_REALTIME_PRIORITY', 'REAL_TIME_BUDGET_US',
            'push_profile', 'TcpWatch', 'offline_period_us', 'soak_commands', 'run_soak',
-           'run_soaks']
+           'run_soaks', 'floor_commands', 'run_floor']
 
 #: Controllers a soak runs.
 KINDS = ('lqr', 'pid')
@@ -271,12 +271,40 @@ def soak_commands(kind, seconds, push_every=3.0, force=5.0, niceness=0,
     if kind == 'lqr':
         commands['linearizer'] = system.node_command(specs['linearizer'])
     commands['wall_controller'] = system.node_command(specs['wall_controller'], realtime)
-    commands['tau_sim'] = system.node_command(
-        specs['tau_sim'], [*realtime, 'mode:=free', f'duration:={seconds!r}',
-                           'wait_for_subscribers:=1', 'wait_for_pose_subscribers:=1',
-                           list_param('disturbance.start_times', times),
-                           list_param('disturbance.wrenches', wrenches)])
+    commands['tau_sim'] = _free_sim_command(specs['tau_sim'], realtime, seconds, times,
+                                            wrenches)
     return commands
+
+
+def _free_sim_command(spec, realtime, seconds, times, wrenches):
+    # tau_sim in free mode for ``seconds``, waiting for one state and one pose subscriber
+    return system.node_command(
+        spec, [*realtime, 'mode:=free', f'duration:={seconds!r}',
+               'wait_for_subscribers:=1', 'wait_for_pose_subscribers:=1',
+               list_param('disturbance.start_times', times),
+               list_param('disturbance.wrenches', wrenches)])
+
+
+def floor_commands(mech, seconds, niceness=0, realtime_priority=DEFAULT_REALTIME_PRIORITY):
+    """Return the command lines of :func:`run_floor`'s nodes by name, in start order.
+
+    ``echo``: the bare node answering on ``joint_commands`` (:mod:`.echo`, ``stamped``)
+    with the equilibrium torque of ``mech`` at home (N m, its actuated joints), on sim time
+    and at the soak's scheduling, as the wall controller runs; ``tau_sim``: the soak's
+    (:func:`soak_commands`) without pushes.
+    """
+    from .. import dynamics
+    realtime = [f'realtime_priority:={int(realtime_priority)}', f'niceness:={int(niceness)}']
+    hold = dynamics.equilibrium_torque(mech, mech.q_home)
+    names = ', '.join(mech.actuated_joints)
+    echo = [sys.executable, '-m', 'tau_haptics_ros.ros.echo', '--ros-args',
+            '-p', 'stamped:=true', '-p', f'joint_names:=[{names}]',
+            '-p', list_param('effort', hold), '-p', 'use_sim_time:=true']
+    for item in realtime:
+        echo += ['-p', item]
+    spec = system.node_spec('tau_sim', 'lqr', 'realistic', sim=True)
+    return {'echo': echo,
+            'tau_sim': _free_sim_command(spec, realtime, float(seconds), [0.0], [0.0] * 6)}
 
 
 def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_every=3.0,
@@ -481,3 +509,90 @@ def run_soaks(kinds=KINDS, seconds=60.0, load=2, out_dir='out', progress=None, l
                                            load_nice=load_nice, niceness=niceness,
                                            realtime_priority=realtime_priority)
                             for kind in kinds}}
+
+
+def run_floor(seconds=10.0, load=0, out_dir='out', progress=None, niceness=0,
+              realtime_priority=DEFAULT_REALTIME_PRIORITY):
+    """Run the soak's real-time loop with the control law taken out: tau_sim and a bare echo.
+
+    tau_sim runs as in :func:`run_soak` (free mode, the realistic preset, ``seconds`` of
+    simulated time, SCHED_FIFO ``realtime_priority``), without pushes; in place of the
+    linearizer and the wall controller, the ``echo`` node answers each state on
+    ``joint_commands`` at once with the gravity torque at home (:func:`floor_commands`),
+    at the same scheduling; this process subscribes ``tcp_pose`` as the soak's monitor
+    does, beside ``load`` busy processes. What tau_sim measures then is what DDS, rclpy,
+    the executors and tau_sim's own period cost this machine: no controller in these nodes
+    can answer sooner.
+
+    Returns
+    -------
+    dict
+        ``latency_us`` (``p50``, ``p99``, ``p999``, ``max``, us: from a state leaving
+        tau_sim to its answer arriving there), ``answered``, ``answered_late``, ``steps``,
+        ``late_fraction`` (states answered later than one period, or never, over all
+        states), ``late_commands`` (tau_sim's count), ``real_time_factor``, ``seconds``,
+        ``load``, ``scheduling`` (per node), ``cpu_s`` and ``logs``.
+
+    Raises
+    ------
+    ValueError
+        A bad load or scheduling.
+    TimeoutError, RuntimeError
+        tau_sim did not start, or a node exited while the run waited for it.
+    """
+    from ..mechanism import Mechanism
+    from ..resources import urdf_path
+    if int(load) != load or load < 0:
+        raise ValueError(f'floor: load {load} must be a whole number of processes >= 0')
+    for name, value, (low, high) in (('realtime_priority', realtime_priority,
+                                      REALTIME_PRIORITY_RANGE),
+                                     ('niceness', niceness, NICENESS_RANGE)):
+        if int(value) != value or not low <= value <= high:
+            raise ValueError(f'floor: {name} {value} must be a whole number in {low}..{high}')
+    seconds = float(seconds)
+    commands = floor_commands(Mechanism.from_urdf(urdf_path()), seconds, niceness,
+                              realtime_priority)
+    say = progress or (lambda line: None)
+    log_dir = pathlib.Path(out_dir) / 'soak' / 'logs_floor'
+    log_dir.mkdir(parents=True, exist_ok=True)
+    env = ros_environment()
+    busy, procs = [], {}
+    try:
+        busy = _start_load(load, 0)
+        with graph_node('soak_monitor_floor', env, 'events') as (node, executor):
+            monitor = _Monitor(node)
+            cpu_start = time.process_time()
+            for name in ('echo', 'tau_sim'):
+                procs[name] = start_node(commands[name], log_dir, name, env)
+                monitor.pids[name] = procs[name][0].pid
+
+            def ended():
+                return {name: proc.returncode for name, (proc, _) in procs.items()
+                        if proc.poll() is not None}
+            say(f'floor: tau_sim (free, realistic, {seconds:g} s) against the bare echo, '
+                f'{len(busy)} busy processes')
+            spin_until(executor, lambda: bool(monitor.current('tau_sim').get('done'))
+                       or bool(ended()), 3 * seconds + READY_TIMEOUT,
+                       f'floor: tau_sim did not finish; node logs in {log_dir}')
+            status = monitor.current('tau_sim')
+            if not status.get('done'):
+                raise RuntimeError(f'floor: nodes exited {ended()}; node logs in {log_dir}')
+            cpu = {name: _cpu_seconds(proc.pid) for name, (proc, _) in procs.items()}
+            cpu['monitor'] = time.process_time() - cpu_start
+    finally:
+        stop_nodes(list(procs.values()))
+        _stop_load(busy)
+    steps = max(int(status.get('steps') or 0), 1)
+    answered = int(status.get('answered') or 0)
+    late = int(status.get('answered_late') or 0) + steps - answered
+    wall_time = status.get('wall_time_s')
+    result = {'seconds': seconds, 'load': int(load), 'latency_us': status.get('latency_us'),
+              'answered': answered, 'answered_late': status.get('answered_late'),
+              'steps': status.get('steps'), 'late_fraction': max(late, 0) / steps,
+              'late_commands': status.get('late_commands'),
+              'real_time_factor': status.get('sim_time_s', 0.0) / wall_time if wall_time
+              else None,
+              'scheduling': status.get('scheduling'), 'cpu_s': cpu, 'logs': str(log_dir)}
+    say(f"floor: p999 {(result['latency_us'] or {}).get('p999', float('nan')):.0f} us, "
+        f"late fraction {result['late_fraction']:.4f}")
+    return result
