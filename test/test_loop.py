@@ -34,6 +34,7 @@ def test_status_reports_the_loop(tau, model):
     loop = WallLoop(tau, load_params(config_path('pid.yaml')))
     assert loop.status() == {
         'controller': 'pid', 'mode': 'waiting_for_state', 'ready': False, 'fault': None,
+        'fault_scale': None,
         'rejected': None, 'rejected_states': 0, 'rejected_setpoints': 0,
         'rejected_models': 0, 'rejected_params': 0, 'timeouts': 0, 'faults': 0,
         'faults_seen': [], 'setpoint': None, 'setpoint_pose': None}

@@ -166,12 +166,18 @@ def test_the_fault_reaction_ramps_down_and_a_setpoint_rearms(tau):
     t0 = loop.faults[0]['t_s']
     q, qd = device.measured_state()
     full = loop.command(q, qd, t0 + 0.1)
+    fault = loop.fault
+    assert loop.status()['fault_scale'] == 1.0
     half = loop.command(q, qd, t0 + 0.3)
+    assert loop.status()['fault_scale'] == pytest.approx(0.5)
     zero = loop.command(q, qd, t0 + 0.45)
     np.testing.assert_allclose(half, 0.5 * full, atol=1e-3)
     np.testing.assert_array_equal(zero, np.zeros(6))
+    # one fault, one text all through its reaction: a node logs a fault as it changes
+    assert loop.fault == fault and 'held 0.2 s, then ramped to zero over 0.2 s' in fault
     assert loop.set_target_pose(HOME_POSE) is True             # the same pose re-arms
     assert loop.mode == 'safe' and loop.fault.startswith('fault cleared')
+    assert loop.status()['fault_scale'] is None
     loop.command(q, qd, t0 + 0.26)
     assert loop.mode in ('approaching', 'holding') and loop.ready
 

@@ -156,6 +156,7 @@ class WallLoop:
         self.faults = []                     # [{'t_s': stamp, 'reason': ...}], each lost wall
         self.loss = LossDetector(loss_limits(self.params), mech.actuated_joints)
         self._fault_ramp = None              # the fault reaction's torque scale
+        self.fault_scale = None              # its factor now (0..1), None outside a fault
         self._branch = None                  # assembly branch of the set-point
         self._since_branch_check = 0
         self._branch_solve = None            # [configuration, iterations] of a check under way
@@ -232,11 +233,14 @@ class WallLoop:
     def status(self):
         """JSON-ready summary: mode, readiness, fault, last rejection, counters, set-point.
 
-        ``setpoint`` is the target's actuated joints (rad), ``setpoint_pose`` the wall
-        set-point's TCP pose (m, rad; None while the loop holds where it took over).
+        ``fault_scale`` is the fault reaction's factor on the gravity torque (1 while it
+        holds, down to 0 over its ramp; None outside a fault). ``setpoint`` is the target's
+        actuated joints (rad), ``setpoint_pose`` the wall set-point's TCP pose (m, rad; None
+        while the loop holds where it took over).
         """
         out = {'controller': self.kind, 'mode': self.mode, 'ready': self.ready,
-               'fault': self.fault, 'rejected': self.rejected, **self.counts,
+               'fault': self.fault, 'fault_scale': self.fault_scale,
+               'rejected': self.rejected, **self.counts,
                'faults_seen': self.faults[-10:],
                'setpoint': None if self.setpoint is None else self.setpoint.tolist(),
                'setpoint_pose': (None if self.setpoint_pose is None
@@ -653,10 +657,14 @@ class WallLoop:
 
     def _fault_command(self, q, qd, t, now):
         """Return the fault reaction's torque: gravity compensation of ``q``, scaled in time."""
-        scale = self._fault_ramp.scale(t)
-        tau = self._gravity_torque(q) * scale
+        ramp = self._fault_ramp
+        self.fault_scale = ramp.scale(t)
+        tau = self._gravity_torque(q) * self.fault_scale
+        # the same text all through the reaction: a node logs and publishes a fault as it
+        # changes (with the scale in it, 80 warnings a second while the torque ramped down)
         self.fault = (f'{self.faults[-1]["reason"]}; fault reaction: gravity compensation, '
-                      f'{scale:.2f} of it (a new wall set-point re-arms)')
+                      f'held {ramp.hold_s:g} s, then ramped to zero over {ramp.ramp_s:g} s '
+                      f'(fault_scale; a new wall set-point re-arms)')
         self.last_stamp = t
         self.last_valid = t if now is None else float(now)
         self.rejected = None
@@ -669,7 +677,7 @@ class WallLoop:
             return False
         self.mode = 'safe'
         self.fault = 'fault cleared by a new wall set-point: control resumes at the next state'
-        self._fault_ramp = None
+        self._fault_ramp = self.fault_scale = None
         return True
 
     # -- the plane wall (wall_mode: plane, control/wall.py) -------------------------------
