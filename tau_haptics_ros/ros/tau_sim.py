@@ -23,11 +23,11 @@ each costs about 0.8 ms of CPU, sent right after a state, while the controller c
 
 Modes: ``lockstep`` advances one control period per command received, so closed-loop results
 do not depend on the machine's load; a command missing for ``command_timeout`` s is counted
-(``missed_steps``) and the last command is held for that period. A command whose DDS source
-timestamp is older than the state it would answer (a late answer to an earlier state, or a
-command sent on the controller's own initiative) is not taken as the answer
-(``stale_commands``). Source timestamps are the publisher's system clock, so that
-assumes one host (loopback). Once a controller answers on ``joint_commands``, lockstep pairs
+(``missed_steps``) and the last command is held for that period. The unstamped
+``effort_controller/commands`` carry nothing to pair them with a state: the first to arrive
+after a state is taken as its answer (rclpy's EventsExecutor hands a callback no message
+info, so not even the DDS source timestamp can tell a late answer to an earlier state).
+Once a controller answers on ``joint_commands``, lockstep pairs
 by stamp instead, which is exact: only the command stamped with the awaited state's stamp
 advances the device, any other is held as the latest command (``stale_commands``); the
 Float64MultiArray commands are then only held. Pairing stays one state, one answer, even
@@ -295,7 +295,6 @@ class TauSimNode(QuietShutdown, Node):
         self.answered_late = 0        # ... how many took longer than a period
         self.started_at = None        # free mode: steady clock s at the first state ...
         self.stopped_at = None        # ... and at the last
-        self.sent_at_ns = 0
         self.awaiting = False
         self.sent_at = 0.0
         self.started = False
@@ -360,7 +359,7 @@ class TauSimNode(QuietShutdown, Node):
             self.timer = self.create_timer(p['period'], self._free_tick)
 
     # -- inputs -------------------------------------------------------------------------
-    def _on_command(self, msg, info=None):
+    def _on_command(self, msg):
         data = np.asarray(msg.data, dtype=float)
         if data.shape != (self.n_act,) or not np.all(np.isfinite(data)):
             self._bad_command(f'command ignored: expected {self.n_act} finite torques (N m), '
@@ -369,12 +368,6 @@ class TauSimNode(QuietShutdown, Node):
         if self.stamped and self.p['mode'] == 'lockstep':
             # the stamped joint_commands pair commands with states; this one is only held
             self.command = data
-            return
-        sent = None if info is None else info.get('source_timestamp')
-        if self.p['mode'] == 'lockstep' and sent and sent < self.sent_at_ns:
-            # sent before the state it would answer: a late answer to an earlier state, or
-            # a command nobody asked for; taking it would shift every later answer by one
-            self.stale_commands += 1
             return
         self._take(data)
 
@@ -572,7 +565,6 @@ class TauSimNode(QuietShutdown, Node):
         if not final:
             self.awaiting = not self._free
             self.sent_at = time.monotonic()
-            self.sent_at_ns = time.time_ns()   # the clock of DDS source timestamps
             self.awaited_stamp = (js.header.stamp.sec, js.header.stamp.nanosec)
             if self._free:
                 self._sent[self.awaited_stamp] = self.sent_at
