@@ -787,15 +787,18 @@ def _cmd_compare(args):
 
 
 def _cmd_soak(args):
-    from .ros.soak import DEFAULT_REALTIME_PRIORITY, run_soaks
-    kinds = ['lqr', 'pid'] if args.controller == 'all' else [args.controller]
+    from .ros.soak import DEFAULT_REALTIME_PRIORITY, run_floor, run_soaks
     progress = None if args.json else (lambda line: print(f'  .. {line}', flush=True))
+    priority = (DEFAULT_REALTIME_PRIORITY if args.realtime_priority is None
+                else args.realtime_priority)
+    if args.controller == 'echo':
+        return _print_floor(run_floor(args.seconds, args.load, args.out, progress,
+                                      niceness=args.niceness, realtime_priority=priority),
+                            args.json)
+    kinds = ['lqr', 'pid'] if args.controller == 'all' else [args.controller]
     report = run_soaks(kinds, args.seconds, args.load, args.out, progress,
-                       load_nice=args.load_nice,
-                       niceness=args.niceness,
-                       realtime_priority=(DEFAULT_REALTIME_PRIORITY
-                                          if args.realtime_priority is None
-                                          else args.realtime_priority))
+                       load_nice=args.load_nice, niceness=args.niceness,
+                       realtime_priority=priority)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -811,6 +814,21 @@ def _cmd_soak(args):
                   f"{1e3 * r['max_tcp_rot_rad']:12.3f} {r['late_commands']:13d} "
                   f"{len(r['faults']):6d} {r['real_time_factor']:5.2f}")
     return 0 if not any(r['lost'] for r in report['controllers'].values()) else 1
+
+
+def _print_floor(report, as_json):
+    # soak --controller echo: the loop's floor (soak.run_floor)
+    if as_json:
+        print(json.dumps(report, indent=2))
+        return 0
+    lat = report['latency_us'] or {}
+    print(f"Floor: tau_sim {report['seconds']:g} s in free mode on the realistic device "
+          f"against the bare echo, {report['load']} busy processes beside them")
+    print('  from a state leaving tau_sim to its answer arriving (us): '
+          + ', '.join(f'{q} {lat[q]:.0f}' for q in ('p50', 'p99', 'p999', 'max') if q in lat))
+    print(f"  late or unanswered: {report['late_fraction']:.4f} of {report['steps']} states; "
+          f"real-time factor {report['real_time_factor'] or 0:.2f}")
+    return 0
 
 
 GOLDEN_TOPICS = ['/wall_setpoint', '/joint_states', '/effort_controller/commands']
@@ -997,7 +1015,9 @@ def build_parser():
     soak.add_argument('--niceness', type=int, default=0, choices=range(-20, 20),
                       metavar='-20..19', help='niceness of tau_sim and wall_controller '
                                               '(default 0: as started)')
-    soak.add_argument('--controller', choices=('lqr', 'pid', 'all'), default='all')
+    soak.add_argument('--controller', choices=('lqr', 'pid', 'all', 'echo'), default='all',
+                      help="'echo': the loop's floor, the bare echo node in the controller's "
+                           "place (the bench's rt_echo_*)")
     soak.add_argument('--out', default='out', help='folder for the node logs (out/soak/)')
     soak.add_argument('--json', action='store_true', help='print one JSON object')
     soak.set_defaults(func=_cmd_soak)

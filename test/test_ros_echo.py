@@ -7,6 +7,7 @@ control law taken out. The bench reports it beside the wall controller's figures
 does, and that the floor's device is the soak's, held where it starts.
 """
 
+import json
 import subprocess
 import sys
 
@@ -84,3 +85,24 @@ def test_a_stamped_echo_with_bad_efforts_refuses_to_start(args, expected):
         cmd += ['-p', arg]
     bad = subprocess.run(cmd, env=ros_environment(), capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and expected in bad.stderr, bad.stderr
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(300)
+def test_soak_echo_runs_the_floor_and_every_state_is_answered(tmp_path):
+    """``soak --controller echo``: tau_sim against the echo, 1 s; answers by stamp, timed.
+
+    The first states can go unanswered while the echo's side of discovery completes (tau_sim
+    starts once its own side has matched), so up to 1 % may be missing; later ones not.
+    """
+    proc = subprocess.run([sys.executable, '-m', 'tau_haptics_ros', 'soak', '--controller',
+                           'echo', '--seconds', '1', '--load', '0', '--out', str(tmp_path),
+                           '--json'], env=ros_environment(), capture_output=True, text=True,
+                          timeout=240)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    assert report['steps'] == 1000 and report['answered'] >= 990, report
+    lat = report['latency_us']
+    assert 0 < lat['p50'] <= lat['p99'] <= lat['p999'] <= lat['max'], lat
+    assert 0.0 <= report['late_fraction'] <= 1.0
+    assert report['scheduling']['realtime_priority'] == 50
