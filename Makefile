@@ -57,14 +57,15 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml | $(VENV_PY)
 	@echo "==> $(VENV) is ready"
 
 # The simulator's C++ hot path (tau_haptics_ros/_physics.cpp; about 3 minutes of g++ on 2
-# cores), against the headers of the pinned pin, cmeel-eigen and pybind11 wheels. NATIVE=0
-# skips it: the simulator then runs its Python path (the same results, 1.2-1.5x slower
-# offline here: README, Benchmarks).
+# cores), against the headers of the pinned pin, cmeel-eigen and pybind11 wheels, and the
+# PIDs' law (tau_haptics_ros/_laws.cpp, seconds). NATIVE=0 skips them: the simulator and the
+# PIDs then run their Python paths (the same results, 1.2-1.5x slower offline here: README,
+# Benchmarks).
 NATIVE ?= 1
 
 native: $(STAMP)
 ifeq ($(NATIVE),1)
-	@echo "==> building the native physics (tau_haptics_ros/_physics.cpp; ~3 min the first time)"
+	@echo "==> building the native modules (tau_haptics_ros/_physics.cpp, ~3 min the first time; _laws.cpp)"
 	$(VENV_PY) -m tau_haptics_ros.build_native
 endif
 
@@ -96,5 +97,6 @@ mutants: $(STAMP) $(MUTANTS_STAMP)
 
 clean:
 	rm -f tau_haptics_ros/_physics*.so tau_haptics_ros/_physics*.partial
+	rm -f tau_haptics_ros/_laws*.so tau_haptics_ros/_laws*.partial
 	rm -rf $(VENV) build install log out .pytest_cache *.egg-info mutants mutants.log
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

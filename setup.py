@@ -51,7 +51,7 @@ setup(
     packages=find_packages(exclude=['test', 'test.*']),
     # the native physics, when `make native` built it in this checkout (not built here: a
     # colcon build without it runs the simulator's Python path)
-    package_data={PACKAGE_NAME: ['_physics*.so']},
+    package_data={PACKAGE_NAME: ['_physics*.so', '_laws*.so']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
         ('share/' + PACKAGE_NAME, ['package.xml']),

@@ -1,15 +1,18 @@
-"""Build the simulator's optional C++ hot path, ``tau_haptics_ros._physics`` (``make venv``).
+"""Build the optional C++ hot paths, ``tau_haptics_ros._physics`` and ``_laws`` (``make venv``).
 
 ``python -m tau_haptics_ros.build_native [--force] [--optional]`` compiles
 ``tau_haptics_ros/_physics.cpp`` with g++ against the C++ headers that the pinned wheels ship
 (Pinocchio's and Boost's in ``pin``'s cmeel prefix, Eigen's in ``cmeel-eigen``, pybind11's),
 header-only: the module builds its own Pinocchio model and links no Pinocchio library, so no
-object crosses between two binding libraries. The module lands beside the source (an editable
-install finds it; ``setup.py``'s package data takes it into a colcon install). It is rebuilt
-when the source is newer. Without it (no compiler, ``--optional`` and a failed build), the
-simulator runs its Python path, which computes the same (``dynamics.Simulator``, ``engine``).
+object crosses between two binding libraries; and ``tau_haptics_ros/_laws.cpp`` (the control
+laws' per-period arithmetic) against pybind11's alone. The modules land beside their sources
+(an editable install finds them; ``setup.py``'s package data takes them into a colcon
+install). Each is rebuilt when its source is newer. Without them (no compiler, ``--optional``
+and a failed build), the simulator and the laws run their Python paths, which compute the
+same (``dynamics.Simulator``, ``engine``; ``control/pid.py``).
 
-One build takes about 3 minutes on a 2-core machine (Pinocchio's templates).
+One build of ``_physics`` takes about 3 minutes on a 2-core machine (Pinocchio's templates),
+one of ``_laws`` a few seconds.
 """
 
 import argparse
@@ -22,6 +25,8 @@ import sysconfig
 
 HERE = pathlib.Path(__file__).resolve().parent
 SOURCE = HERE / '_physics.cpp'
+#: The modules built, by name: their sources, and whether they need Pinocchio's headers.
+MODULES = {'_laws': (HERE / '_laws.cpp', False), '_physics': (SOURCE, True)}
 #: Pinocchio's own compile definitions (its CMake target's INTERFACE_COMPILE_DEFINITIONS,
 #: less the template instantiation: this build instantiates what it uses itself)
 DEFINES = ['BOOST_MPL_LIMIT_LIST_SIZE=30', 'BOOST_MPL_LIMIT_VECTOR_SIZE=30',
@@ -29,54 +34,70 @@ DEFINES = ['BOOST_MPL_LIMIT_LIST_SIZE=30', 'BOOST_MPL_LIMIT_VECTOR_SIZE=30',
            'NDEBUG']
 
 
-def target():
-    """Return the path of the compiled module (beside its source)."""
-    return HERE / ('_physics' + sysconfig.get_config_var('EXT_SUFFIX'))
+def target(name='_physics'):
+    """Return the path of a compiled module (beside its source)."""
+    return HERE / (name + sysconfig.get_config_var('EXT_SUFFIX'))
 
 
-def include_dirs():
+def include_dirs(pinocchio_headers=True):
     """Return the include folders: the cmeel prefix (Pinocchio, Boost), Eigen, pybind11, Python.
+
+    Without ``pinocchio_headers``: pybind11's and Python's only.
 
     Raises
     ------
     FileNotFoundError
         A header folder is missing (the message names it and the package that ships it).
     """
-    import pinocchio
     import pybind11
-    prefix = pathlib.Path(pinocchio.__file__).resolve().parents[4]   # .../cmeel.prefix
-    folders = [(prefix / 'include', 'pin'), (prefix / 'include' / 'eigen3', 'cmeel-eigen'),
-               (pathlib.Path(pybind11.get_include()), 'pybind11'),
+    folders = [(pathlib.Path(pybind11.get_include()), 'pybind11'),
                (pathlib.Path(sysconfig.get_paths()['include']), 'the Python headers')]
+    if pinocchio_headers:
+        import pinocchio
+        prefix = pathlib.Path(pinocchio.__file__).resolve().parents[4]   # .../cmeel.prefix
+        folders = [(prefix / 'include', 'pin'),
+                   (prefix / 'include' / 'eigen3', 'cmeel-eigen')] + folders
+        if not (prefix / 'include' / 'eigen3' / 'Eigen' / 'Core').is_file():
+            raise FileNotFoundError(f'{prefix}/include/eigen3/Eigen/Core: missing '
+                                    f'(cmeel-eigen)')
     for folder, package in folders:
         if not folder.is_dir():
             raise FileNotFoundError(f'{folder}: no such header folder (installed by {package})')
-    if not (prefix / 'include' / 'eigen3' / 'Eigen' / 'Core').is_file():
-        raise FileNotFoundError(f'{prefix}/include/eigen3/Eigen/Core: missing (cmeel-eigen)')
     return [str(folder) for folder, _ in folders]
 
 
-def command(out):
-    """Return the g++ command line that builds the module into ``out``."""
+def command(out, name='_physics'):
+    """Return the g++ command line that builds module ``name`` into ``out``.
+
+    No floating-point contraction (``-ffp-contract=off``): the modules compute what their
+    Python references compute in the same order, and a fused multiply-add would round once
+    where numpy rounds twice.
+    """
     compiler = os.environ.get('CXX') or shutil.which('g++') or shutil.which('c++')
     if compiler is None:
         raise FileNotFoundError('no C++ compiler: neither $CXX nor g++ nor c++ is on PATH '
                                 '(apt-get install g++)')
+    source, pinocchio_headers = MODULES[name]
+    defines = DEFINES if pinocchio_headers else ['NDEBUG']
+    flags = [] if pinocchio_headers else ['-ffp-contract=off']
     return ([compiler, '-O3', '-std=c++17', '-shared', '-fPIC', '-fvisibility=hidden',
-             '-Wno-deprecated-declarations']
-            + [f'-D{d}' for d in DEFINES] + [f'-I{d}' for d in include_dirs()]
-            + [str(SOURCE), '-o', str(out)])
+             '-Wno-deprecated-declarations', *flags]
+            + [f'-D{d}' for d in defines]
+            + [f'-I{d}' for d in include_dirs(pinocchio_headers)]
+            + [str(source), '-o', str(out)])
 
 
 def build(force=False):
-    """Build the module if it is missing or older than its source; return its path."""
-    out = target()
-    if not force and out.is_file() and out.stat().st_mtime >= SOURCE.stat().st_mtime:
-        return out
-    partial = out.with_name(out.name + '.partial')
-    subprocess.run(command(partial), check=True)
-    partial.replace(out)                     # never a half-written module in place
-    return out
+    """Build each module that is missing or older than its source; return their paths."""
+    built = []
+    for name, (source, _) in MODULES.items():
+        out = target(name)
+        if force or not out.is_file() or out.stat().st_mtime < source.stat().st_mtime:
+            partial = out.with_name(out.name + '.partial')
+            subprocess.run(command(partial, name), check=True)
+            partial.replace(out)                 # never a half-written module in place
+        built.append(out)
+    return built
 
 
 def main(argv=None):
@@ -90,9 +111,9 @@ def main(argv=None):
     try:
         out = build(args.force)
     except (OSError, subprocess.CalledProcessError) as err:
-        print(f'native physics not built: {err}', file=sys.stderr)
+        print(f'native modules not built: {err}', file=sys.stderr)
         return 0 if args.optional else 1
-    print(f'native physics: {out}')
+    print('native modules: ' + ', '.join(str(path) for path in out))
     return 0
 
 

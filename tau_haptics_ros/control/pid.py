@@ -32,9 +32,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .base import Controller, ControllerError, check_fields
+from .base import _HALF_COUNT, Controller, ControllerError, check_fields
 from .sampled import check_sampled_stability
 from .trajectory import ReferenceTrajectory, siso_accelerations
+
+try:        # the law's arithmetic in C++ (_laws.cpp), where built: the same to the bit
+    from .._laws import pid_law as _native_law
+except ImportError:     # not built (no compiler), or for another Python: the Python law
+    _native_law = None
 
 __all__ = ['PidTargets', 'PidGains', 'PidController', 'siso_plants']
 
@@ -158,6 +163,8 @@ class PidController(Controller):
         self.origin = None              # the operating point o (rad), set by reset()
         self._weighted_for = None
         self.trajectory = None          # ReferenceTrajectory with reference_headroom > 0
+        #: compute the law in _laws.cpp where it is built (False: in Python, the reference)
+        self.native = _native_law is not None
         if model is not None:
             self.design(model)
 
@@ -191,7 +198,7 @@ class PidController(Controller):
     def _set_gains(self, pids):
         self.pids = pids
         v = np.array([[p.kp, p.ki, p.kd, p.b, p.c, p.filter_n, p.tt] for p in self.pids])
-        self.kp, self.ki, self.kd, self.b, self.c, self.nf, self.tt = v.T
+        self.kp, self.ki, self.kd, self.b, self.c, self.nf, self.tt = v.T.copy()   # (rows)
         td = self.kd / self.kp
         self.ad = td / (td + self.nf * self.period)
         self.bd = self.kp * td * self.nf / (td + self.nf * self.period)
@@ -294,6 +301,22 @@ class PidController(Controller):
     def _law(self, q, qd, t):
         # the module header's law; products of constants (Ki T, T / Tt) formed once at design
         cr, br = self._weighted_setpoints()
+        if self.native and self.trajectory is None:
+            # the same arithmetic in one C++ call (_laws.cpp; test_native_laws holds it to
+            # the Python below to the bit), the state updated in place: these arrays are
+            # this controller's own (every assignment here and in reset() makes a new one)
+            if self.prev_dy is None:
+                self.prev_dy = cr - q
+            quantum = self.integral_quantum
+            try:
+                return _native_law(q, cr, br, self.setpoint, self.kp, self.ad, self.bd,
+                                   self.feedforward, self._ki_t, self._t_tt,
+                                   self.torque_limits, self.deriv, self.prev_dy,
+                                   self.integral, self.saturated, self.anti_windup,
+                                   -1.0 if quantum is None else _HALF_COUNT * quantum)
+            except ValueError:
+                pass    # an array it does not take as it is (a strided view): refused
+                # before anything changed, so the Python law below computes this period
         dy = cr - q
         if self.prev_dy is None:
             self.prev_dy = dy

@@ -1,0 +1,131 @@
+// The control laws' per-period arithmetic in C++: one call instead of a dozen numpy calls on
+// six-vectors, each of which costs more to dispatch than its arithmetic.
+//
+// The Python law stays the reference and does every case this does not (control/pid.py:
+// a reference trajectory, no native build); this computes the same equations elementwise,
+// in numpy's floating-point order (built without contraction into fused multiply-adds), so
+// that the two agree to the last bit (test_native_laws). Only pybind11 and the standard
+// library: it builds in seconds, without Pinocchio.
+//
+//   pid_law: the six 2-DOF PIDs' law (PidController._law, without a trajectory):
+//     dy = cr - q;  D = ad D + bd (dy - dy_prev);  v = ff + kp (br - q) + I + D;
+//     u = min(max(v, -lim), lim);  I = I + ki_t ie(r - q)  [+ t_tt (u - v) with anti-windup]
+//   with ie(e) = 0 where |e| <= threshold (the integral resting within half an encoder
+//   count: Controller.integral_error), else e; threshold < 0: ie(e) = e. It returns u (a
+//   new array) and updates the controller's state in place: D, dy_prev (= dy), I and the
+//   saturated flags (u != v).
+//
+// Arguments are taken as the arrays they are (C-ordered float64 vectors, as numpy makes
+// them): converting one costs more than the whole law, so anything else is refused.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace py = pybind11;
+
+namespace
+{
+
+using Api = py::detail::npy_api;
+
+// the data of a C-ordered vector of n elements of numpy type ``type``, else an error naming
+// the argument; ``writable``: the state updated in place
+char * data_of(
+  const py::handle & h, py::ssize_t n, const char * name, int type, bool writable = false)
+{
+  const auto & api = Api::get();
+  bool ok = api.PyArray_Check_(h.ptr());
+  if (ok)
+  {
+    const auto * arr = py::detail::array_proxy(h.ptr());
+    const auto * descr = py::detail::array_descriptor_proxy(arr->descr);
+    ok = arr->nd == 1 && arr->dimensions[0] == n && descr->type_num == type &&
+      (arr->flags & Api::NPY_ARRAY_C_CONTIGUOUS_) &&
+      (!writable || (arr->flags & Api::NPY_ARRAY_WRITEABLE_));
+    if (ok)
+    {
+      return arr->data;
+    }
+  }
+  throw std::invalid_argument(
+    std::string("pid_law: ") + name + ": expected a C-ordered " +
+    (type == Api::NPY_BOOL_ ? "bool" : "float64") + (writable ? " writable" : "") +
+    " array of " + std::to_string(n) + " values");
+}
+
+const double * in(const py::handle & h, py::ssize_t n, const char * name)
+{
+  return reinterpret_cast<const double *>(data_of(h, n, name, Api::NPY_DOUBLE_));
+}
+
+double * state(const py::handle & h, py::ssize_t n, const char * name)
+{
+  return reinterpret_cast<double *>(data_of(h, n, name, Api::NPY_DOUBLE_, true));
+}
+
+py::array_t<double> pid_law(
+  const py::handle & q, const py::handle & cr, const py::handle & br, const py::handle & r,
+  const py::handle & kp, const py::handle & ad, const py::handle & bd, const py::handle & ff,
+  const py::handle & ki_t, const py::handle & t_tt, const py::handle & lim,
+  const py::handle & deriv, const py::handle & prev_dy, const py::handle & integral,
+  const py::handle & saturated, bool anti_windup, double threshold)
+{
+  if (!Api::get().PyArray_Check_(q.ptr()) || py::detail::array_proxy(q.ptr())->nd != 1)
+  {
+    throw std::invalid_argument("pid_law: q: expected a float64 vector");
+  }
+  const py::ssize_t n = py::detail::array_proxy(q.ptr())->dimensions[0];
+  const double * q_ = in(q, n, "q");
+  const double * cr_ = in(cr, n, "cr");
+  const double * br_ = in(br, n, "br");
+  const double * r_ = in(r, n, "r");
+  const double * kp_ = in(kp, n, "kp");
+  const double * ad_ = in(ad, n, "ad");
+  const double * bd_ = in(bd, n, "bd");
+  const double * ff_ = in(ff, n, "ff");
+  const double * ki_t_ = in(ki_t, n, "ki_t");
+  const double * t_tt_ = in(t_tt, n, "t_tt");
+  const double * lim_ = in(lim, n, "lim");
+  double * d_ = state(deriv, n, "deriv");
+  double * pdy_ = state(prev_dy, n, "prev_dy");
+  double * i_ = state(integral, n, "integral");
+  bool * s_ = reinterpret_cast<bool *>(data_of(saturated, n, "saturated", Api::NPY_BOOL_, true));
+  py::array_t<double> u(n);
+  double * u_ = u.mutable_data();
+  for (py::ssize_t k = 0; k < n; ++k)
+  {
+    const double dy = cr_[k] - q_[k];
+    const double d = ad_[k] * d_[k] + bd_[k] * (dy - pdy_[k]);
+    const double v = ff_[k] + kp_[k] * (br_[k] - q_[k]) + i_[k] + d;
+    const double out = std::min(std::max(v, -lim_[k]), lim_[k]);
+    const double e = r_[k] - q_[k];
+    const double ie = std::fabs(e) <= threshold ? 0.0 : e;
+    double integ = i_[k] + ki_t_[k] * ie;
+    if (anti_windup)
+    {
+      integ = integ + t_tt_[k] * (out - v);
+    }
+    u_[k] = out;
+    d_[k] = d;
+    pdy_[k] = dy;
+    i_[k] = integ;
+    s_[k] = out != v;
+  }
+  return u;
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_laws, m)
+{
+  m.doc() = "The control laws' per-period arithmetic in C++ (control/pid.py's reference).";
+  m.def(
+    "pid_law", &pid_law,
+    "pid_law(q, cr, br, r, kp, ad, bd, ff, ki_t, t_tt, lim, deriv, prev_dy, integral, "
+    "saturated, anti_windup, threshold) -> u: one period of the six PIDs; deriv, prev_dy, "
+    "integral and saturated are updated in place.");
+}
