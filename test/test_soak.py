@@ -85,3 +85,17 @@ def test_a_short_soak_under_load_runs_in_real_time(tmp_path):
     # the controller's copies on effort_controller/commands are not sent to nobody
     assert result['matched']['tau_sim']['effort_controller/commands'] == 0
     assert result['matched']['wall_controller']['effort_controller/commands'] == 0
+
+
+def test_bad_runs_are_refused_before_anything_starts(tmp_path):
+    from tau_haptics_ros.ros.soak import run_floor, run_soak
+    with pytest.raises(ValueError, match='soak: load 1.5 must be a whole number'):
+        run_soak('lqr', seconds=1.0, load=1.5, out_dir=tmp_path)
+    with pytest.raises(ValueError, match="soak: controller 'mpc', expected one of"):
+        run_soak('mpc', seconds=1.0, out_dir=tmp_path)
+    with pytest.raises(ValueError, match=r'floor: realtime_priority 120 must be a whole '
+                                         r'number in 0\.\.99'):
+        run_floor(1.0, realtime_priority=120, out_dir=tmp_path)
+    with pytest.raises(ValueError, match=r'floor: niceness -30 must be a whole number'):
+        run_floor(1.0, niceness=-30, out_dir=tmp_path)
+    assert not (tmp_path / 'soak').exists()          # no node was started, no log written

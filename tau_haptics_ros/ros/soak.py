@@ -307,6 +307,18 @@ def floor_commands(mech, seconds, niceness=0, realtime_priority=DEFAULT_REALTIME
             'tau_sim': _free_sim_command(spec, realtime, float(seconds), [0.0], [0.0] * 6)}
 
 
+def _check_run(what, load, niceness, realtime_priority):
+    # a run's load and the nodes' scheduling: whole numbers in their ranges, else ValueError
+    if int(load) != load or load < 0:
+        raise ValueError(f'{what}: load {load} must be a whole number of processes >= 0')
+    for name, value, (low, high) in (('realtime_priority', realtime_priority,
+                                      REALTIME_PRIORITY_RANGE),
+                                     ('niceness', niceness, NICENESS_RANGE)):
+        if int(value) != value or not low <= value <= high:
+            raise ValueError(f'{what}: {name} {value} must be a whole number in '
+                             f'{low}..{high}')
+
+
 def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_every=3.0,
              force=5.0, load_nice=0, niceness=0,
              realtime_priority=DEFAULT_REALTIME_PRIORITY, period_us=None):
@@ -374,13 +386,7 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
     """
     if kind not in KINDS:
         raise ValueError(f'soak: controller {kind!r}, expected one of {KINDS}')
-    if int(load) != load or load < 0:
-        raise ValueError(f'soak: load {load} must be a whole number of processes >= 0')
-    for name, value, (low, high) in (('realtime_priority', realtime_priority,
-                                      REALTIME_PRIORITY_RANGE),
-                                     ('niceness', niceness, NICENESS_RANGE)):
-        if int(value) != value or not low <= value <= high:
-            raise ValueError(f'soak: {name} {value} must be a whole number in {low}..{high}')
+    _check_run('soak', load, niceness, realtime_priority)
     seconds = float(seconds)
     times, wrenches = push_profile(seconds, push_every, force)
     commands = soak_commands(kind, seconds, push_every, force, niceness, realtime_priority)
@@ -542,13 +548,7 @@ def run_floor(seconds=10.0, load=0, out_dir='out', progress=None, niceness=0,
     """
     from ..mechanism import Mechanism
     from ..resources import urdf_path
-    if int(load) != load or load < 0:
-        raise ValueError(f'floor: load {load} must be a whole number of processes >= 0')
-    for name, value, (low, high) in (('realtime_priority', realtime_priority,
-                                      REALTIME_PRIORITY_RANGE),
-                                     ('niceness', niceness, NICENESS_RANGE)):
-        if int(value) != value or not low <= value <= high:
-            raise ValueError(f'floor: {name} {value} must be a whole number in {low}..{high}')
+    _check_run('floor', load, niceness, realtime_priority)
     seconds = float(seconds)
     commands = floor_commands(Mechanism.from_urdf(urdf_path()), seconds, niceness,
                               realtime_priority)
