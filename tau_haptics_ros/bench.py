@@ -278,8 +278,6 @@ def rt_latency(quick=False, progress=None):
         for load, key in ((0, 'rt'), (2, 'rt_loaded')):
             say(f'real time: free mode for {seconds:g} s, {load} busy processes')
             run = run_soak('lqr', seconds=seconds, load=load, out_dir=tmp, progress=say)
-            steps = max(int(run['steps']), 1)
-            late = int(run['answered_late'] or 0) + steps - int(run['answered'] or 0)
             out[f'{key}_latency_us'] = run['latency_us']
-            out[f'{key}_late_fraction'] = max(late, 0) / steps
+            out[f'{key}_late_fraction'] = run['late_fraction']
     return out

@@ -99,3 +99,10 @@ def test_bad_runs_are_refused_before_anything_starts(tmp_path):
     with pytest.raises(ValueError, match=r'floor: niceness -30 must be a whole number'):
         run_floor(1.0, niceness=-30, out_dir=tmp_path)
     assert not (tmp_path / 'soak').exists()          # no node was started, no log written
+
+
+def test_the_late_fraction_counts_the_unanswered_as_late():
+    from tau_haptics_ros.ros.soak import late_fraction
+    assert late_fraction({'steps': 1000, 'answered': 990, 'answered_late': 5}) == 0.015
+    assert late_fraction({'steps': 1000, 'answered': 1000, 'answered_late': 0}) == 0.0
+    assert late_fraction({}) == 1.0          # no state answered at all: every one late

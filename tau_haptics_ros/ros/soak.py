@@ -46,7 +46,7 @@ from .runner import NICENESS_RANGE, REALTIME_PRIORITY_RANGE
 __all__ = ['KINDS', 'PUSH_DIRECTIONS', 'PUSH_DURATION', 'FIRST_PUSH', 'SETTLE_S',
            'DEFAULT_REALTIME_PRIORITY', 'REAL_TIME_BUDGET_US',
            'push_profile', 'TcpWatch', 'offline_period_us', 'soak_commands', 'run_soak',
-           'run_soaks', 'floor_commands', 'run_floor']
+           'run_soaks', 'floor_commands', 'run_floor', 'late_fraction']
 
 #: Controllers a soak runs.
 KINDS = ('lqr', 'pid')
@@ -307,6 +307,16 @@ def floor_commands(mech, seconds, niceness=0, realtime_priority=DEFAULT_REALTIME
             'tau_sim': _free_sim_command(spec, realtime, float(seconds), [0.0], [0.0] * 6)}
 
 
+def late_fraction(status):
+    """Return the states answered later than one period, or never, over all (0..1).
+
+    ``status``: tau_sim's (``steps``, ``answered``, ``answered_late``; missing ones count 0).
+    """
+    steps = max(int(status.get('steps') or 0), 1)
+    late = int(status.get('answered_late') or 0) + steps - int(status.get('answered') or 0)
+    return max(late, 0) / steps
+
+
 def _check_run(what, load, niceness, realtime_priority):
     # a run's load and the nodes' scheduling: whole numbers in their ranges, else ValueError
     if int(load) != load or load < 0:
@@ -357,7 +367,7 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
         latest command did not answer the state of the tick before), ``latency_us``
         (``p50``, ``p99``, ``p999``, ``max``: from a state leaving tau_sim to its command
         arriving there, us), ``answered`` and ``answered_late`` (states answered, and later
-        than one period), ``faults`` (the
+        than one period), ``late_fraction`` (:func:`late_fraction`), ``faults`` (the
         controller's ``faults_seen``, its last 10 faults: {t_s, reason}) and
         ``fault_count`` (all of them), ``steps``, ``sim_time_s``,
         ``wall_time_s`` (tau_sim's, first state to last), ``real_time_factor``,
@@ -482,7 +492,7 @@ def run_soak(kind, seconds=60.0, load=2, out_dir='out', progress=None, push_ever
         'late_run_max': status.get('late_run_max'),
         'late_run_max_at_s': status.get('late_run_max_at_s'),
         'latency_us': status.get('latency_us'), 'answered': status.get('answered'),
-        'answered_late': status.get('answered_late'),
+        'answered_late': status.get('answered_late'), 'late_fraction': late_fraction(status),
         'faults': controller.get('faults_seen', []), 'fault_count': controller.get('faults'),
         'steps': status.get('steps', 0), 'sim_time_s': sim_time, 'wall_time_s': wall_time,
         'real_time_factor': sim_time / wall_time if wall_time else None,
@@ -537,7 +547,8 @@ def run_floor(seconds=10.0, load=0, out_dir='out', progress=None, niceness=0,
         tau_sim to its answer arriving there), ``answered``, ``answered_late``, ``steps``,
         ``late_fraction`` (states answered later than one period, or never, over all
         states), ``late_commands`` (tau_sim's count), ``real_time_factor``, ``seconds``,
-        ``load``, ``scheduling`` (per node), ``cpu_s`` and ``logs``.
+        ``load``, ``scheduling`` (tau_sim's outcome of its scheduling parameters; the echo
+        asks for the same), ``cpu_s`` and ``logs``.
 
     Raises
     ------
@@ -582,13 +593,11 @@ def run_floor(seconds=10.0, load=0, out_dir='out', progress=None, niceness=0,
     finally:
         stop_nodes(list(procs.values()))
         _stop_load(busy)
-    steps = max(int(status.get('steps') or 0), 1)
-    answered = int(status.get('answered') or 0)
-    late = int(status.get('answered_late') or 0) + steps - answered
     wall_time = status.get('wall_time_s')
     result = {'seconds': seconds, 'load': int(load), 'latency_us': status.get('latency_us'),
-              'answered': answered, 'answered_late': status.get('answered_late'),
-              'steps': status.get('steps'), 'late_fraction': max(late, 0) / steps,
+              'answered': int(status.get('answered') or 0),
+              'answered_late': status.get('answered_late'),
+              'steps': status.get('steps'), 'late_fraction': late_fraction(status),
               'late_commands': status.get('late_commands'),
               'real_time_factor': status.get('sim_time_s', 0.0) / wall_time if wall_time
               else None,
