@@ -151,3 +151,38 @@ def test_node_watchdog_commands_the_safe_torque_then_resumes(tau, ros_node, tmp_
         assert np.abs(answer - safe).max() < 1e-6
         assert probe.spin_until(lambda: probe.status['mode'] == 'holding', 5.0)
         assert 'control resumed' in log.read_text()
+
+
+def test_a_lost_wall_is_logged_once_and_its_ramp_is_on_the_status(tau, ros_node, tmp_path):
+    """A joint held 5 mrad off its set-point: one FAULT line, however long the reaction.
+
+    The fault's text carried the reaction's torque scale once, and the node logged a
+    warning at every change of it (80 in a second of a soak's ramp). The scale is now
+    ``fault_scale`` on the status, published every tenth of the ramp.
+    """
+    log = tmp_path / 'pid.log'
+    with node_process('tau_haptics_ros.ros.wall_controller', '--params-file',
+                      str(config_path('pid.yaml')), '-p', 'state_timeout:=5.0',
+                      '-p', 'fault.hold_time:=0.2', '-p', 'fault.ramp_time:=0.2',
+                      log_path=log):
+        probe = Probe(ros_node, tau)
+        assert probe.wait_for_node(30.0), log.read_text()
+        still = np.zeros(tau.nv)
+        for k in range(150):                 # held past loss.settle_time (0.1 s) at home
+            probe.exchange(tau.q_home, still, 1e-3 * k)
+        off = tau.q_home.copy()
+        off[tau.actuated_idx[0]] += 5e-3     # beyond loss.deviation (1 mrad) from here on
+        scales = set()
+        for k in range(60):                  # 10 ms apart: the 50 ms, then hold and ramp
+            probe.exchange(off, still, 0.15 + 0.01 * k)
+            probe.spin_until(lambda: False, 0.002)
+            status = probe.status or {}
+            if status.get('mode') == 'fault':
+                scales.add(status['fault_scale'])
+        assert probe.spin_until(lambda: (probe.status or {}).get('fault_scale') == 0.0, 5.0), \
+            probe.status
+    text = log.read_text()
+    assert text.count('FAULT') == 1, text
+    assert 'held 0.2 s, then ramped to zero over 0.2 s' in text
+    assert probe.status['mode'] == 'fault' and probe.status['faults'] == 1
+    assert 1.0 in scales and len(scales) >= 3, scales     # seen ramping down, in steps

@@ -339,7 +339,10 @@ class WallControllerNode(QuietShutdown, Node):
         loop = self.loop
         proxy = None if loop.touch is None else loop.touch.proxy
         contact = None if proxy is None else (proxy.engaged, proxy.engagements, proxy.releases)
-        return loop.mode, loop.ready, loop.fault, tuple(loop.counts.values()), contact
+        # the fault reaction's scale in tenths: a status every tenth of its ramp, not every
+        # period (the fault's text, which the log follows, stays the same all through)
+        scale = None if loop.fault_scale is None else round(loop.fault_scale, 1)
+        return loop.mode, loop.ready, loop.fault, tuple(loop.counts.values()), contact, scale
 
     def _publish_status(self):
         self._status = self._status_key()
