@@ -25,8 +25,12 @@ import sysconfig
 
 HERE = pathlib.Path(__file__).resolve().parent
 SOURCE = HERE / '_physics.cpp'
-#: The modules built, by name: their sources, and whether they need Pinocchio's headers.
-MODULES = {'_laws': (HERE / '_laws.cpp', False), '_physics': (SOURCE, True)}
+#: The modules built, by name: their sources, whether they need Pinocchio's headers, and
+#: their own flags (``_laws`` without floating-point contraction: it computes what its
+#: Python reference computes in numpy's order, and a fused multiply-add would round once
+#: where numpy rounds twice)
+MODULES = {'_laws': (HERE / '_laws.cpp', False, ('-ffp-contract=off',)),
+           '_physics': (SOURCE, True, ())}
 #: Pinocchio's own compile definitions (its CMake target's INTERFACE_COMPILE_DEFINITIONS,
 #: less the template instantiation: this build instantiates what it uses itself)
 DEFINES = ['BOOST_MPL_LIMIT_LIST_SIZE=30', 'BOOST_MPL_LIMIT_VECTOR_SIZE=30',
@@ -67,19 +71,13 @@ def include_dirs(pinocchio_headers=True):
 
 
 def command(out, name='_physics'):
-    """Return the g++ command line that builds module ``name`` into ``out``.
-
-    No floating-point contraction (``-ffp-contract=off``): the modules compute what their
-    Python references compute in the same order, and a fused multiply-add would round once
-    where numpy rounds twice.
-    """
+    """Return the g++ command line that builds module ``name`` (:data:`MODULES`) into ``out``."""
     compiler = os.environ.get('CXX') or shutil.which('g++') or shutil.which('c++')
     if compiler is None:
         raise FileNotFoundError('no C++ compiler: neither $CXX nor g++ nor c++ is on PATH '
                                 '(apt-get install g++)')
-    source, pinocchio_headers = MODULES[name]
+    source, pinocchio_headers, flags = MODULES[name]
     defines = DEFINES if pinocchio_headers else ['NDEBUG']
-    flags = [] if pinocchio_headers else ['-ffp-contract=off']
     return ([compiler, '-O3', '-std=c++17', '-shared', '-fPIC', '-fvisibility=hidden',
              '-Wno-deprecated-declarations', *flags]
             + [f'-D{d}' for d in defines]
@@ -90,7 +88,7 @@ def command(out, name='_physics'):
 def build(force=False):
     """Build each module that is missing or older than its source; return their paths."""
     built = []
-    for name, (source, _) in MODULES.items():
+    for name, (source, _, _) in MODULES.items():
         out = target(name)
         if force or not out.is_file() or out.stat().st_mtime < source.stat().st_mtime:
             partial = out.with_name(out.name + '.partial')

@@ -95,11 +95,16 @@ class Controller:
         cycle at rest). The integral then rests on either neighbour of the set-point, and
         acts on the whole measured error beyond them. Without it, ``e`` as it is.
         """
-        quantum = self.integral_quantum
-        if quantum is None:
+        zone = self.integral_dead_zone()
+        if zone is None:
             return e
+        return np.where(np.abs(e) <= zone, 0.0, e)
+
+    def integral_dead_zone(self):
+        """Return the largest error (rad) :meth:`integral_error` zeroes, or None for none."""
+        quantum = self.integral_quantum
         # readings are offset + n counts in floating point: half a count, give or take 1e-6
-        return np.where(np.abs(e) <= _HALF_COUNT * quantum, 0.0, e)
+        return None if quantum is None else _HALF_COUNT * quantum
 
     def check(self, name, value):
         """Return ``value`` as n finite floats, else raise ValueError naming it."""

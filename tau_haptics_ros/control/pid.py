@@ -32,7 +32,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .base import _HALF_COUNT, Controller, ControllerError, check_fields
+from .base import Controller, ControllerError, check_fields
 from .sampled import check_sampled_stability
 from .trajectory import ReferenceTrajectory, siso_accelerations
 
@@ -307,13 +307,13 @@ class PidController(Controller):
             # this controller's own (every assignment here and in reset() makes a new one)
             if self.prev_dy is None:
                 self.prev_dy = cr - q
-            quantum = self.integral_quantum
+            zone = self.integral_dead_zone()
             try:
                 return _native_law(q, cr, br, self.setpoint, self.kp, self.ad, self.bd,
                                    self.feedforward, self._ki_t, self._t_tt,
                                    self.torque_limits, self.deriv, self.prev_dy,
                                    self.integral, self.saturated, self.anti_windup,
-                                   -1.0 if quantum is None else _HALF_COUNT * quantum)
+                                   -1.0 if zone is None else zone)
             except ValueError:
                 pass    # an array it does not take as it is (a strided view): refused
                 # before anything changed, so the Python law below computes this period
