@@ -38,6 +38,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import kinematics, native
+from .vectors import abs_max, all_true, any_nonzero
 
 __all__ = ['generalized_forces', 'forward_dynamics', 'equilibrium_torque',
            'reduced_mass_matrix', 'kinetic_energy', 'potential_energy', 'Simulator',
@@ -261,6 +262,7 @@ class Simulator:
             self._x[nv:] = np.asarray(v0, dtype=float)
         self.t = 0.0
         self.saturate = torque_limits
+        self._tau_low = -mech.torque_limits
         self._neg_damping = -np.asarray(mech.model.damping, dtype=float)
         self._tau_tree = np.zeros(nv)    # actuator torques scattered into the tree's joints
         self._forces = np.zeros(nv)      # generalized forces of one stage
@@ -373,7 +375,7 @@ class Simulator:
         self._g_age = 0
         q = self._x[:self.mech.nv]
         limit = 1e-4 if tight else INVERSE_MASS_REFRESH
-        if self._g_q is None or np.max(np.abs(q - self._g_q)) > limit:
+        if self._g_q is None or abs_max(q - self._g_q) > limit:
             self._g_cols, self._g_q, self._g_fric = {}, q.copy(), None
 
     def _g_block(self, rows, forces, a0):
@@ -516,8 +518,8 @@ class Simulator:
         """Return the actuator torque the device applies for a command (saturated, N m)."""
         tau = np.asarray(tau_act, float)
         if self.saturate:
-            lim = self.mech.torque_limits
-            tau = np.minimum(np.maximum(tau, -lim), lim)  # np.clip without its wrapper
+            # np.clip without its wrapper, the limits' negation made once
+            tau = np.minimum(np.maximum(tau, self._tau_low), self.mech.torque_limits)
         return tau
 
     def _stage(self, wrench):
@@ -568,7 +570,7 @@ class Simulator:
         self._tau_tree[self.mech.actuated_idx] = tau
         if wrench is not None:
             wrench = np.asarray(wrench, dtype=float)
-            if not wrench.any():
+            if not any_nonzero(wrench):
                 wrench = None
         return tau, wrench
 
@@ -659,7 +661,7 @@ class Simulator:
     def _motion(self, x=None):
         """Return the largest joint motion at the velocities of ``x`` over a step (rad, m)."""
         x = self._x if x is None else x
-        return float(np.max(np.abs(x[self.mech.nv:]))) * self.dt
+        return abs_max(x[self.mech.nv:]) * self.dt
 
     def _scan(self):
         """Tell whether the state needs a closer look (cached per state).
@@ -674,7 +676,7 @@ class Simulator:
             self._scan_dt = self.dt
             self._scan_guard = np.concatenate(
                 [self._scan_pos, np.full(self.mech.nv, MAX_STEP_MOTION / self.dt)])
-        hot = not (np.abs(x - self._mid if self._mid_any else x) <= self._scan_guard).all()
+        hot = not all_true(np.abs(x - self._mid if self._mid_any else x) <= self._scan_guard)
         self._scan_of, self._scan_hot = x, hot
         return hot
 
@@ -801,7 +803,7 @@ class Simulator:
         else:
             np.copyto(tau, base)
         if near is None:
-            near = self._stop_idx.size and np.any(np.abs(x - self._mid) > self._guard)
+            near = self._stop_idx.size and any_nonzero(np.abs(x - self._mid) > self._guard)
         self._near = near
         if self._stopped:
             self.stop_active[:] = False

@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import KinematicsError
+from .vectors import abs_max, finite_sum
 
 __all__ = [
     'KinematicsError', 'closure_residual', 'closure_jacobian', 'solve_closure',
@@ -63,13 +64,14 @@ def _closure_terms(mech, q, with_jacobian):
     # left updated at q (the joints' placements and Jacobians): callers read it after (the
     # inverse kinematics' TCP pose and Jacobian)
     last = getattr(mech, '_closure_memo', None)
-    if with_jacobian and last is not None and np.array_equal(last[0], q):
+    # (the same q: equal as lists, a fifth of np.array_equal's cost; NaN equals nothing)
+    if with_jacobian and last is not None and last[0] == np.asarray(q, float).tolist():
         _update(mech, q, True)
         return last[1], last[2]
     r, jac = _closure_terms_at(mech, q, with_jacobian)
     if with_jacobian:
         r.flags.writeable = jac.flags.writeable = False
-        mech._closure_memo = (np.array(q, dtype=float), r, jac)
+        mech._closure_memo = (np.asarray(q, float).tolist(), r, jac)
     return r, jac
 
 
@@ -264,7 +266,7 @@ def closure_newton_step(mech, q, tol=1e-12):
     if mech.nc == 0:
         return True           # no closure (a serial mechanism): every q assembles
     r, jac = _closure_terms(mech, q, True)
-    if np.abs(r).max() < tol:
+    if abs_max(r) < tol:
         return True
     q[mech.passive_idx] += _passive_step(mech, jac, r)
     return False
@@ -274,7 +276,7 @@ def _gauss_newton(mech, q, tol, max_iter):
     # the closure solve's undamped iterations, in place; returns (q, c(q))
     for _ in range(max_iter):
         r, jac = _closure_terms(mech, q, True)
-        if np.abs(r).max() < tol:
+        if abs_max(r) < tol:
             return q, r
         q[mech.passive_idx] += _passive_step(mech, jac, r)
     return q, closure_residual(mech, q)
@@ -686,8 +688,8 @@ class Workspace:
 def _branch_groups(mech):
     # Closure groups, built once per mechanism: closures linked by a passive joint that moves
     # one end of each (structurally: the joint supports exactly one of the two ends). Per
-    # group: its rows of c, its passive columns, and for a non-square block the bases
-    # (U0, V0) of its singular value decomposition at home.
+    # group: the index of its block (its rows of c, its passive columns), and for a
+    # non-square block the bases (U0, V0) of its singular value decomposition at home.
     groups = getattr(mech, '_branch_groups', None)
     if groups is not None:
         return groups
@@ -724,7 +726,8 @@ def _branch_groups(mech):
                 home = closure_jacobian(mech, mech.q_home)[:, mech.passive_idx]
             u, _, vt = np.linalg.svd(home[np.ix_(g_rows, g_cols)], full_matrices=False)
             bases = (u.T.copy(), vt.T.copy())
-        groups.append((g_rows, g_cols, bases))
+        # the block's index into the passive columns of the closure Jacobian, made once
+        groups.append((np.ix_(g_rows, g_cols), bases))
     mech._branch_groups = groups
     return groups
 
@@ -768,10 +771,11 @@ def assembly_branch(mech, q):
     groups = _branch_groups(mech)
     jp = _closure_terms(mech, q, True)[1][:, mech.passive_idx]
     out = np.zeros(len(groups), dtype=int)
-    for i, (rows, cols, bases) in enumerate(groups):
-        block = jp[np.ix_(rows, cols)]
+    for i, (index, bases) in enumerate(groups):
+        block = jp[index]
         if bases is not None:
             block = bases[0] @ block @ bases[1]
-        det = np.linalg.det(block) if block.size and np.all(np.isfinite(block)) else 0.0
+        finite = finite_sum(block.ravel()) or np.all(np.isfinite(block))  # (sum overflows)
+        det = np.linalg.det(block) if block.size and finite else 0.0
         out[i] = int(np.sign(det))
     return out

@@ -91,3 +91,40 @@ def test_pid_follows_a_setpoint_reset_in_place(tau):
     assert np.array_equal(pid.step(target - 0.01, np.zeros(6), 0.0),
                           fresh.step(target - 0.01, np.zeros(6), 0.0))
     assert not np.array_equal(first, fresh.step(target - 0.01, np.zeros(6), 0.0))
+
+
+_AWKWARD = [[], [0.0], [-0.0, 0.0], [1.0, -3.0, 2.0], [-3.0, 3.0, 1.0],
+            [np.nan, 1.0], [1.0, np.nan], [np.inf, -1.0], [-np.inf, 2.0],
+            [np.nan, np.inf], [1e308, 1e308, -1.0], [-1e308, -1e308], [5e-324, -5e-324]]
+
+
+def test_short_vector_reductions_answer_as_numpy():
+    """vectors.py's Python-float answers equal numpy's, NaN, infinity and overflow included."""
+    from tau_haptics_ros import vectors as V
+    rng = np.random.default_rng(3)
+    cases = [np.array(c, dtype=float) for c in _AWKWARD] + \
+        [rng.normal(size=n) * 10.0 ** rng.integers(-300, 300) for n in (1, 6, 12) * 20]
+    for x in cases:
+        expected_max = np.abs(x).max(initial=0.0)
+        got = V.abs_max(x)
+        assert type(got) is float
+        assert got == expected_max or (np.isnan(got) and np.isnan(expected_max)), x
+        assert V.finite_sum(x) == bool(np.isfinite(np.sum(x))), x
+        assert V.any_nonzero(x) == bool(x.any()), x
+        for mask in (x > 0.0, x <= 1.0, x == x):
+            assert V.all_true(mask) == bool(mask.all()), x
+            assert V.any_nonzero(mask) == bool(mask.any()), x
+
+
+def test_the_loss_detector_names_the_first_of_equal_deviations():
+    """Of two joints equally far from their set-points, the first is named, as argmax does."""
+    from tau_haptics_ros.control.watch import LossDetector, LossLimits
+    names = [f'j{i}' for i in range(6)]
+    detector = LossDetector(LossLimits(), names)
+    limit = detector.limits
+    q = np.zeros(6)
+    q[[2, 4]] = 2.0 * limit.deviation_rad
+    reasons = [detector.update(0.001 * k, q, np.zeros(6), np.zeros(6, dtype=bool))
+               for k in range(int(limit.deviation_time_s / 0.001) + 3)]
+    lost = [r for r in reasons if r is not None]
+    assert lost and lost[0].startswith('wall lost: j2 ')

@@ -11,24 +11,14 @@ never reaches the control law: ``step`` returns the safe torque (the gravity-hol
 feed-forward, saturated) and ``fault`` says why.
 """
 
-import math
-
 import numpy as np
 
-__all__ = ['Controller', 'ControllerError', 'check_fields', 'finite_sum']
+from ..vectors import finite_sum
+
+__all__ = ['Controller', 'ControllerError', 'check_fields']
 
 #: the integral's dead zone around the set-point, in counts (Controller.integral_error)
 _HALF_COUNT = 0.5 * (1 + 1e-6)
-
-
-def finite_sum(values):
-    """Tell whether the sum of a float array is finite: every value is, and none overflows.
-
-    The per-period check of a joint vector: its few values summed as Python floats cost a
-    quarter of numpy's reduction (0.7 against 2.6 us for six on the 2-core VM). False for
-    finite values whose sum overflows (1e308 and 1e308): a caller looks value by value.
-    """
-    return math.isfinite(sum(values.tolist()))
 
 
 class ControllerError(ValueError):

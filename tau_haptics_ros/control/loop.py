@@ -58,7 +58,8 @@ import numpy as np
 
 from .. import dynamics, kinematics
 from ..linear import linearize
-from .base import ControllerError, finite_sum
+from ..vectors import finite_sum
+from .base import ControllerError
 from .config import READ_ONLY, build_controller, validate_params
 from .schedule import (GainSchedule, design_params, require_schedulable,
                        schedule_key)

@@ -20,8 +20,6 @@
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from .base import ControllerError, check_fields
 
 __all__ = ['LossLimits', 'LossDetector', 'FaultRamp']
@@ -99,14 +97,18 @@ class LossDetector:
         Parameters
         ----------
         q, reference : numpy.ndarray
-            Measured positions of the actuated joints and the set-point held (rad).
+            Measured positions of the actuated joints and the set-point held (rad), finite
+            (the loop checks its states before).
         saturated : numpy.ndarray of bool
             Which torques are at their limit.
         """
         lim = self.limits
-        dev = np.abs(q - reference)
-        worst = int(dev.argmax())
-        if dev[worst] > lim.deviation_rad:
+        # in Python floats, numpy's values at a third of its cost on six (vectors.py); the
+        # first of equal deviations is the worst, as numpy's argmax has it
+        dev = [abs(a - b) for a, b in zip(q.tolist(), reference.tolist())]
+        top = max(dev)
+        if top > lim.deviation_rad:
+            worst = dev.index(top)
             if self._deviating_since is None:
                 self._deviating_since = t
             elif t - self._deviating_since > lim.deviation_time_s + _NS:
@@ -116,7 +118,7 @@ class LossDetector:
                         f'{lim.deviation_time_s:g} s)')
         else:
             self._deviating_since = None
-        if np.count_nonzero(saturated):
+        if True in saturated.tolist():
             if self._saturated_since is None:
                 self._saturated_since = t
             elif t - self._saturated_since > lim.saturation_time_s + _NS:

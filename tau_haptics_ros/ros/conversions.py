@@ -11,7 +11,7 @@ import pinocchio as pin
 from geometry_msgs.msg import Pose
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from ..control.base import finite_sum
+from ..vectors import finite_sum
 
 __all__ = ['matrix_to_msg', 'msg_to_matrix', 'pose_msg_to_array',
            'array_to_pose_msg', 'joint_state_to_arrays', 'JointStateReader', 'markers_to_msg',
