@@ -15,6 +15,12 @@
 //   new array) and updates the controller's state in place: D, dy_prev (= dy), I and the
 //   saturated flags (u != v).
 //
+//   state_within: the control loop's per-period test of a joint state (WallLoop.command):
+//     True if q and qd are C-ordered float64 vectors of n values whose sums are finite
+//     (summed in order, as Python's sum of their floats: every value finite, no overflow)
+//     with low <= q <= high and |qd| <= vmax elementwise; False for anything else, which the
+//     Python checks then look at to say what is wrong.
+//
 // Arguments are taken as the arrays they are (C-ordered float64 vectors, as numpy makes
 // them): converting one costs more than the whole law, so anything else is refused.
 #include <pybind11/numpy.h>
@@ -35,7 +41,8 @@ using Api = py::detail::npy_api;
 // the data of a C-ordered vector of n elements of numpy type ``type``, else an error naming
 // the argument; ``writable``: the state updated in place
 char * data_of(
-  const py::handle & h, py::ssize_t n, const char * name, int type, bool writable = false)
+  const py::handle & h, py::ssize_t n, const char * name, int type, bool writable = false,
+  const char * function = "pid_law")
 {
   const auto & api = Api::get();
   bool ok = api.PyArray_Check_(h.ptr());
@@ -52,14 +59,15 @@ char * data_of(
     }
   }
   throw std::invalid_argument(
-    std::string("pid_law: ") + name + ": expected a C-ordered " +
+    std::string(function) + ": " + name + ": expected a C-ordered " +
     (type == Api::NPY_BOOL_ ? "bool" : "float64") + (writable ? " writable" : "") +
     " array of " + std::to_string(n) + " values");
 }
 
-const double * in(const py::handle & h, py::ssize_t n, const char * name)
+const double * in(
+  const py::handle & h, py::ssize_t n, const char * name, const char * function = "pid_law")
 {
-  return reinterpret_cast<const double *>(data_of(h, n, name, Api::NPY_DOUBLE_));
+  return reinterpret_cast<const double *>(data_of(h, n, name, Api::NPY_DOUBLE_, false, function));
 }
 
 double * state(const py::handle & h, py::ssize_t n, const char * name)
@@ -118,6 +126,49 @@ py::array_t<double> pid_law(
   return u;
 }
 
+// the data of a C-ordered float64 vector of n elements, else nullptr
+const double * vector_or_null(const py::handle & h, py::ssize_t n)
+{
+  if (!Api::get().PyArray_Check_(h.ptr()))
+  {
+    return nullptr;
+  }
+  const auto * arr = py::detail::array_proxy(h.ptr());
+  const auto * descr = py::detail::array_descriptor_proxy(arr->descr);
+  const bool ok = arr->nd == 1 && arr->dimensions[0] == n &&
+    descr->type_num == Api::NPY_DOUBLE_ && (arr->flags & Api::NPY_ARRAY_C_CONTIGUOUS_);
+  return ok ? reinterpret_cast<const double *>(arr->data) : nullptr;
+}
+
+bool state_within(
+  const py::handle & q, const py::handle & qd, const py::handle & low, const py::handle & high,
+  const py::handle & vmax)
+{
+  if (!Api::get().PyArray_Check_(low.ptr()) || py::detail::array_proxy(low.ptr())->nd != 1)
+  {
+    throw std::invalid_argument("state_within: low: expected a float64 vector");
+  }
+  const py::ssize_t n = py::detail::array_proxy(low.ptr())->dimensions[0];
+  const double * lo_ = in(low, n, "low", "state_within");
+  const double * hi_ = in(high, n, "high", "state_within");
+  const double * vm_ = in(vmax, n, "vmax", "state_within");
+  const double * q_ = vector_or_null(q, n);
+  const double * qd_ = vector_or_null(qd, n);
+  if (q_ == nullptr || qd_ == nullptr)
+  {
+    return false;
+  }
+  double sum_q = 0.0, sum_qd = 0.0;
+  bool within = true;
+  for (py::ssize_t k = 0; k < n; ++k)
+  {
+    sum_q += q_[k];
+    sum_qd += qd_[k];
+    within = within && lo_[k] <= q_[k] && q_[k] <= hi_[k] && std::fabs(qd_[k]) <= vm_[k];
+  }
+  return within && std::isfinite(sum_q) && std::isfinite(sum_qd);
+}
+
 }  // namespace
 
 PYBIND11_MODULE(_laws, m)
@@ -128,4 +179,8 @@ PYBIND11_MODULE(_laws, m)
     "pid_law(q, cr, br, r, kp, ad, bd, ff, ki_t, t_tt, lim, deriv, prev_dy, integral, "
     "saturated, anti_windup, threshold) -> u: one period of the six PIDs; deriv, prev_dy, "
     "integral and saturated are updated in place.");
+  m.def(
+    "state_within", &state_within,
+    "state_within(q, qd, low, high, vmax) -> bool: q, qd C-ordered float64 vectors with "
+    "finite sums, low <= q <= high and |qd| <= vmax; False for anything else.");
 }

@@ -135,3 +135,52 @@ def test_arrays_it_cannot_take_as_they_are_are_refused_and_python_computes(tau):
         q = q0 + 1e-5 * k
         assert np.array_equal(native.step(q, np.zeros(6), 1e-3 * k),
                               python.step(q, np.zeros(6), 1e-3 * k))
+
+
+def test_the_state_test_accepts_what_the_python_checks_accept(tau, monkeypatch):
+    """WallLoop.command with the C++ state test and without: the same torques, the same refusals.
+
+    Good states, states beyond a position or speed limit, NaN, infinity, wrong lengths and
+    types, a strided view: the native test accepts only what the checks accept, and
+    whatever it does not take goes to the checks, which say what is wrong.
+    """
+    from tau_haptics_ros.control import loop as loop_module
+    native_test = loop_module._state_within
+    assert native_test is not None, 'tau_haptics_ros._laws is not built'
+    trusted = []
+
+    def counted(*args):
+        trusted.append(native_test(*args))
+        return trusted[-1]
+    loops = [paper_setup(tau, 'pid')[0] for _ in range(2)]
+    q0 = tau.q_home[tau.actuated_idx]
+    low, high, vmax = loops[0]._bound_arrays
+    rng = np.random.default_rng(11)
+    states = []
+    for k in range(400):
+        q, qd = q0 + rng.normal(0.0, 1e-4, 6), rng.normal(0.0, 0.1, 6)
+        j = k % 6
+        if k % 5 == 1:
+            q[j] = (high if k % 2 else low)[j] + (1e-9 if k % 2 else -1e-9)
+        elif k % 5 == 2:
+            qd[j] = 1.000001 * vmax[j] * (-1) ** k if np.isfinite(vmax[j]) else np.inf
+        elif k % 5 == 3:
+            (q if k % 2 else qd)[j] = (np.nan, np.inf, -np.inf)[k % 3]
+        states.append((q, qd))
+    states += [(q0[:5], np.zeros(5)), (list(q0), [0.0] * 6), (q0.astype(np.float32), qd),
+               (np.repeat(q0, 2)[::2], np.zeros(6)), (q0.astype(int), np.zeros(6, int)),
+               (q0, np.zeros((1, 6))), (q0, 'fast')]
+    accepted = 0
+    for k, (q, qd) in enumerate(states):
+        out = []
+        for which, loop in zip(('native', 'python'), loops):
+            monkeypatch.setattr(loop_module, '_state_within',
+                                counted if which == 'native' else None)
+            tau_out = loop.command(q, qd, 1e-3 * k)
+            out.append((None if tau_out is None else tau_out.tolist(), loop.rejected))
+        assert out[0] == out[1], (k, q, qd)
+        accepted += out[0][0] is not None
+    assert 100 < accepted < len(states) - 100
+    # every accepted state was the C++ test's, but for the list, the float32 and int arrays
+    # and the strided view, which the checks convert and accept
+    assert sum(trusted) == accepted - 4

@@ -66,6 +66,11 @@ from .schedule import (GainSchedule, design_params, require_schedulable,
 from .wall import PlaneWall, ProxySettings, TouchFollower
 from .watch import FaultRamp, LossDetector, LossLimits
 
+try:        # the state's test in C++ (_laws.cpp), where built: what the Python checks accept
+    from .._laws import state_within as _state_within
+except ImportError:     # not built, or for another Python: the Python checks alone
+    _state_within = None
+
 __all__ = ['WallLoop', 'MODES']
 
 #: The loop's modes, as reported on the node's status topic.
@@ -177,6 +182,9 @@ class WallLoop:
         self._bounds = list(zip(mech.model.lowerPositionLimit[act].tolist(),
                                 mech.model.upperPositionLimit[act].tolist(),
                                 np.where(vmax > 0, vmax, np.inf).tolist()))
+        # the same, as arrays, for the one C++ call that accepts a good state (_laws.cpp)
+        self._bound_arrays = tuple(np.array(column, dtype=float)
+                                   for column in zip(*self._bounds))
         self._urdf_text = None               # the URDF's text, read for the schedule key
         if self.params['gain_schedule']:
             self.load_schedule(self.params['gain_schedule'])
@@ -505,17 +513,23 @@ class WallLoop:
             The saturated torques; ``None`` if the state was rejected (``rejected`` says
             why): the device keeps the last command.
         """
+        # a good state of float64 arrays in one C++ call (_laws.cpp: what the checks below
+        # accept, a sixth of their cost); anything else, or no native build, to the checks,
+        # which say what is wrong
+        trusted = _state_within is not None and _state_within(q, qd, *self._bound_arrays)
         try:
-            q = self.controller.check('q', q)
-            qd = self.controller.check('qd', qd)
+            if not trusted:
+                q = self.controller.check('q', q)
+                qd = self.controller.check('qd', qd)
             t = float(t)
             if not math.isfinite(t):
                 raise ValueError(f'stamp: {t!r} s is not finite')
         except (ValueError, TypeError) as err:
             return self.reject(f'joint state rejected: {err}')
-        for x, v, (low, high, vmax) in zip(q.tolist(), qd.tolist(), self._bounds):
-            if not low <= x <= high or abs(v) > vmax:
-                return self.reject(f'joint state rejected: {self._outside_limits(q, qd)}')
+        if not trusted:
+            for x, v, (low, high, vmax) in zip(q.tolist(), qd.tolist(), self._bounds):
+                if not low <= x <= high or abs(v) > vmax:
+                    return self.reject(f'joint state rejected: {self._outside_limits(q, qd)}')
         restart = self.taking_over
         if not restart and self.last_stamp is not None and t < self.last_stamp:
             return self.reject(f'joint state rejected: stamp {t:.9f} s is earlier than the '

@@ -10,6 +10,7 @@ device's delay; see :class:`~tau_haptics_ros.sim.device.VirtualDevice`).
 import numpy as np
 
 from .. import kinematics
+from ..vectors import abs_max
 from .device import SUBSTEPS, VirtualDevice
 
 __all__ = ['run_closed_loop', 'run_device', 'RESIDUAL_EVERY']
@@ -54,22 +55,32 @@ def run_device(device, command, duration):
     meas_q, meas_qd, applied = out['q_meas'], out['qd_meas'], out['applied']
     tcp_wrench, at_stops = out['tcp_wrench'], out['at_stops']
     last = device.applied        # a command of None (a state refused): keep the last one
+    rec_q, rec_qd, rec_tau, rec_tcp, rec_wrench = (
+        out[key] for key in ('q', 'qd', 'tau', 'tcp', 'wrench'))
+    # a WrenchProfile says None for a zero wrench: the record's row stays as it was made
+    nonzero = getattr(device.profile, 'active', None)
     for k in range(steps + 1):
         q, qd = device.actuated_state()
+        t = device.t
         if ideal:
-            tau = command(q, qd, device.t)
+            tau = command(q, qd, t)
         else:
             q_meas, qd_meas = device.measured_state()
-            tau = command(q_meas, qd_meas, device.t)
+            tau = command(q_meas, qd_meas, t)
             meas_q[k], meas_qd[k] = q_meas, qd_meas
             if device.n_at_stops:
                 at_stops[k] = device.n_at_stops
         if tau is None:
             tau = last
         last = tau
-        out['q'][k], out['qd'][k], out['tau'][k] = q, qd, tau
-        out['tcp'][k] = device.tcp_pose()
-        out['wrench'][k] = device.profile(device.t)
+        rec_q[k], rec_qd[k], rec_tau[k] = q, qd, tau
+        rec_tcp[k] = device.tcp_pose()
+        if nonzero is None:
+            rec_wrench[k] = device.profile(t)
+        else:
+            wrench = nonzero(t)
+            if wrench is not None:
+                rec_wrench[k] = wrench
         if k == steps:
             break
         if ideal:
@@ -79,7 +90,7 @@ def run_device(device, command, duration):
             device.tcp_wrench_into(tcp_wrench[k])
         if k % RESIDUAL_EVERY == 0 or k == steps - 1:
             closure = kinematics.closure_residual(device.mech, device.q)
-            residual = max(residual, float(np.abs(closure).max(initial=0.0)))
+            residual = max(residual, abs_max(closure))
     if ideal:                          # what the ideal device did, from the record
         meas_q[:], meas_qd[:] = out['q'], out['qd']
         lim = device.mech.torque_limits

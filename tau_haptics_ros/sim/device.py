@@ -164,9 +164,10 @@ class VirtualDevice:
         self.assembly_changed, self.assembly_changed_at = False, None
         #: the user's hand (sim/hand.py's Hand), with ``config.hand``
         self.hand = None
+        act = mech.actuated_idx
+        self._act_q, self._act_v = act, mech.nv + act     # in the state [q; v]
         if self._plain:
             return
-        act = mech.actuated_idx
         self._act2 = np.concatenate([act, mech.nv + act])
         self._encoder = None
         resolution = np.ones(len(act))
@@ -239,8 +240,8 @@ class VirtualDevice:
 
     def actuated_state(self):
         """Return the TRUE (q, qd) of the actuated joints, in command order (rad, rad/s)."""
-        act = self.mech.actuated_idx
-        return self.sim.q[act], self.sim.v[act]  # fancy indexing: copies
+        x = self.sim.state
+        return x[self._act_q], x[self._act_v]    # fancy indexing: copies
 
     def measured_state(self):
         """Return what the controller reads now: (q_meas, qd_meas), actuated order (rad, rad/s).
