@@ -13,6 +13,16 @@
 //                  k1' = a(x, tau + f'); f = clip(gain [v; k1'] - guess_gain f', -level,
 //                  level); k1 = k1' + G (f - f'); then the RK4 above with tau + f held.
 //
+// and the closures' kinematics that a control loop and a simulation check every few periods
+// (kinematics.py's closure_residual and _closure_terms_at, the same Pinocchio calls in the
+// same order, on a Data of their own):
+//
+//   closure_residual:  c = p1 - p2, the two ends' world positions oMi * placement, per
+//                      point closure (with the orientation error log3(R2^T R1) of a 6-D one)
+//   closure_terms:     (c, dc/dq): the ends' LOCAL_WORLD_ALIGNED frame Jacobians'
+//                      difference, its linear rows (Jlog3(R2^T R1) R1^T times its angular
+//                      rows for a 6-D closure), world axes
+//
 // The model is rebuilt here from the Python model's joints, inertias, armature and gravity
 // (Plant's constructor), so no object crosses between two binding libraries; the tests
 // check this model's dynamics against Pinocchio's Python bindings to 1e-12.
@@ -125,7 +135,10 @@ public:
       cdatas_.push_back(pin::RigidConstraintData(cmodel));
     }
     data_ = pin::Data(model_);
+    kin_ = pin::Data(model_);
     pin::initConstraintDynamics(model_, data_, cmodels_, cdatas_);
+    for (const auto & cmodel : cmodels_)
+      nc_ += cmodel.type == pin::CONTACT_6D ? 6 : 3;
     const Eigen::Index nv = model_.nv;
     xs_ = Vec::Zero(2 * nv);
     k_ = Vec::Zero(2 * nv);
@@ -271,6 +284,68 @@ public:
     return pose;
   }
 
+  // The closure error c(q) (nc: m, and rad for a 6-D closure's orientation), stacked in the
+  // closures' order.
+  Vec closure_residual(const Vec & q)
+  {
+    check(q, "q");
+    pin::forwardKinematics(model_, kin_, q);
+    Vec r(nc_);
+    Eigen::Index row = 0;
+    for (const auto & c : cmodels_)
+    {
+      const pin::SE3 & m1 = kin_.oMi[c.joint1_id];
+      const pin::SE3 & m2 = kin_.oMi[c.joint2_id];
+      r.segment<3>(row) = m1.act(c.joint1_placement.translation())
+        - m2.act(c.joint2_placement.translation());
+      if (c.type == pin::CONTACT_6D)
+      {
+        const Eigen::Matrix3d r1 = (m1 * c.joint1_placement).rotation();
+        const Eigen::Matrix3d r2 = (m2 * c.joint2_placement).rotation();
+        r.segment<3>(row + 3) = pin::log3(Eigen::Matrix3d(r2.transpose() * r1));
+      }
+      row += c.type == pin::CONTACT_6D ? 6 : 3;
+    }
+    return r;
+  }
+
+  // (c(q), dc/dq (nc x nv)), world axes.
+  std::pair<Vec, Mat> closure_terms(const Vec & q)
+  {
+    check(q, "q");
+    const Eigen::Index nv = model_.nv;
+    pin::computeJointJacobians(model_, kin_, q);
+    Vec r(nc_);
+    Mat jac(nc_, nv);
+    Mat j1 = Mat::Zero(6, nv), j2 = Mat::Zero(6, nv);
+    Eigen::Index row = 0;
+    for (const auto & c : cmodels_)
+    {
+      const pin::SE3 f1 = kin_.oMi[c.joint1_id] * c.joint1_placement;
+      const pin::SE3 f2 = kin_.oMi[c.joint2_id] * c.joint2_placement;
+      r.segment<3>(row) = f1.translation() - f2.translation();
+      j1.setZero();
+      j2.setZero();
+      pin::getFrameJacobian(
+        model_, kin_, c.joint1_id, c.joint1_placement, pin::LOCAL_WORLD_ALIGNED, j1);
+      pin::getFrameJacobian(
+        model_, kin_, c.joint2_id, c.joint2_placement, pin::LOCAL_WORLD_ALIGNED, j2);
+      const Mat diff = j1 - j2;
+      jac.middleRows(row, 3) = diff.topRows(3);
+      if (c.type == pin::CONTACT_6D)
+      {
+        const Eigen::Matrix3d rel = f2.rotation().transpose() * f1.rotation();
+        r.segment<3>(row + 3) = pin::log3(rel);
+        Eigen::Matrix3d jlog;
+        pin::Jlog3(rel, jlog);
+        const Eigen::Matrix3d left = jlog * f1.rotation().transpose();
+        jac.middleRows(row + 3, 3) = left * diff.bottomRows(3);
+      }
+      row += c.type == pin::CONTACT_6D ? 6 : 3;
+    }
+    return {r, jac};
+  }
+
 private:
   void check(const Vec & v, const char * name, int times = 1) const
   {
@@ -316,7 +391,8 @@ private:
   }
 
   pin::Model model_;
-  pin::Data data_;
+  pin::Data data_, kin_;
+  Eigen::Index nc_ = 0;
   std::vector<pin::RigidConstraintModel, Eigen::aligned_allocator<pin::RigidConstraintModel>>
     cmodels_;
   std::vector<pin::RigidConstraintData, Eigen::aligned_allocator<pin::RigidConstraintData>>
@@ -352,5 +428,7 @@ PYBIND11_MODULE(_physics, m)
       py::arg("guess"), py::arg("force") = std::vector<double>())
     .def("tcp_start", &Plant::tcp_start, py::arg("x"))
     .def("tcp", &Plant::tcp, py::arg("x"))
-    .def("tcp_pose", &Plant::tcp_pose, py::arg("q"));
+    .def("tcp_pose", &Plant::tcp_pose, py::arg("q"))
+    .def("closure_residual", &Plant::closure_residual, py::arg("q"))
+    .def("closure_terms", &Plant::closure_terms, py::arg("q"));
 }

@@ -22,6 +22,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from . import native
 from .errors import KinematicsError
 from .vectors import abs_max, finite_sum
 
@@ -75,7 +76,41 @@ def _closure_terms(mech, q, with_jacobian):
     return r, jac
 
 
+def _native_closures(mech):
+    # the mechanism's point closures in Pinocchio's C++ (a _physics.Plant of its model, on
+    # data of its own: built and checked once by native.plant), or None: not built, a 6-D
+    # closure (its orientation rows are matrix products, whose rounding may differ from
+    # numpy's), or no closure
+    plant = getattr(mech, '_closure_plant', False)
+    if plant is False:
+        if not hasattr(mech, 'proximal_settings') or not hasattr(mech, 'q_home'):
+            return None               # the mechanism being built (its home being solved)
+        plant = None
+        if mech.nc and _point_ends(mech) is not None and native.available()[0]:
+            data = mech.model.createData()
+            cdatas = pin.StdVec_RigidConstraintData()
+            for cmodel in mech.constraint_models:
+                cdatas.append(cmodel.createData())
+            pin.initConstraintDynamics(mech.model, data, mech.constraint_models, cdatas)
+            plant, _ = native.plant(mech.model, data, mech.constraint_models, cdatas,
+                                    mech.proximal_settings, mech.tcp_frame, mech.q_home)
+        mech._closure_plant = plant
+    return plant
+
+
 def _closure_terms_at(mech, q, with_jacobian):
+    # one C++ call where the native closures are (the Python path's calls, a sixth of the
+    # cost; test_native holds the two to the bit); mech.data updated at q either way
+    plant = _native_closures(mech)
+    if plant is None:
+        return _closure_terms_python(mech, q, with_jacobian)
+    _update(mech, q, with_jacobian)
+    if with_jacobian:
+        return plant.closure_terms(q)
+    return plant.closure_residual(q), None
+
+
+def _closure_terms_python(mech, q, with_jacobian):
     # each closure end is a point (and frame) fixed to a joint: its placement oMi * placement,
     # its Jacobian Pinocchio's of that offset frame (LOCAL_WORLD_ALIGNED: the point's linear
     # velocity and the joint's angular velocity, world axes), one C++ call per end
@@ -120,6 +155,10 @@ def closure_residual(mech, q):
     ends = _point_ends(mech)
     if ends is None:
         return _closure_terms(mech, q, False)[0]
+    plant = _native_closures(mech)
+    if plant is not None:                # the same in C++; mech.data updated at q as below
+        pin.forwardKinematics(mech.model, mech.data, q)
+        return plant.closure_residual(q)
     # point closures only (every step of a simulation checks this): the two ends' world
     # positions from the joint placements, R p + t as in (oMi * placement).translation
     pin.forwardKinematics(mech.model, mech.data, q)

@@ -109,7 +109,8 @@ def test_short_vector_reductions_answer_as_numpy():
         got = V.abs_max(x)
         assert type(got) is float
         assert got == expected_max or (np.isnan(got) and np.isnan(expected_max)), x
-        assert V.finite_sum(x) == bool(np.isfinite(np.sum(x))), x
+        with np.errstate(over='ignore'):      # (the overflowing sums are the point)
+            assert V.finite_sum(x) == bool(np.isfinite(np.sum(x))), x
         assert V.any_nonzero(x) == bool(x.any()), x
         for mask in (x > 0.0, x <= 1.0, x == x):
             assert V.all_true(mask) == bool(mask.all()), x

@@ -65,6 +65,43 @@ def test_accelerations_agree_with_the_bindings(name):
                            rtol=0)
 
 
+@pytest.mark.parametrize('name', ['tau', 'fivebar', 'fourbar', 'fourbar6d'])
+def test_closure_kinematics_are_the_bindings_to_the_bit(name):
+    """The closures' residual and Jacobian in C++ equal the Python path's, bit for bit.
+
+    Point closures run in C++ (kinematics._native_closures); the 6-D four-bar's stay in
+    Python (its orientation rows are matrix products whose rounding may differ from numpy's),
+    and its C++ terms agree to rounding. Either way mech.data is left at q, as callers expect.
+    """
+    path = urdf_path() if name == 'tau' else TEST_URDF_DIR / f'{name}.urdf'
+    mech = Mechanism.from_urdf(path)
+    used = kinematics._native_closures(mech)
+    assert (used is None) == (name == 'fourbar6d')
+    plant, why = native.plant(mech.model, mech.data, mech.constraint_models,
+                              mech.constraint_datas, mech.proximal_settings, mech.tcp_frame,
+                              mech.q_home)
+    assert plant is not None, why
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        q = mech.q_home + rng.uniform(-0.1, 0.1, mech.nv)
+        r_py, jac_py = kinematics._closure_terms_python(mech, q, True)
+        r_c, jac_c = plant.closure_terms(q)
+        residual = plant.closure_residual(q)
+        if used is None:
+            assert np.allclose(r_c, r_py, atol=1e-15, rtol=0)
+            assert np.allclose(jac_c, jac_py, atol=1e-14, rtol=0)
+            assert np.allclose(residual, r_py, atol=1e-15, rtol=0)
+            continue
+        assert np.array_equal(r_c, r_py) and np.array_equal(jac_c, jac_py)
+        assert np.array_equal(residual, r_py)
+        assert np.array_equal(kinematics.closure_residual(mech, q), r_py)
+        assert np.abs(r_py).max() > 1e-6          # off the closures: a residual to compare
+        # the callers' contract: mech.data holds the placements (and Jacobians) at q
+        kinematics._closure_terms_at(mech, q, True)
+        frame = pin.updateFramePlacement(mech.model, mech.data, mech.tcp_frame)
+        assert np.array_equal(frame.translation, kinematics.tcp_pose(mech, q)[:3])
+
+
 def test_bad_shapes_are_refused_with_the_expected_size():
     mech = Mechanism.from_urdf(urdf_path())
     sim = Simulator(mech, dt=1e-3, engine='native')
