@@ -12,6 +12,10 @@
 //   friction_rk4:  the first stage with the last step's friction forces f' as a guess,
 //                  k1' = a(x, tau + f'); f = clip(gain [v; k1'] - guess_gain f', -level,
 //                  level); k1 = k1' + G (f - f'); then the RK4 above with tau + f held.
+//   advance:       the device's common period (Simulator.advance without contacts): the
+//                  motor torques saturated, min(max(tau, low), high), as the generalized
+//                  forces of the actuated joints, `steps` RK4 steps, and the TCP pose at the
+//                  end (tcp_pose's), so that the next sample reads it without a call
 //
 // and the closures' kinematics that a control loop and a simulation check every few periods
 // (kinematics.py's closure_residual and _closure_terms_at, the same Pinocchio calls in the
@@ -36,9 +40,11 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <algorithm>
 #include <array>
 #include <stdexcept>
 #include <string>
+#include <tuple>
 #include <vector>
 
 namespace py = pybind11;
@@ -241,6 +247,51 @@ public:
     return {finish_rk4(x, dt, none), f};
   }
 
+  // The actuated joints (indices into v, in command order) and their torque limits (N m)
+  // for advance.
+  void set_actuation(const std::vector<int> & index, const Vec & low, const Vec & high)
+  {
+    const auto n = static_cast<Eigen::Index>(index.size());
+    if (low.size() != n || high.size() != n)
+      throw std::invalid_argument("set_actuation: expected one low and one high limit per joint");
+    for (const int i : index)
+      if (i < 0 || i >= model_.nv)
+        throw std::invalid_argument("set_actuation: joint index out of range");
+    act_ = index;
+    low_ = low;
+    high_ = high;
+  }
+
+  // steps RK4 steps of dt from x with the motor torques tau_act saturated at the limits of
+  // set_actuation (the other joints unforced) and the TCP wrench (6, or empty) held;
+  // returns (x+, the saturated torques, the TCP pose at x+).
+  std::tuple<Vec, Vec, Vec> advance(
+    const Vec & x, const Vec & tau_act, double dt, int steps, const Vec & wrench)
+  {
+    check(x, "x", 2);
+    const auto n = static_cast<Eigen::Index>(act_.size());
+    if (tau_act.size() != n || n == 0)
+      throw std::invalid_argument(
+        "advance: expected " + std::to_string(n) + " motor torques (set_actuation first)");
+    if (wrench.size() != 0 && wrench.size() != 6)
+      throw std::invalid_argument("wrench: expected 6 values or none");
+    Vec applied(n);
+    tau_ = Vec::Zero(model_.nv);
+    for (Eigen::Index k = 0; k < n; ++k)
+    {
+      applied[k] = std::min(std::max(tau_act[k], low_[k]), high_[k]);
+      tau_[act_[k]] = applied[k];
+    }
+    Vec state = x;
+    for (int i = 0; i < steps; ++i)
+    {
+      xs_ = state;
+      stage(wrench);
+      state = finish_rk4(state, dt, wrench);
+    }
+    return {state, applied, tcp_pose(state.head(model_.nv))};
+  }
+
   // TCP position (m) and linear velocity (m/s) at x = [q; v], as two lists of 3 floats;
   // keeps the TCP Jacobian there for friction_rk4's force.
   std::pair<std::array<double, 3>, std::array<double, 3>> tcp_start(const Vec & x)
@@ -401,7 +452,8 @@ private:
   pin::FrameIndex tcp_;
   Vec neg_damping_, xs_, k_, acc_, forces_, tau_, level_;
   Mat jac_, jac_start_, gain_, guess_gain_, cols_;
-  std::vector<int> fric_;
+  std::vector<int> fric_, act_;
+  Vec low_, high_;
   Vec start_;
   bool start_valid_ = false;
 };
@@ -429,6 +481,12 @@ PYBIND11_MODULE(_physics, m)
     .def("tcp_start", &Plant::tcp_start, py::arg("x"))
     .def("tcp", &Plant::tcp, py::arg("x"))
     .def("tcp_pose", &Plant::tcp_pose, py::arg("q"))
+    .def(
+      "set_actuation", &Plant::set_actuation, py::arg("index"), py::arg("low"),
+      py::arg("high"))
+    .def(
+      "advance", &Plant::advance, py::arg("x"), py::arg("tau_act"), py::arg("dt"),
+      py::arg("steps"), py::arg("wrench"))
     .def("closure_residual", &Plant::closure_residual, py::arg("q"))
     .def("closure_terms", &Plant::closure_terms, py::arg("q"));
 }

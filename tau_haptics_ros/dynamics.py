@@ -297,6 +297,12 @@ class Simulator:
                 self._tcp_frame, self._x[:nv])
             if self._plant is None and engine == 'native':
                 raise RuntimeError(f'engine native: not available: {self.engine_note}')
+        # the common period in one call (advance without contacts): the plant saturates
+        self._native_period = self._plant is not None and self.saturate
+        if self._native_period:
+            self._plant.set_actuation(mech.actuated_idx.tolist(), self._tau_low,
+                                      mech.torque_limits)
+        self._pose_of = self._pose = None       # the TCP pose the plant gave for a state
         #: who integrates the common steps: 'native' or 'python'
         self.engine = 'python' if self._plant is None else 'native'
         self._no_wrench = np.zeros(0)
@@ -510,6 +516,8 @@ class Simulator:
         :func:`kinematics.tcp_pose`'s, in the native plant where it runs (one C++ call, a
         fifth of the Python path's cost; the two agree to rounding, test_native).
         """
+        if self._pose_of is self._x:            # the plant's, with the state it made
+            return self._pose.copy()
         if self._plant is not None:
             return self._plant.tcp_pose(self._x[:self.mech.nv])
         return kinematics.tcp_pose(self.mech, self._x[:self.mech.nv])
@@ -603,6 +611,11 @@ class Simulator:
             the step h (s); the force is added to ``wrench`` and held over the step (the
             user's hand, see sim/hand.py).
         """
+        if self._native_period and not self._contacts and tcp_force is None and \
+                joint_torque is None and not saturated:
+            tau = np.asarray(tau_act, dtype=float)
+            if tau.shape == self._tau_low.shape:
+                return self._advance_native(tau, wrench, steps)
         tau, wrench = self._set_inputs(tau_act, wrench, saturated)
         if joint_torque is not None:
             self._tau_tree[self.mech.actuated_idx] += np.asarray(joint_torque, dtype=float)
@@ -615,6 +628,26 @@ class Simulator:
         for _ in range(int(steps)):
             if not (native and self._native_step(tcp_force)):
                 self._guarded_step(wrench, tcp_force)
+        return tau
+
+    def _advance_native(self, tau, wrench, steps):
+        """Take ``advance``'s common case in one plant call: saturation, RK4 steps, the pose.
+
+        The same arithmetic as :meth:`_set_inputs` and :meth:`_rk4` on the plant
+        (test_native holds the two to the bit); the TCP pose at the new state is kept for
+        :meth:`tcp_pose`.
+        """
+        if wrench is not None:
+            wrench = np.asarray(wrench, dtype=float)
+            if not any_nonzero(wrench):
+                wrench = None
+        steps = int(steps)
+        self._x, tau, self._pose = self._plant.advance(
+            self._x, tau, self.dt, steps, self._no_wrench if wrench is None else wrench)
+        self._pose_of = self._x
+        self._tau_tree[self.mech.actuated_idx] = tau
+        for _ in range(steps):
+            self.t += self.dt
         return tau
 
     def _native_step(self, tcp_force):

@@ -102,6 +102,43 @@ def test_closure_kinematics_are_the_bindings_to_the_bit(name):
         assert np.array_equal(frame.translation, kinematics.tcp_pose(mech, q)[:3])
 
 
+def test_the_period_in_one_call_is_the_stepwise_native_path_to_the_bit():
+    """Simulator.advance's common case in one plant call equals _set_inputs + rk4 steps.
+
+    Torques within and beyond the limits, with and without a wrench, one and four steps: the
+    same states, times, applied torques and TCP poses, bit for bit; a scalar torque (numpy
+    broadcasting) still takes the stepwise path.
+    """
+    mech = Mechanism.from_urdf(urdf_path())
+    one_call, stepwise = Simulator(mech, dt=2.5e-4), Simulator(mech, dt=2.5e-4)
+    stepwise._native_period = False
+    assert one_call._native_period and one_call.engine == stepwise.engine == 'native'
+    calls, plant = [], one_call._plant
+
+    class Counting:          # the plant's own methods are read-only: count through a proxy
+        def __getattr__(self, name):
+            return getattr(plant, name)
+
+        def advance(self, *args):
+            calls.append(1)
+            return plant.advance(*args)
+    one_call._plant = Counting()
+    rng = np.random.default_rng(9)
+    for k in range(60):
+        tau = rng.uniform(-3.0, 3.0, 6)           # beyond the 2 N m limits too
+        wrench = None if k % 3 else rng.uniform(-5.0, 5.0, 6)
+        steps = 4 if k % 2 else 1
+        applied = [sim.advance(tau, wrench, steps) for sim in (one_call, stepwise)]
+        assert np.array_equal(applied[0], applied[1])
+        assert np.array_equal(one_call.state, stepwise.state) and one_call.t == stepwise.t
+        assert np.array_equal(one_call.tcp_pose(), stepwise.tcp_pose())
+    assert len(calls) == 60
+    assert np.abs(one_call.q - mech.q_home).max() > 1e-4      # it moved
+    one_call.advance(0.5)
+    stepwise.advance(0.5)
+    assert len(calls) == 60 and np.array_equal(one_call.state, stepwise.state)
+
+
 def test_bad_shapes_are_refused_with_the_expected_size():
     mech = Mechanism.from_urdf(urdf_path())
     sim = Simulator(mech, dt=1e-3, engine='native')
