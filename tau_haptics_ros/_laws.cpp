@@ -1,5 +1,6 @@
-// The control laws' per-period arithmetic in C++: one call instead of a dozen numpy calls on
-// six-vectors, each of which costs more to dispatch than its arithmetic.
+// The control laws' and the simulated device's per-period arithmetic in C++: one call
+// instead of a dozen numpy calls on six-vectors, each of which costs more to dispatch than
+// its arithmetic.
 //
 // The Python law stays the reference and does every case this does not (control/pid.py:
 // a reference trajectory, no native build); this computes the same equations elementwise,
@@ -20,6 +21,15 @@
 //     (summed in order, as Python's sum of their floats: every value finite, no overflow)
 //     with low <= q <= high and |qd| <= vmax elementwise; False for anything else, which the
 //     Python checks then look at to say what is wrong.
+//
+//   deviation: the loss detector's largest |q - reference| and its joint (the first of equal
+//     ones, as numpy's argmax), for control/watch.py
+//
+//   encode: the encoders (sim/sensing.py's Encoder, the header's equations with the constant
+//     terms summed once): n = floor(q inv + shift), reading = level0 + n resolution
+//   dac:    the DAC (sensing.py's TorqueDac): min(max(rint(tau inv_step), lo), hi) step
+//   (Python's sensing classes stay the reference, and test_native_laws holds these to them
+//   bit for bit.)
 //
 // Arguments are taken as the arrays they are (C-ordered float64 vectors, as numpy makes
 // them): converting one costs more than the whole law, so anything else is refused.
@@ -169,6 +179,88 @@ bool state_within(
   return within && std::isfinite(sum_q) && std::isfinite(sum_qd);
 }
 
+py::tuple deviation(const py::handle & q, const py::handle & reference)
+{
+  if (!Api::get().PyArray_Check_(q.ptr()) || py::detail::array_proxy(q.ptr())->nd != 1)
+  {
+    throw std::invalid_argument("deviation: q: expected a float64 vector");
+  }
+  const py::ssize_t n = py::detail::array_proxy(q.ptr())->dimensions[0];
+  const double * q_ = in(q, n, "q", "deviation");
+  const double * r_ = in(reference, n, "reference", "deviation");
+  double top = 0.0;
+  py::ssize_t worst = -1;
+  for (py::ssize_t k = 0; k < n; ++k)
+  {
+    const double d = std::fabs(q_[k] - r_[k]);
+    if (worst < 0 || d > top)
+    {
+      top = d;
+      worst = k;
+    }
+  }
+  if (worst < 0)
+  {
+    throw std::invalid_argument("deviation: q: expected at least one value");
+  }
+  return py::make_tuple(top, worst);
+}
+
+// a new float64 vector of n values
+py::array_t<double> vector(py::ssize_t n)
+{
+  return py::array_t<double>(n);
+}
+
+py::tuple encode(
+  const py::handle & q, const py::handle & inv, const py::handle & shift,
+  const py::handle & level0, const py::handle & resolution)
+{
+  if (!Api::get().PyArray_Check_(inv.ptr()) || py::detail::array_proxy(inv.ptr())->nd != 1)
+  {
+    throw std::invalid_argument("encode: inv: expected a float64 vector");
+  }
+  const py::ssize_t n = py::detail::array_proxy(inv.ptr())->dimensions[0];
+  const double * q_ = in(q, n, "q", "encode");
+  const double * inv_ = in(inv, n, "inv", "encode");
+  const double * shift_ = in(shift, n, "shift", "encode");
+  const double * level_ = in(level0, n, "level0", "encode");
+  const double * res_ = in(resolution, n, "resolution", "encode");
+  auto counts = vector(n), reading = vector(n);
+  double * c_ = counts.mutable_data();
+  double * r_ = reading.mutable_data();
+  for (py::ssize_t k = 0; k < n; ++k)
+  {
+    const double scaled = q_[k] * inv_[k];
+    c_[k] = std::floor(scaled + shift_[k]);
+    const double span = c_[k] * res_[k];
+    r_[k] = level_[k] + span;
+  }
+  return py::make_tuple(counts, reading);
+}
+
+py::array_t<double> dac(
+  const py::handle & tau, const py::handle & inv_step, double lo, double hi,
+  const py::handle & step)
+{
+  if (!Api::get().PyArray_Check_(step.ptr()) || py::detail::array_proxy(step.ptr())->nd != 1)
+  {
+    throw std::invalid_argument("dac: step: expected a float64 vector");
+  }
+  const py::ssize_t n = py::detail::array_proxy(step.ptr())->dimensions[0];
+  const double * tau_ = in(tau, n, "tau", "dac");
+  const double * inv_ = in(inv_step, n, "inv_step", "dac");
+  const double * step_ = in(step, n, "step", "dac");
+  auto out = vector(n);
+  double * o_ = out.mutable_data();
+  for (py::ssize_t k = 0; k < n; ++k)
+  {
+    const double code = std::min(std::max(std::nearbyint(tau_[k] * inv_[k]), lo), hi);
+    o_[k] = code * step_[k];
+  }
+  return out;
+}
+
 }  // namespace
 
 PYBIND11_MODULE(_laws, m)
@@ -183,4 +275,14 @@ PYBIND11_MODULE(_laws, m)
     "state_within", &state_within,
     "state_within(q, qd, low, high, vmax) -> bool: q, qd C-ordered float64 vectors with "
     "finite sums, low <= q <= high and |qd| <= vmax; False for anything else.");
+  m.def(
+    "deviation", &deviation,
+    "deviation(q, reference) -> (largest |q - reference|, its index, the first of equals).");
+  m.def(
+    "encode", &encode,
+    "encode(q, inv, shift, level0, resolution) -> (counts, reading): the encoders' counts "
+    "floor(q inv + shift) and readings level0 + counts resolution.");
+  m.def(
+    "dac", &dac,
+    "dac(tau, inv_step, lo, hi, step) -> torques: min(max(rint(tau inv_step), lo), hi) step.");
 }

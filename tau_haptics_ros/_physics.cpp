@@ -208,10 +208,10 @@ public:
   }
 
   // The friction step of dt (see the header) with the cache of set_friction and the last
-  // step's forces guess: returns (x+, f). force (3 values, N, or none): a force at the TCP
+  // step's forces guess: returns (x+, f, the TCP pose at x+ as tcp_pose gives it). force (3 values, N, or none): a force at the TCP
   // held over the step as J_v^T F, J_v the TCP's linear Jacobian at x that tcp_start computed
   // (the user's hand; Python's held force).
-  std::pair<Vec, Vec> friction_rk4(
+  std::tuple<Vec, Vec, Vec> friction_rk4(
     const Vec & x, const Vec & tau, double dt, const Vec & guess, const std::vector<double> & force)
   {
     check(x, "x", 2);
@@ -244,7 +244,9 @@ public:
         tau_[fric_[i]] += change[i];
       k_.tail(nv) += cols_ * change;
     }
-    return {finish_rk4(x, dt, none), f};
+    Vec next = finish_rk4(x, dt, none);
+    Vec pose = tcp_pose(next.head(nv));
+    return {next, f, pose};
   }
 
   // The actuated joints (indices into v, in command order) and their torque limits (N m)

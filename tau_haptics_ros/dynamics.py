@@ -514,7 +514,8 @@ class Simulator:
         """Return the TCP pose [px, py, pz, alpha, beta, gamma] (m, rad) at :attr:`q`.
 
         :func:`kinematics.tcp_pose`'s, in the native plant where it runs (one C++ call, a
-        fifth of the Python path's cost; the two agree to rounding, test_native).
+        fifth of the Python path's cost; the two agree to rounding, test_native), or the one
+        the plant computed at the end of the step that made this state (no call at all).
         """
         if self._pose_of is self._x:            # the plant's, with the state it made
             return self._pose.copy()
@@ -645,9 +646,13 @@ class Simulator:
         self._x, tau, self._pose = self._plant.advance(
             self._x, tau, self.dt, steps, self._no_wrench if wrench is None else wrench)
         self._pose_of = self._x
-        self._tau_tree[self.mech.actuated_idx] = tau
-        for _ in range(steps):
+        # (self._tau_tree is not written: it is read within a step only, and every advance
+        # sets it first)
+        if steps == 1:
             self.t += self.dt
+        else:
+            for _ in range(steps):
+                self.t += self.dt
         return tau
 
     def _native_step(self, tcp_force):
@@ -686,7 +691,8 @@ class Simulator:
             self._plant.set_friction(self._fric_idx.tolist(), gain, guess_gain, cols,
                                      self._fric_level)
             self._plant_cache = cache
-        self._x, f = self._plant.friction_rk4(x, tau, self.dt, self._f_guess, force)
+        self._x, f, self._pose = self._plant.friction_rk4(x, tau, self.dt, self._f_guess, force)
+        self._pose_of = self._x              # (tcp_pose's, at the step's end)
         self.t += self.dt
         self._last_rows, self._last_f = self._fric_idx, f
         self._f_guess = f

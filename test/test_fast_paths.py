@@ -1,6 +1,7 @@
 """The optimised hot paths compute what the plain formulas compute."""
 
 import numpy as np
+import pytest
 
 from tau_haptics_ros import dynamics as D
 from tau_haptics_ros import kinematics as K
@@ -117,15 +118,31 @@ def test_short_vector_reductions_answer_as_numpy():
             assert V.any_nonzero(mask) == bool(mask.any()), x
 
 
-def test_the_loss_detector_names_the_first_of_equal_deviations():
-    """Of two joints equally far from their set-points, the first is named, as argmax does."""
-    from tau_haptics_ros.control.watch import LossDetector, LossLimits
+@pytest.mark.parametrize('native', [True, False])
+def test_the_loss_detector_names_the_first_of_equal_deviations(native, monkeypatch):
+    """Of two joints equally far from their set-points, the first is named, as argmax does.
+
+    The deviation in C++ (_laws.deviation) and in Python floats: numpy's largest deviation and
+    its joint, on random vectors too.
+    """
+    from tau_haptics_ros.control import watch
+    if not native:
+        monkeypatch.setattr(watch, '_native_deviation', None)
+    elif watch._native_deviation is None:
+        pytest.skip('tau_haptics_ros._laws is not built')
     names = [f'j{i}' for i in range(6)]
-    detector = LossDetector(LossLimits(), names)
+    detector = watch.LossDetector(watch.LossLimits(), names)
     limit = detector.limits
     q = np.zeros(6)
     q[[2, 4]] = 2.0 * limit.deviation_rad
     reasons = [detector.update(0.001 * k, q, np.zeros(6), np.zeros(6, dtype=bool))
                for k in range(int(limit.deviation_time_s / 0.001) + 3)]
     lost = [r for r in reasons if r is not None]
-    assert lost and lost[0].startswith('wall lost: j2 ')
+    assert lost and lost[0].startswith('wall lost: j2 0.002 rad')
+    rng = np.random.default_rng(1)
+    for k in range(500):
+        a, b = rng.normal(size=6), rng.normal(size=6)
+        if k % 2:                            # ties (whole numbers: exact differences)
+            a, b = rng.integers(-3, 4, 6).astype(float), rng.integers(-1, 2, 6).astype(float)
+        top, worst = watch._deviation(a, b)
+        assert top == np.abs(a - b).max() and worst == int(np.abs(a - b).argmax())

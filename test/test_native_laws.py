@@ -184,3 +184,39 @@ def test_the_state_test_accepts_what_the_python_checks_accept(tau, monkeypatch):
     # every accepted state was the C++ test's, but for the list, the float32 and int arrays
     # and the strided view, which the checks convert and accept
     assert sum(trusted) == accepted - 4
+
+
+def test_the_encoders_and_the_dac_are_numpys_to_the_bit(tau):
+    """sensing.py's Encoder.read and TorqueDac in C++ equal their numpy arithmetic.
+
+    Positions on and next to count edges, far out, NaN and infinity; torques within, at and
+    beyond the limits, half-way between two codes (rint rounds to even): equal bit for bit.
+    Arrays the module does not take as they are (a strided view, a list) go to numpy.
+    """
+    from tau_haptics_ros.sim import sensing
+    assert sensing._native_encode is not None and sensing._native_dac is not None
+    act = tau.actuated_idx
+    resolution = 2.0 * np.pi / (4096 * tau.reductions)
+    encoder = sensing.Encoder(resolution, tau.q_home[act], 0.5)
+    dac = sensing.TorqueDac(tau.torque_limits, 12)
+    rng = np.random.default_rng(13)
+    for k in range(2000):
+        q = tau.q_home[act] + rng.integers(-3000, 3000, 6) * resolution
+        if k % 3 == 0:                   # a count edge, give or take the last bit
+            q = q + 0.5 * resolution * (1 + rng.integers(-2, 3, 6) * 1e-16)
+        elif k % 3 == 1:
+            q = q + rng.normal(0.0, 1e3 if k % 7 == 0 else 1e-3, 6)
+        if k % 50 == 0:
+            q[k % 6] = (np.nan, np.inf, -np.inf)[k % 3]
+        counts, reading = encoder.read(q)
+        assert np.array_equal(counts, encoder.counts(q), equal_nan=True)
+        assert np.array_equal(reading, encoder.reading(encoder.counts(q)), equal_nan=True)
+        command = rng.uniform(-3.0, 3.0, 6)
+        if k % 4 == 0:                   # half-way between two codes
+            command = (rng.integers(-2048, 2048, 6) + 0.5) * dac.step
+        expected = np.minimum(np.maximum(np.rint(command * dac._inv_step), dac._lo),
+                              dac._hi) * dac.step
+        assert np.array_equal(dac(command), expected)
+    strided = np.repeat(tau.q_home[act], 2)[::2]
+    assert np.array_equal(encoder.read(strided)[1], encoder.reading(encoder.counts(strided)))
+    assert np.array_equal(dac([0.3] * 6), dac(np.full(6, 0.3)))

@@ -24,6 +24,11 @@ from .base import ControllerError, check_fields
 
 __all__ = ['LossLimits', 'LossDetector', 'FaultRamp']
 
+try:        # the deviation in one C++ call (_laws.cpp), where built
+    from .._laws import deviation as _native_deviation
+except ImportError:     # not built, or for another Python
+    _native_deviation = None
+
 _NS = 1e-9   # s: stamps are sums of periods; a sum landing on a limit is not beyond it
 
 
@@ -103,16 +108,12 @@ class LossDetector:
             Which torques are at their limit.
         """
         lim = self.limits
-        # in Python floats, numpy's values at a third of its cost on six (vectors.py); the
-        # first of equal deviations is the worst, as numpy's argmax has it
-        dev = [abs(a - b) for a, b in zip(q.tolist(), reference.tolist())]
-        top = max(dev)
+        top, worst = _deviation(q, reference)
         if top > lim.deviation_rad:
-            worst = dev.index(top)
             if self._deviating_since is None:
                 self._deviating_since = t
             elif t - self._deviating_since > lim.deviation_time_s + _NS:
-                return (f'wall lost: {self.joint_names[worst]} {dev[worst]:.3g} rad from its '
+                return (f'wall lost: {self.joint_names[worst]} {top:.3g} rad from its '
                         f'reference (limit {lim.deviation_rad:g} rad) for '
                         f'{t - self._deviating_since:.3f} s (limit '
                         f'{lim.deviation_time_s:g} s)')
@@ -150,3 +151,17 @@ class FaultRamp:
         if elapsed <= 0 or self.ramp_s == 0:
             return 1.0
         return max(0.0, 1.0 - elapsed / self.ramp_s)
+
+
+def _deviation(q, reference):
+    # (the largest |q - reference| (rad), its joint): the first of equal deviations, as
+    # numpy's argmax; in C++ for float64 vectors, else in Python floats (a third of numpy's
+    # cost on six values, vectors.py); the same values either way
+    if _native_deviation is not None:
+        try:
+            return _native_deviation(q, reference)
+        except ValueError:       # not arrays it takes as they are
+            pass
+    dev = [abs(a - b) for a, b in zip(q.tolist(), reference.tolist())]
+    top = max(dev)
+    return top, dev.index(top)

@@ -32,6 +32,7 @@ import pinocchio as pin
 
 from .. import kinematics
 from ..dynamics import Simulator
+from ..vectors import any_nonzero
 from .hand import Hand, HandModel
 from .sensing import (PRESETS, DelayLine, DeviceConfig, DeviceConfigError, Encoder,
                       TorqueDac, VelocitySensor, device_config)
@@ -311,8 +312,7 @@ class VirtualDevice:
         q_act, v_act = x[:n], x[n:]
         counts = None
         if self._encoder is not None:
-            counts = self._encoder.counts(q_act)
-            q_act = self._encoder.reading(counts)
+            counts, q_act = self._encoder.read(q_act)
         self._q_meas = q_act
         self._qd_meas = v_act if self._velocity is None else \
             self._velocity.update(v_act, q_act, counts)
@@ -346,7 +346,7 @@ class VirtualDevice:
             np.asarray(self.profile(self.t), dtype=float)
         push = [0.0, 0.0, 0.0] if user is None else user[:3].tolist()
         wrench = None
-        if user is not None and user[3:].any():
+        if user is not None and any_nonzero(user[3:]):
             wrench = np.concatenate([np.zeros(3), user[3:]])
         if extra_wrench is not None:
             extra = np.asarray(extra_wrench, dtype=float)

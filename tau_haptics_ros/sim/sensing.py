@@ -45,6 +45,11 @@ import numpy as np
 
 from .hand import HandModel
 
+try:        # the encoders' and the DAC's arithmetic in C++ (_laws.cpp), where built
+    from .._laws import dac as _native_dac, encode as _native_encode
+except ImportError:     # not built, or for another Python: numpy's
+    _native_dac = _native_encode = None
+
 __all__ = ['DeviceConfig', 'DeviceConfigError', 'PRESETS', 'VELOCITY_MODES', 'device_config',
            'Encoder', 'VelocitySensor', 'DelayLine', 'TorqueDac']
 
@@ -303,6 +308,21 @@ class Encoder:
         """Return the position the counts stand for, q_ref + (n + e) Delta (rad, m)."""
         return self._level0 + counts * self.resolution
 
+    def read(self, q):
+        """Return (counts, reading) of actuated positions ``q`` (rad, m): the two above.
+
+        In one C++ call where ``_laws`` is built and ``q`` is a float64 vector (the same
+        arithmetic: test_native_laws), else by :meth:`counts` and :meth:`reading`.
+        """
+        if _native_encode is not None:
+            try:
+                return _native_encode(q, self._inv, self._shift, self._level0,
+                                      self.resolution)
+            except ValueError:           # not an array it takes as it is
+                pass
+        counts = self.counts(q)
+        return counts, self.reading(counts)
+
 
 class VelocitySensor:
     """The reported velocity: exact or backward difference of counts, optionally filtered.
@@ -412,6 +432,11 @@ class TorqueDac:
         tau = np.asarray(tau, dtype=float)
         if self.step is None:
             return np.minimum(np.maximum(tau, self._low), self.limits)
+        if _native_dac is not None:      # one C++ call, the same arithmetic (test_native_laws)
+            try:
+                return _native_dac(tau, self._inv_step, self._lo, self._hi, self.step)
+            except ValueError:           # not an array it takes as it is
+                pass
         # +-L is +-2^(b-1) codes: saturating the code is saturating the torque (+L itself
         # maps to the largest code, one step below)
         code = np.minimum(np.maximum(np.rint(tau * self._inv_step), self._lo), self._hi)
