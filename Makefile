@@ -58,9 +58,9 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml | $(VENV_PY)
 
 # The simulator's C++ hot path (tau_haptics_ros/_physics.cpp; about 3 minutes of g++ on 2
 # cores), against the headers of the pinned pin, cmeel-eigen and pybind11 wheels, and the
-# PIDs' law (tau_haptics_ros/_laws.cpp, seconds). NATIVE=0 skips them: the simulator and the
-# PIDs then run their Python paths (the same results, 1.2-1.5x slower offline here: README,
-# Benchmarks).
+# PIDs' law, the loop's state test, the encoders and the DAC (tau_haptics_ros/_laws.cpp,
+# seconds). NATIVE=0 skips them: the simulator, the loop and the PIDs then run their Python
+# paths (the same results, slower offline: README, Benchmarks).
 NATIVE ?= 1
 
 native: $(STAMP)

@@ -74,6 +74,18 @@ char * data_of(
     " array of " + std::to_string(n) + " values");
 }
 
+// the length of a one-dimensional array (its other properties checked by in()), else an
+// error naming the function and the argument
+py::ssize_t length_of(const py::handle & h, const char * function, const char * name)
+{
+  if (!Api::get().PyArray_Check_(h.ptr()) || py::detail::array_proxy(h.ptr())->nd != 1)
+  {
+    throw std::invalid_argument(
+      std::string(function) + ": " + name + ": expected a float64 vector");
+  }
+  return py::detail::array_proxy(h.ptr())->dimensions[0];
+}
+
 const double * in(
   const py::handle & h, py::ssize_t n, const char * name, const char * function = "pid_law")
 {
@@ -92,11 +104,7 @@ py::array_t<double> pid_law(
   const py::handle & deriv, const py::handle & prev_dy, const py::handle & integral,
   const py::handle & saturated, bool anti_windup, double threshold)
 {
-  if (!Api::get().PyArray_Check_(q.ptr()) || py::detail::array_proxy(q.ptr())->nd != 1)
-  {
-    throw std::invalid_argument("pid_law: q: expected a float64 vector");
-  }
-  const py::ssize_t n = py::detail::array_proxy(q.ptr())->dimensions[0];
+  const py::ssize_t n = length_of(q, "pid_law", "q");
   const double * q_ = in(q, n, "q");
   const double * cr_ = in(cr, n, "cr");
   const double * br_ = in(br, n, "br");
@@ -154,11 +162,7 @@ bool state_within(
   const py::handle & q, const py::handle & qd, const py::handle & low, const py::handle & high,
   const py::handle & vmax)
 {
-  if (!Api::get().PyArray_Check_(low.ptr()) || py::detail::array_proxy(low.ptr())->nd != 1)
-  {
-    throw std::invalid_argument("state_within: low: expected a float64 vector");
-  }
-  const py::ssize_t n = py::detail::array_proxy(low.ptr())->dimensions[0];
+  const py::ssize_t n = length_of(low, "state_within", "low");
   const double * lo_ = in(low, n, "low", "state_within");
   const double * hi_ = in(high, n, "high", "state_within");
   const double * vm_ = in(vmax, n, "vmax", "state_within");
@@ -181,11 +185,7 @@ bool state_within(
 
 py::tuple deviation(const py::handle & q, const py::handle & reference)
 {
-  if (!Api::get().PyArray_Check_(q.ptr()) || py::detail::array_proxy(q.ptr())->nd != 1)
-  {
-    throw std::invalid_argument("deviation: q: expected a float64 vector");
-  }
-  const py::ssize_t n = py::detail::array_proxy(q.ptr())->dimensions[0];
+  const py::ssize_t n = length_of(q, "deviation", "q");
   const double * q_ = in(q, n, "q", "deviation");
   const double * r_ = in(reference, n, "reference", "deviation");
   double top = 0.0;
@@ -216,11 +216,7 @@ py::tuple encode(
   const py::handle & q, const py::handle & inv, const py::handle & shift,
   const py::handle & level0, const py::handle & resolution)
 {
-  if (!Api::get().PyArray_Check_(inv.ptr()) || py::detail::array_proxy(inv.ptr())->nd != 1)
-  {
-    throw std::invalid_argument("encode: inv: expected a float64 vector");
-  }
-  const py::ssize_t n = py::detail::array_proxy(inv.ptr())->dimensions[0];
+  const py::ssize_t n = length_of(inv, "encode", "inv");
   const double * q_ = in(q, n, "q", "encode");
   const double * inv_ = in(inv, n, "inv", "encode");
   const double * shift_ = in(shift, n, "shift", "encode");
@@ -243,11 +239,7 @@ py::array_t<double> dac(
   const py::handle & tau, const py::handle & inv_step, double lo, double hi,
   const py::handle & step)
 {
-  if (!Api::get().PyArray_Check_(step.ptr()) || py::detail::array_proxy(step.ptr())->nd != 1)
-  {
-    throw std::invalid_argument("dac: step: expected a float64 vector");
-  }
-  const py::ssize_t n = py::detail::array_proxy(step.ptr())->dimensions[0];
+  const py::ssize_t n = length_of(step, "dac", "step");
   const double * tau_ = in(tau, n, "tau", "dac");
   const double * inv_ = in(inv_step, n, "inv_step", "dac");
   const double * step_ = in(step, n, "step", "dac");

@@ -5,11 +5,12 @@
 (Pinocchio's and Boost's in ``pin``'s cmeel prefix, Eigen's in ``cmeel-eigen``, pybind11's),
 header-only: the module builds its own Pinocchio model and links no Pinocchio library, so no
 object crosses between two binding libraries; and ``tau_haptics_ros/_laws.cpp`` (the control
-laws' per-period arithmetic) against pybind11's alone. The modules land beside their sources
-(an editable install finds them; ``setup.py``'s package data takes them into a colcon
-install). Each is rebuilt when its source is newer. Without them (no compiler, ``--optional``
-and a failed build), the simulator and the laws run their Python paths, which compute the
-same (``dynamics.Simulator``, ``engine``; ``control/pid.py``).
+laws' and the device's sensing's per-period arithmetic) against pybind11's alone. The
+modules land beside their sources (an editable install finds them; ``setup.py``'s package
+data takes them into a colcon install). Each is rebuilt when its source is newer. Without
+them (no compiler, ``--optional`` and a failed build), the simulator and the laws run their
+Python paths, which compute the same (``dynamics.Simulator``, ``engine``;
+``control/pid.py``, ``control/loop.py``, ``sim/sensing.py``).
 
 One build of ``_physics`` takes about 3 minutes on a 2-core machine (Pinocchio's templates),
 one of ``_laws`` a few seconds.

@@ -36,15 +36,20 @@ def test_the_module_is_built():
     assert ok, why
 
 
-@pytest.mark.parametrize('name', ['tau', 'fivebar', 'fourbar6d', 'serial_arm', 'pendulum'])
-def test_accelerations_agree_with_the_bindings(name):
-    """Random states and forces: the constrained accelerations agree to 1e-12 (relative)."""
+def _mechanism_and_plant(name):
     path = urdf_path() if name == 'tau' else TEST_URDF_DIR / f'{name}.urdf'
     mech = Mechanism.from_urdf(path)
     plant, why = native.plant(mech.model, mech.data, mech.constraint_models,
                               mech.constraint_datas, mech.proximal_settings, mech.tcp_frame,
                               mech.q_home)
     assert plant is not None, why
+    return mech, plant
+
+
+@pytest.mark.parametrize('name', ['tau', 'fivebar', 'fourbar6d', 'serial_arm', 'pendulum'])
+def test_accelerations_agree_with_the_bindings(name):
+    """Random states and forces: the constrained accelerations agree to 1e-12 (relative)."""
+    mech, plant = _mechanism_and_plant(name)
     rng = np.random.default_rng(3)
     for _ in range(20):
         q = mech.q_home + rng.uniform(-0.05, 0.05, mech.nv)
@@ -73,14 +78,9 @@ def test_closure_kinematics_are_the_bindings_to_the_bit(name):
     Python (its orientation rows are matrix products whose rounding may differ from numpy's),
     and its C++ terms agree to rounding. Either way mech.data is left at q, as callers expect.
     """
-    path = urdf_path() if name == 'tau' else TEST_URDF_DIR / f'{name}.urdf'
-    mech = Mechanism.from_urdf(path)
+    mech, plant = _mechanism_and_plant(name)
     used = kinematics._native_closures(mech)
     assert (used is None) == (name == 'fourbar6d')
-    plant, why = native.plant(mech.model, mech.data, mech.constraint_models,
-                              mech.constraint_datas, mech.proximal_settings, mech.tcp_frame,
-                              mech.q_home)
-    assert plant is not None, why
     rng = np.random.default_rng(5)
     for _ in range(50):
         q = mech.q_home + rng.uniform(-0.1, 0.1, mech.nv)
