@@ -293,13 +293,13 @@ class WallControllerNode(QuietShutdown, Node):
             return
         # an array.array('d') is taken by the message as it is (a list is checked per value)
         values = array.array('d', np.asarray(tau, dtype=float).tobytes())
-        if live[0]:
-            self._command.data = values
-            self.pub.publish(self._command)
-        if live[1]:                                        # a simulator pairs by stamp
+        if live[1]:           # a simulator pairs by stamp: first, so it acts on this one
             self._stamped.header.stamp = stamp
             self._stamped.effort = values
             self.stamped_pub.publish(self._stamped)
+        if live[0]:
+            self._command.data = values
+            self.pub.publish(self._command)
 
     # -- reporting --------------------------------------------------------------------
     def _warn_rejected(self, now):
