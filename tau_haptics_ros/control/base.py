@@ -65,7 +65,9 @@ class Controller:
         self.n = n
         self._shape = (n,)
         self.period = float(period)
+        limits.flags.writeable = False      # replaced, never changed in place (saturate)
         self.torque_limits = limits
+        self._low = self._low_of = None     # -torque_limits, and the limits it is of
         self.setpoint = None
         self.feedforward = np.zeros(n)
         self.fault = None
@@ -88,7 +90,8 @@ class Controller:
         zone = self.integral_dead_zone()
         if zone is None:
             return e
-        return np.where(np.abs(e) <= zone, 0.0, e)
+        # np.where(np.abs(e) <= zone, 0.0, e), in Python floats (a third of its cost on six)
+        return np.array([0.0 if abs(x) <= zone else x for x in e.tolist()])
 
     def integral_dead_zone(self):
         """Return the largest error (rad) :meth:`integral_error` zeroes, or None for none."""
@@ -137,8 +140,12 @@ class Controller:
 
     def saturate(self, tau):
         """Clip torques at the limits; remember which joints saturated."""
-        # np.clip's result, without its Python wrapper (a third of a control step)
-        out = np.minimum(np.maximum(tau, -self.torque_limits), self.torque_limits)
+        # np.clip's result, without its Python wrapper (a third of a control step); the
+        # limits' negation made once for the limits of the moment
+        limits = self.torque_limits
+        if self._low_of is not limits:
+            self._low, self._low_of = -limits, limits
+        out = np.minimum(np.maximum(tau, self._low), limits)
         self.saturated = out != tau
         return out
 

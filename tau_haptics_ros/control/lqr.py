@@ -290,6 +290,8 @@ class LqrController(Controller):
         self.xi = np.zeros(self.n)
         self.inflight = np.zeros((self.delay_samples, self.n))   # absolute torques, oldest first
         self._z = np.zeros(3 * self.n + self.n * self.delay_samples)
+        # z's in-flight block as a (delay, n) view: the law writes inflight - ff into it
+        self._z_inflight = self._z[3 * self.n:].reshape(self.inflight.shape)
         self._trajectory = self.weights.reference_headroom > 0   # a reference trajectory
         self.trajectory = None                # its ReferenceTrajectory, set with the gains
         if model is not None:
@@ -622,7 +624,7 @@ class LqrController(Controller):
             self.trajectory.advance(self.setpoint)
             u += self.trajectory.torque                 # M r_f'' over this period
         tau = self.saturate(self.feedforward + u)
-        if not (self.anti_windup and np.count_nonzero(self.saturated)):
+        if not (self.anti_windup and True in self.saturated.tolist()):
             self.xi = self.xi - self.period * self.integral_error(e)
         return tau
 
@@ -643,7 +645,7 @@ class LqrController(Controller):
         if self._trajectory:
             z[n:2 * n] -= self.trajectory.rate          # the velocity error qd - r_f'
         z[2 * n:3 * n] = self.xi
-        z[3 * n:] = (self.inflight - ff).reshape(-1)
+        np.subtract(self.inflight, ff, out=self._z_inflight)   # z[3n:], in place
         u = -(self.gain @ z)
         if w is not None:
             u = u - w
@@ -651,7 +653,7 @@ class LqrController(Controller):
             delta = self.trajectory.advance(self.setpoint)
             u = u + self.trajectory.torque              # M r_f'' over this period
         tau = self.saturate(ff + u)
-        if not (self.anti_windup and np.count_nonzero(self.saturated)):
+        if not (self.anti_windup and True in self.saturated.tolist()):
             self.xi = self.xi - self.period * self.integral_error(e)
         if self.delay_samples:
             applied = self.inflight[0] - ff
