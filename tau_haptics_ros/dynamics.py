@@ -531,6 +531,13 @@ class Simulator:
             tau = np.minimum(np.maximum(tau, self._tau_low), self.mech.torque_limits)
         return tau
 
+    def _tcp_jacobian(self, q):
+        # the TCP's frame Jacobian (6 x nv, LOCAL_WORLD_ALIGNED) at q, data's oMf[tcp] with
+        # it; the bindings hand a one-joint tree's 6 x 1 back as a vector of 6
+        jac = pin.computeFrameJacobian(self._model, self._data, q, self._tcp_frame,
+                                       pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return jac.reshape(6, self.mech.nv)
+
     def _stage(self, wrench):
         # self._stage_buf = [q_s; v_s; a_s]: fill a_s = a(q_s, v_s, tau), tau = -d v_s +
         # tau_act (+ J_tcp(q_s)^T w); then k_s = [v_s; a_s] is the buffer's last 2 nv entries
@@ -538,8 +545,7 @@ class Simulator:
         np.multiply(self._neg_damping, v, out=forces)
         np.add(forces, self._tau_tree, out=forces)
         if wrench is not None:
-            jac = pin.computeFrameJacobian(self._model, self._data, q, self._tcp_frame,
-                                           pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            jac = self._tcp_jacobian(q)
             np.dot(jac.T, wrench, out=self._wrench_force)
             np.add(forces, self._wrench_force, out=forces)
         buf[self._a_start:] = pin.constraintDynamics(
@@ -733,9 +739,7 @@ class Simulator:
                 position, velocity, jac = self._plant.tcp(start)
                 force = tcp_force(position.tolist(), velocity.tolist(), self.dt)
             else:
-                jac = pin.computeFrameJacobian(self._model, self._data, start[:nv],
-                                               self._tcp_frame,
-                                               pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+                jac = self._tcp_jacobian(start[:nv])
                 position = self._data.oMf[self._tcp_frame].translation.tolist()
                 force = tcp_force(position, (jac[:3] @ start[nv:]).tolist(), self.dt)
             held = np.dot(force, jac[:3])       # J_v^T F, held over the step's pieces
@@ -830,9 +834,7 @@ class Simulator:
         x = self._x
         if wrench is not None:
             if jac is None:
-                jac = pin.computeFrameJacobian(self._model, self._data, x[:self.mech.nv],
-                                               self._tcp_frame,
-                                               pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+                jac = self._tcp_jacobian(x[:self.mech.nv])
             np.dot(jac.T, wrench, out=self._wrench_force)
             np.add(base, self._wrench_force, out=tau)
             if held is not None:

@@ -268,3 +268,20 @@ def test_held_press_rests_at_force_over_stiffness(tau):
     record, _ = compare.impedance_run(tau, k, 0.0, force=1.0, duration=2.0)
     t, d = np.asarray(record['t']), np.asarray(record['penetration'])
     assert np.mean(d[t > 0.8]) == pytest.approx(1.0 / k, rel=0.1)
+
+
+@pytest.mark.parametrize('engine', ['python', 'auto'])
+def test_a_push_on_the_one_joint_slider_is_newtons_on_either_engine(slider, engine):
+    """1 kg, b = 5 N s/m, 2 N along x for 0.2 s: v = F / b (1 - exp(-b t / m)), RK4-exact.
+
+    The bindings hand a one-joint tree's 6 x 1 TCP Jacobian back as a vector of 6; the
+    Python engine's push (J^T w) reshapes it (it raised in numpy's dot before).
+    """
+    sim = dynamics.Simulator(slider, dt=1e-3, engine=engine)
+    assert engine == 'auto' or sim.engine == 'python'
+    force, b = 2.0, 5.0
+    for _ in range(200):
+        sim.advance(np.zeros(1), [force, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert abs(sim.t - 0.2) < 1e-12
+    expected = force / b * (1.0 - np.exp(-b * 0.2 / 1.0))
+    assert abs(float(sim.v[0]) - expected) < 1e-9 * expected
