@@ -73,7 +73,11 @@ test: $(STAMP) native
 	@export $(TEST_ENV); \
 	  echo "==> running tests (ROS_DOMAIN_ID=$$ROS_DOMAIN_ID," \
 	       "ROS_AUTOMATIC_DISCOVERY_RANGE=$$ROS_AUTOMATIC_DISCOVERY_RANGE)"; \
-	  TAU_HAPTICS_NATIVE=$(NATIVE) $(VENV_PY) -m pytest -q test $(PYTEST_ARGS)
+	  TAU_HAPTICS_NATIVE=$(NATIVE) $(VENV_PY) -m pytest -q test $(PYTEST_ARGS) && \
+	  if [ "$(NATIVE)" = 1 ]; then \
+	    echo "==> the Python paths: the offline tests again with TAU_HAPTICS_NATIVE=0"; \
+	    TAU_HAPTICS_NATIVE=0 $(VENV_PY) -m pytest -q -m "not ros" test $(PYTEST_ARGS); \
+	  fi
 
 demo: $(STAMP) native
 	@echo "==> python -m tau_haptics_ros model"

@@ -8,20 +8,39 @@ constrained accelerations at two states must agree to :data:`AGREEMENT` (relativ
 the module cannot take (a joint type other than 1-DOF revolute or prismatic, a closure not
 expressed LOCAL, a model that does not agree) gives None and a reason, and the simulator runs
 its Python path.
+
+:func:`law` hands out the functions of the compiled ``_laws`` (``_laws.cpp``: the PIDs' law,
+the loop's state test, the encoders, the DAC, the loss detector's deviation), or None.
+``TAU_HAPTICS_NATIVE=0`` in the environment uses neither module, built or not: every caller
+runs its Python path, the reference the compiled paths are tested against (``make test``
+runs the offline tests so as well).
 """
+
+import importlib
+import os
 
 import numpy as np
 import pinocchio as pin
 
-try:
-    from . import _physics
-except ImportError as err:              # not built (no compiler), or built for another Python
-    _physics = None
-    _IMPORT_ERROR = str(err)
-else:
-    _IMPORT_ERROR = None
+#: ``TAU_HAPTICS_NATIVE=0`` in the environment: no compiled module is used, built or not;
+#: everything runs its Python path (the reference the compiled paths are held to)
+DISABLED = os.environ.get('TAU_HAPTICS_NATIVE', '1') == '0'
 
-__all__ = ['available', 'plant', 'AGREEMENT', 'ENGINES']
+
+def _load(name):
+    # (the compiled module, None) or (None, why not)
+    if DISABLED:
+        return None, 'TAU_HAPTICS_NATIVE=0 in the environment'
+    try:
+        return importlib.import_module(f'{__package__}.{name}'), None
+    except ImportError as err:          # not built (no compiler), or built for another Python
+        return None, str(err)
+
+
+_physics, _IMPORT_ERROR = _load('_physics')
+_laws, _LAWS_ERROR = _load('_laws')
+
+__all__ = ['available', 'plant', 'law', 'AGREEMENT', 'ENGINES', 'DISABLED']
 
 #: Largest relative difference of the native accelerations from Pinocchio's Python bindings
 #: at the check of :func:`plant` (two builds of the same algorithm differ by rounding only).
@@ -32,10 +51,21 @@ ENGINES = ('auto', 'native', 'python')
 
 def available():
     """Return (True, '') if the compiled module imports, else (False, why)."""
+    if DISABLED:
+        return False, 'TAU_HAPTICS_NATIVE=0 in the environment: the Python paths run'
     if _physics is None:
         return False, (f'tau_haptics_ros._physics is not built ({_IMPORT_ERROR}); run '
                        f'python -m tau_haptics_ros.build_native')
     return True, ''
+
+
+def law(name):
+    """Return the compiled ``_laws.<name>`` (``_laws.cpp``), or None.
+
+    None: not built, built before it had ``name``, or ``TAU_HAPTICS_NATIVE=0``; the caller
+    then runs its Python path.
+    """
+    return None if _laws is None else getattr(_laws, name, None)
 
 
 def _joints(model):

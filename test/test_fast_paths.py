@@ -146,3 +146,41 @@ def test_the_loss_detector_names_the_first_of_equal_deviations(native, monkeypat
             a, b = rng.integers(-3, 4, 6).astype(float), rng.integers(-1, 2, 6).astype(float)
         top, worst = watch._deviation(a, b)
         assert top == np.abs(a - b).max() and worst == int(np.abs(a - b).argmax())
+
+
+@pytest.mark.subprocess
+def test_tau_haptics_native_0_runs_every_python_path():
+    """TAU_HAPTICS_NATIVE=0: no compiled function is handed out and the simulator is Python's.
+
+    What `make test`'s second pass of the offline tests relies on to test the Python paths
+    with the modules built.
+    """
+    import json
+    import os
+    import subprocess
+    import sys
+    probe = ('import json\n'
+             'from tau_haptics_ros import native\n'
+             'from tau_haptics_ros.control import loop, pid, watch\n'
+             'from tau_haptics_ros.sim import sensing\n'
+             'from tau_haptics_ros.dynamics import Simulator\n'
+             'from tau_haptics_ros.mechanism import Mechanism\n'
+             'from tau_haptics_ros.resources import urdf_path\n'
+             'from tau_haptics_ros import kinematics\n'
+             'mech = Mechanism.from_urdf(urdf_path())\n'
+             'handles = [pid._native_law, loop._state_within, watch._native_deviation,\n'
+             '           sensing._native_dac, sensing._native_encode,\n'
+             '           kinematics._native_closures(mech)]\n'
+             'print(json.dumps({"handles": [h is not None for h in handles],\n'
+             '                  "available": native.available()[0],\n'
+             '                  "engine": Simulator(mech).engine}))\n')
+    out = {}
+    for value in ('0', '1'):
+        env = {**os.environ, 'TAU_HAPTICS_NATIVE': value}
+        done = subprocess.run([sys.executable, '-c', probe], env=env, capture_output=True,
+                              text=True, timeout=120, check=True)
+        out[value] = json.loads(done.stdout)
+    assert out['0'] == {'handles': [False] * 6, 'available': False, 'engine': 'python'}
+    from tau_haptics_ros import native
+    if native.available()[0]:            # built: the same probe without the switch uses it
+        assert out['1'] == {'handles': [True] * 6, 'available': True, 'engine': 'native'}

@@ -56,7 +56,7 @@ import math
 
 import numpy as np
 
-from .. import dynamics, kinematics
+from .. import dynamics, kinematics, native
 from ..linear import linearize
 from ..vectors import finite_sum
 from .base import ControllerError
@@ -66,10 +66,9 @@ from .schedule import (GainSchedule, design_params, require_schedulable,
 from .wall import PlaneWall, ProxySettings, TouchFollower
 from .watch import FaultRamp, LossDetector, LossLimits
 
-try:        # the state's test in C++ (_laws.cpp), where built: what the Python checks accept
-    from .._laws import state_within as _state_within
-except ImportError:     # not built, or for another Python: the Python checks alone
-    _state_within = None
+#: the state's test in C++ (_laws.cpp), where built: what the Python checks accept; else
+#: the Python checks alone
+_state_within = native.law('state_within')
 
 __all__ = ['WallLoop', 'MODES']
 

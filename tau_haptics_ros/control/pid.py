@@ -32,14 +32,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .. import native
 from .base import Controller, ControllerError, check_fields
 from .sampled import check_sampled_stability
 from .trajectory import ReferenceTrajectory, siso_accelerations
 
-try:        # the law's arithmetic in C++ (_laws.cpp), where built: the same to the bit
-    from .._laws import pid_law as _native_law
-except ImportError:     # not built (no compiler), or for another Python: the Python law
-    _native_law = None
+#: the law's arithmetic in C++ (_laws.cpp), where built: the same to the bit; else the
+#: Python law
+_native_law = native.law('pid_law')
 
 __all__ = ['PidTargets', 'PidGains', 'PidController', 'siso_plants']
 

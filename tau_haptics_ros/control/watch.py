@@ -20,14 +20,13 @@
 
 from dataclasses import dataclass
 
+from .. import native
 from .base import ControllerError, check_fields
 
 __all__ = ['LossLimits', 'LossDetector', 'FaultRamp']
 
-try:        # the deviation in one C++ call (_laws.cpp), where built
-    from .._laws import deviation as _native_deviation
-except ImportError:     # not built, or for another Python
-    _native_deviation = None
+#: the deviation in one C++ call (_laws.cpp), where built; else in Python floats
+_native_deviation = native.law('deviation')
 
 _NS = 1e-9   # s: stamps are sums of periods; a sum landing on a limit is not beyond it
 

@@ -43,12 +43,11 @@ from typing import Optional
 
 import numpy as np
 
+from .. import native
 from .hand import HandModel
 
-try:        # the encoders' and the DAC's arithmetic in C++ (_laws.cpp), where built
-    from .._laws import dac as _native_dac, encode as _native_encode
-except ImportError:     # not built, or for another Python: numpy's
-    _native_dac = _native_encode = None
+# the encoders' and the DAC's arithmetic in C++ (_laws.cpp), where built; else numpy's
+_native_dac, _native_encode = native.law('dac'), native.law('encode')
 
 __all__ = ['DeviceConfig', 'DeviceConfigError', 'PRESETS', 'VELOCITY_MODES', 'device_config',
            'Encoder', 'VelocitySensor', 'DelayLine', 'TorqueDac']
