@@ -33,7 +33,7 @@ __all__ = [
     'tangent_basis', 'tcp_jacobian_full', 'tcp_jacobian', 'condition_number',
     'workspace_grid', 'check_workspace', 'Workspace', 'assembly_branch',
     'WORKSPACE_TOL', 'DEFAULT_HALF_SIDE', 'DEFAULT_HALF_ANGLE', 'pose_rate_jacobian',
-    'task_axes', 'solve_task_pose', 'workspace_poses', 'POSE_AXES',
+    'task_axes', 'solve_task_pose', 'workspace_poses', 'POSE_AXES', 'native_closures',
 ]
 
 #: The pose coordinates, in order: [px, py, pz] (m) and roll-pitch-yaw [alpha, beta, gamma]
@@ -76,11 +76,15 @@ def _closure_terms(mech, q, with_jacobian):
     return r, jac
 
 
-def _native_closures(mech):
-    # the mechanism's point closures in Pinocchio's C++ (a _physics.Plant of its model, on
-    # data of its own: built and checked once by native.plant), or None: not built, a 6-D
-    # closure (its orientation rows are matrix products, whose rounding may differ from
-    # numpy's), or no closure
+def native_closures(mech):
+    """Return the plant that computes ``mech``'s closures in C++, built once, or None.
+
+    A ``_physics.Plant`` of the mechanism's model on data of its own, built and checked by
+    :func:`native.plant`, for the closure residual and Jacobian (the Python path's calls,
+    bit for bit: test_native). None: not built, a 6-D closure (its orientation rows are
+    matrix products, whose rounding may differ from numpy's), or no closure; the Python
+    path then runs. The mechanism builds it when it is loaded.
+    """
     plant = getattr(mech, '_closure_plant', False)
     if plant is False:
         if not hasattr(mech, 'proximal_settings') or not hasattr(mech, 'q_home'):
@@ -101,7 +105,7 @@ def _native_closures(mech):
 def _closure_terms_at(mech, q, with_jacobian):
     # one C++ call where the native closures are (the Python path's calls, a sixth of the
     # cost; test_native holds the two to the bit); mech.data updated at q either way
-    plant = _native_closures(mech)
+    plant = native_closures(mech)
     if plant is None:
         return _closure_terms_python(mech, q, with_jacobian)
     _update(mech, q, with_jacobian)
@@ -155,7 +159,7 @@ def closure_residual(mech, q):
     ends = _point_ends(mech)
     if ends is None:
         return _closure_terms(mech, q, False)[0]
-    plant = _native_closures(mech)
+    plant = native_closures(mech)
     if plant is not None:                # the same in C++; mech.data updated at q as below
         pin.forwardKinematics(mech.model, mech.data, q)
         return plant.closure_residual(q)

@@ -390,6 +390,9 @@ class Mechanism:
                                                   axes=self.task_axes)
         except ValueError as err:
             raise MechanismError(f'{source}: <workspace>: {err}') from err
+        # the closures' kinematics in C++ where they can run (built and checked now, not at a
+        # control loop's first state: a millisecond)
+        kinematics.native_closures(self)
 
     def _link_names(self):
         return sorted({f.name for f in self.model.frames if f.type == pin.FrameType.BODY})

@@ -170,7 +170,7 @@ def test_tau_haptics_native_0_runs_every_python_path():
              'mech = Mechanism.from_urdf(urdf_path())\n'
              'handles = [pid._native_law, loop._state_within, watch._native_deviation,\n'
              '           sensing._native_dac, sensing._native_encode,\n'
-             '           kinematics._native_closures(mech)]\n'
+             '           kinematics.native_closures(mech)]\n'
              'print(json.dumps({"handles": [h is not None for h in handles],\n'
              '                  "available": native.available()[0],\n'
              '                  "engine": Simulator(mech).engine}))\n')

@@ -74,12 +74,12 @@ def test_accelerations_agree_with_the_bindings(name):
 def test_closure_kinematics_are_the_bindings_to_the_bit(name):
     """The closures' residual and Jacobian in C++ equal the Python path's, bit for bit.
 
-    Point closures run in C++ (kinematics._native_closures); the 6-D four-bar's stay in
+    Point closures run in C++ (kinematics.native_closures); the 6-D four-bar's stay in
     Python (its orientation rows are matrix products whose rounding may differ from numpy's),
     and its C++ terms agree to rounding. Either way mech.data is left at q, as callers expect.
     """
     mech, plant = _mechanism_and_plant(name)
-    used = kinematics._native_closures(mech)
+    used = kinematics.native_closures(mech)
     assert (used is None) == (name == 'fourbar6d')
     rng = np.random.default_rng(5)
     for _ in range(50):
