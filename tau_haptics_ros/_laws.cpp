@@ -48,25 +48,32 @@ namespace
 
 using Api = py::detail::npy_api;
 
-// the data of a C-ordered vector of n elements of numpy type ``type``, else an error naming
-// the argument; ``writable``: the state updated in place
+// the data of a C-ordered vector of n elements of numpy type ``type`` (``writable``: and
+// writable), else nullptr
+char * data_or_null(const py::handle & h, py::ssize_t n, int type, bool writable = false)
+{
+  if (!Api::get().PyArray_Check_(h.ptr()))
+  {
+    return nullptr;
+  }
+  const auto * arr = py::detail::array_proxy(h.ptr());
+  const auto * descr = py::detail::array_descriptor_proxy(arr->descr);
+  const bool ok = arr->nd == 1 && arr->dimensions[0] == n && descr->type_num == type &&
+    (arr->flags & Api::NPY_ARRAY_C_CONTIGUOUS_) &&
+    (!writable || (arr->flags & Api::NPY_ARRAY_WRITEABLE_));
+  return ok ? arr->data : nullptr;
+}
+
+// the same, else an error naming the function and the argument; ``writable``: the state
+// updated in place
 char * data_of(
   const py::handle & h, py::ssize_t n, const char * name, int type, bool writable = false,
   const char * function = "pid_law")
 {
-  const auto & api = Api::get();
-  bool ok = api.PyArray_Check_(h.ptr());
-  if (ok)
+  char * data = data_or_null(h, n, type, writable);
+  if (data != nullptr)
   {
-    const auto * arr = py::detail::array_proxy(h.ptr());
-    const auto * descr = py::detail::array_descriptor_proxy(arr->descr);
-    ok = arr->nd == 1 && arr->dimensions[0] == n && descr->type_num == type &&
-      (arr->flags & Api::NPY_ARRAY_C_CONTIGUOUS_) &&
-      (!writable || (arr->flags & Api::NPY_ARRAY_WRITEABLE_));
-    if (ok)
-    {
-      return arr->data;
-    }
+    return data;
   }
   throw std::invalid_argument(
     std::string(function) + ": " + name + ": expected a C-ordered " +
@@ -144,20 +151,6 @@ py::array_t<double> pid_law(
   return u;
 }
 
-// the data of a C-ordered float64 vector of n elements, else nullptr
-const double * vector_or_null(const py::handle & h, py::ssize_t n)
-{
-  if (!Api::get().PyArray_Check_(h.ptr()))
-  {
-    return nullptr;
-  }
-  const auto * arr = py::detail::array_proxy(h.ptr());
-  const auto * descr = py::detail::array_descriptor_proxy(arr->descr);
-  const bool ok = arr->nd == 1 && arr->dimensions[0] == n &&
-    descr->type_num == Api::NPY_DOUBLE_ && (arr->flags & Api::NPY_ARRAY_C_CONTIGUOUS_);
-  return ok ? reinterpret_cast<const double *>(arr->data) : nullptr;
-}
-
 bool state_within(
   const py::handle & q, const py::handle & qd, const py::handle & low, const py::handle & high,
   const py::handle & vmax)
@@ -166,8 +159,8 @@ bool state_within(
   const double * lo_ = in(low, n, "low", "state_within");
   const double * hi_ = in(high, n, "high", "state_within");
   const double * vm_ = in(vmax, n, "vmax", "state_within");
-  const double * q_ = vector_or_null(q, n);
-  const double * qd_ = vector_or_null(qd, n);
+  const auto * q_ = reinterpret_cast<const double *>(data_or_null(q, n, Api::NPY_DOUBLE_));
+  const auto * qd_ = reinterpret_cast<const double *>(data_or_null(qd, n, Api::NPY_DOUBLE_));
   if (q_ == nullptr || qd_ == nullptr)
   {
     return false;
@@ -206,12 +199,6 @@ py::tuple deviation(const py::handle & q, const py::handle & reference)
   return py::make_tuple(top, worst);
 }
 
-// a new float64 vector of n values
-py::array_t<double> vector(py::ssize_t n)
-{
-  return py::array_t<double>(n);
-}
-
 py::tuple encode(
   const py::handle & q, const py::handle & inv, const py::handle & shift,
   const py::handle & level0, const py::handle & resolution)
@@ -222,7 +209,7 @@ py::tuple encode(
   const double * shift_ = in(shift, n, "shift", "encode");
   const double * level_ = in(level0, n, "level0", "encode");
   const double * res_ = in(resolution, n, "resolution", "encode");
-  auto counts = vector(n), reading = vector(n);
+  py::array_t<double> counts(n), reading(n);
   double * c_ = counts.mutable_data();
   double * r_ = reading.mutable_data();
   for (py::ssize_t k = 0; k < n; ++k)
@@ -243,7 +230,7 @@ py::array_t<double> dac(
   const double * tau_ = in(tau, n, "tau", "dac");
   const double * inv_ = in(inv_step, n, "inv_step", "dac");
   const double * step_ = in(step, n, "step", "dac");
-  auto out = vector(n);
+  py::array_t<double> out(n);
   double * o_ = out.mutable_data();
   for (py::ssize_t k = 0; k < n; ++k)
   {

@@ -144,7 +144,7 @@ public:
     kin_ = pin::Data(model_);
     pin::initConstraintDynamics(model_, data_, cmodels_, cdatas_);
     for (const auto & cmodel : cmodels_)
-      nc_ += cmodel.type == pin::CONTACT_6D ? 6 : 3;
+      nc_ += rows_of(cmodel);
     const Eigen::Index nv = model_.nv;
     xs_ = Vec::Zero(2 * nv);
     k_ = Vec::Zero(2 * nv);
@@ -177,9 +177,7 @@ public:
     if (wrench.size() != 0 && wrench.size() != 6)
       throw std::invalid_argument("wrench: expected 6 values or none");
     tau_ = tau;
-    xs_ = x;
-    stage(wrench);
-    return finish_rk4(x, dt, wrench);
+    return rk4_step(x, dt, wrench);
   }
 
   // The friction cache of the Python simulator: fric, the m friction rows; gain (m, 2 nv),
@@ -208,9 +206,9 @@ public:
   }
 
   // The friction step of dt (see the header) with the cache of set_friction and the last
-  // step's forces guess: returns (x+, f, the TCP pose at x+ as tcp_pose gives it). force (3 values, N, or none): a force at the TCP
-  // held over the step as J_v^T F, J_v the TCP's linear Jacobian at x that tcp_start computed
-  // (the user's hand; Python's held force).
+  // step's forces guess: returns (x+, f, the TCP pose at x+ as tcp_pose gives it). force (3
+  // values, N, or none): a force at the TCP held over the step as J_v^T F, J_v the TCP's
+  // linear Jacobian at x that tcp_start computed (the user's hand; Python's held force).
   std::tuple<Vec, Vec, Vec> friction_rk4(
     const Vec & x, const Vec & tau, double dt, const Vec & guess, const std::vector<double> & force)
   {
@@ -286,11 +284,7 @@ public:
     }
     Vec state = x;
     for (int i = 0; i < steps; ++i)
-    {
-      xs_ = state;
-      stage(wrench);
-      state = finish_rk4(state, dt, wrench);
-    }
+      state = rk4_step(state, dt, wrench);
     return {state, applied, tcp_pose(state.head(model_.nv))};
   }
 
@@ -357,7 +351,7 @@ public:
         const Eigen::Matrix3d r2 = (m2 * c.joint2_placement).rotation();
         r.segment<3>(row + 3) = pin::log3(Eigen::Matrix3d(r2.transpose() * r1));
       }
-      row += c.type == pin::CONTACT_6D ? 6 : 3;
+      row += rows_of(c);
     }
     return r;
   }
@@ -394,7 +388,7 @@ public:
         const Eigen::Matrix3d left = jlog * f1.rotation().transpose();
         jac.middleRows(row + 3, 3) = left * diff.bottomRows(3);
       }
-      row += c.type == pin::CONTACT_6D ? 6 : 3;
+      row += rows_of(c);
     }
     return {r, jac};
   }
@@ -406,6 +400,20 @@ private:
       throw std::invalid_argument(
         std::string(name) + ": expected " + std::to_string(times * model_.nv) + " values, got "
         + std::to_string(v.size()));
+  }
+
+  // a closure's rows in c: 3 for a point, 6 with the orientation
+  static Eigen::Index rows_of(const pin::RigidConstraintModel & c)
+  {
+    return c.type == pin::CONTACT_6D ? 6 : 3;
+  }
+
+  // one RK4 step of dt from x with tau_ held (rk4's)
+  Vec rk4_step(const Vec & x, double dt, const Vec & wrench)
+  {
+    xs_ = x;
+    stage(wrench);
+    return finish_rk4(x, dt, wrench);
   }
 
   // k_ = [v_s; a(q_s, v_s, tau_ - d v_s (+ J(q_s)^T w))] at xs_ = [q_s; v_s]

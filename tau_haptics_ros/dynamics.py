@@ -185,6 +185,14 @@ def box_lcp(a, c, lo, hi, max_iter=None):
     return np.minimum(np.maximum(f, lo), hi)
 
 
+def _wrench_or_none(wrench):
+    # a TCP wrench as floats, or None for none or an all-zero one (no J^T w to compute)
+    if wrench is None:
+        return None
+    wrench = np.asarray(wrench, dtype=float)
+    return wrench if any_nonzero(wrench) else None
+
+
 class Simulator:
     """Fixed-step simulation of the closed-loop dynamics (all joints, closures stabilised).
 
@@ -583,11 +591,7 @@ class Simulator:
     def _set_inputs(self, tau_act, wrench, saturated=False):
         tau = tau_act if saturated else self.applied_torque(tau_act)
         self._tau_tree[self.mech.actuated_idx] = tau
-        if wrench is not None:
-            wrench = np.asarray(wrench, dtype=float)
-            if not any_nonzero(wrench):
-                wrench = None
-        return tau, wrench
+        return tau, _wrench_or_none(wrench)
 
     def step(self, tau_act, wrench=None):
         """Advance one step with constant actuator torque and TCP wrench; return (q, v)."""
@@ -644,10 +648,7 @@ class Simulator:
         (test_native holds the two to the bit); the TCP pose at the new state is kept for
         :meth:`tcp_pose`.
         """
-        if wrench is not None:
-            wrench = np.asarray(wrench, dtype=float)
-            if not any_nonzero(wrench):
-                wrench = None
+        wrench = _wrench_or_none(wrench)
         steps = int(steps)
         self._x, tau, self._pose = self._plant.advance(
             self._x, tau, self.dt, steps, self._no_wrench if wrench is None else wrench)

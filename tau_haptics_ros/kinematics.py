@@ -159,13 +159,12 @@ def closure_residual(mech, q):
     ends = _point_ends(mech)
     if ends is None:
         return _closure_terms(mech, q, False)[0]
+    pin.forwardKinematics(mech.model, mech.data, q)      # mech.data at q, either way
     plant = native_closures(mech)
-    if plant is not None:                # the same in C++; mech.data updated at q as below
-        pin.forwardKinematics(mech.model, mech.data, q)
+    if plant is not None:                # the same in C++
         return plant.closure_residual(q)
     # point closures only (every step of a simulation checks this): the two ends' world
     # positions from the joint placements, R p + t as in (oMi * placement).translation
-    pin.forwardKinematics(mech.model, mech.data, q)
     omi = mech.data.oMi
     out = np.empty(mech.nc)
     for i, (j1, p1, j2, p2) in enumerate(ends):

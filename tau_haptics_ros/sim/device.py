@@ -169,7 +169,7 @@ class VirtualDevice:
         self._act_q, self._act_v = act, mech.nv + act     # in the state [q; v]
         if self._plain:
             return
-        self._act2 = np.concatenate([act, mech.nv + act])
+        self._act2 = np.concatenate([self._act_q, self._act_v])
         self._encoder = None
         resolution = np.ones(len(act))
         if cfg.encoder_counts_per_rev is not None:
