@@ -209,6 +209,8 @@ def test_free_mode_on_time_is_lockstep_and_a_late_command_is_one_more_period(ros
     try:
         assert free.device.config.delay_samples == 0   # the tick's timing is the delay
         assert lock.device.config.delay_samples == 1
+        free._free_tick()                 # the start: threads and status, no state yet
+        assert free.awaited_stamp is None and free.started_at is None
         free._free_tick()                 # state 0 out, then the first period computed
         lock._watch()                     # state 0 out, waiting for its answer
         for k, tau in enumerate(torques):

@@ -467,6 +467,7 @@ class TauSimNode(QuietShutdown, Node):
             self.started = True
             self._scheduling_again()
             self._publish_state()
+            self._publish_status()
             return
         if self.awaiting and time.monotonic() - self.sent_at > self.p['command_timeout']:
             self.missed += 1
@@ -508,10 +509,15 @@ class TauSimNode(QuietShutdown, Node):
             return
         if not self.started:
             self.started = self._ready_to_start()
-            if not self.started:
-                return
-            self.started_at = time.monotonic()
-            self._scheduling_again()
+            if self.started:
+                # the start's work (the threads DDS started, the status) in a tick of its
+                # own: the first state goes out at the next, and nothing waits before its
+                # answer (it made the first three states late, 1.7 ms, in every soak)
+                self._scheduling_again()
+                self._publish_status()
+            return
+        if self.started_at is None:
+            self.started_at = time.monotonic()        # the first state
         else:
             if self.answered_stamp != self.awaited_stamp:
                 # the latest command answers an earlier state (or none): it missed its period
@@ -552,6 +558,17 @@ class TauSimNode(QuietShutdown, Node):
             js.position, js.velocity = position.tolist(), velocity.tolist()
         js.effort = dev.mech.full_from_actuated(dev.applied).tolist()
         _stamp(js.header.stamp, t)
+        if not final:
+            self.awaiting = not self._free
+            self.sent_at = time.monotonic()
+            self.awaited_stamp = (js.header.stamp.sec, js.header.stamp.nanosec)
+            if self._free:
+                self._sent[self.awaited_stamp] = self.sent_at
+                if len(self._sent) > LATENCY_WINDOW:
+                    self._sent.popitem(last=False)    # never answered: late for good
+        # the state first: the controller answers it while the clock and the pose go out
+        # (the clock first put one more message before each state in the controller's queue)
+        self.js_pub.publish(js)
         # free mode publishes the pose and the clock only to subscribers (each publication
         # costs the real-time loop ~0.1 ms of CPU); lockstep always, for the recorders
         if not self._free or self.clock_pub.get_subscription_count():
@@ -562,15 +579,6 @@ class TauSimNode(QuietShutdown, Node):
             pose.pose = array_to_pose_msg(dev.tcp_pose())
             _stamp(pose.header.stamp, t)
             self.pose_pub.publish(pose)
-        if not final:
-            self.awaiting = not self._free
-            self.sent_at = time.monotonic()
-            self.awaited_stamp = (js.header.stamp.sec, js.header.stamp.nanosec)
-            if self._free:
-                self._sent[self.awaited_stamp] = self.sent_at
-                if len(self._sent) > LATENCY_WINDOW:
-                    self._sent.popitem(last=False)    # never answered: late for good
-        self.js_pub.publish(js)
         if dev.steps % self._marker_every == 0:
             self._publish_markers()    # after the state: while the controller computes
         if dev.assembly_changed and not self._assembly_reported:
@@ -578,7 +586,7 @@ class TauSimNode(QuietShutdown, Node):
             self.get_logger().error(f'the device left its assembly branch at '
                                     f'{dev.assembly_changed_at:.3f} s')
             self._publish_status()
-        elif dev.steps % 100 == 0:
+        elif dev.steps % 100 == 0 and dev.steps:    # (the start published its own)
             self._publish_status()
 
     def _float_command_publishers(self):

@@ -241,10 +241,15 @@ class WallControllerNode(QuietShutdown, Node):
         self._publish_status()
 
     def _on_joint_state(self, msg):
-        now = time.monotonic()
+        self._answer(msg)
         if not self._states_seen:
+            # the threads DDS started matching the device, under the node's scheduling too:
+            # after the first answer, not before it (~0.2 ms)
             self._states_seen = True
-            reapply_scheduling(self)    # the threads DDS started matching the device
+            reapply_scheduling(self)
+
+    def _answer(self, msg):
+        now = time.monotonic()
         try:
             q, qd = self.reader.read(msg)
         except ValueError as err:
