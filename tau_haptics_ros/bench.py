@@ -20,16 +20,23 @@ measured in the same run:
 - ``rt_latency_us`` / ``rt_late_fraction`` and ``rt_loaded_*`` (:func:`rt_latency`): the
   nodes' real-time loop in free mode, from a state leaving tau_sim to its command arriving,
   without and with two busy processes; beside them ``rt_echo_*``, the same loop with a bare
-  answering node in place of the controller: its floor on this machine.
+  answering node in place of the controller: its floor on this machine;
+- ``cpu_stall_per_s`` / ``cpu_stall_us`` / ``cpu_stall_fraction`` (:func:`cpu_stalls`): how
+  often, and for how long, a busy loop on each CPU, all CPUs busy at once, is held off its
+  CPU: what no process on the machine can avoid under load (on a virtual machine, its host
+  taking the CPU back). A stall that falls on a state's path to its command makes it late.
 
 Timings are the best of several repeats (the least disturbed by other load); the ``*_in_calls``
 figures express a time in bare ``constraintDynamics`` calls timed in the same run, which
 moves less with the load of a shared machine than a time does.
 """
 
+import json
 import os
 import platform
 import resource
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -39,7 +46,7 @@ from .control.config import build_controller
 from .linear import linearize
 from .sim.scenario import params_for
 
-__all__ = ['run_benchmarks', 'machine', 'sim_benchmark', 'rt_latency']
+__all__ = ['run_benchmarks', 'machine', 'sim_benchmark', 'rt_latency', 'cpu_stalls']
 
 
 def _best_of(fn, repeat, number):
@@ -242,6 +249,8 @@ def run_benchmarks(mech, repeat=5, ros=True, quick=False, progress=None):
         for key in [k for k in figures if k.startswith('peak_rss_mb_')]:
             rss[key[len('peak_rss_mb_'):]] = figures.pop(key)
         out.update(figures)
+        say('the CPUs: a busy loop on each, all at once')
+        out.update(cpu_stalls(1.0 if quick else 5.0))
         out.update(rt_latency(quick, say))
     out['peak_rss_mb'] = rss
     return out
@@ -281,3 +290,44 @@ def rt_latency(quick=False, progress=None):
             out[f'{key}_latency_us'] = run['latency_us']
             out[f'{key}_late_fraction'] = run['late_fraction']
     return out
+
+
+#: us: a gap longer than this between two clock reads of a busy loop is a stall.
+STALL_US = 200.0
+_STALL_LOOP = """
+import json, os, sys, time
+os.sched_setaffinity(0, {int(sys.argv[1])})
+end = time.monotonic() + float(sys.argv[2])
+gaps, last = [], time.monotonic()
+while last < end:
+    now = time.monotonic()
+    if now - last > float(sys.argv[3]):
+        gaps.append(now - last)
+    last = now
+print(json.dumps(gaps))
+"""
+
+
+def cpu_stalls(seconds=5.0):
+    """Time how a busy loop on every CPU at once is held off its CPU, for ``seconds``.
+
+    One process per CPU this process may run on, each pinned to its CPU, reads the
+    monotonic clock in a loop; a gap longer than ``STALL_US`` between two reads is a stall:
+    the CPU was taken from it (the kernel's own work, another process, or on a virtual
+    machine the host running something else on the physical CPU). Returns
+    ``cpu_stall_per_s`` (stalls per second per CPU), ``cpu_stall_us`` (``p50``, ``max``;
+    None without stalls) and ``cpu_stall_fraction`` (the time stalled over the time run).
+    """
+    cpus = sorted(os.sched_getaffinity(0))
+    procs = [subprocess.Popen([sys.executable, '-c', _STALL_LOOP, str(cpu), repr(seconds),
+                               repr(1e-6 * STALL_US)], stdout=subprocess.PIPE, text=True)
+             for cpu in cpus]
+    gaps = []
+    for proc in procs:
+        out, _ = proc.communicate(timeout=seconds + 60.0)
+        gaps += json.loads(out)
+    us = 1e6 * np.asarray(gaps)
+    return {'cpu_stall_per_s': len(gaps) / (seconds * len(cpus)),
+            'cpu_stall_us': ({'p50': float(np.percentile(us, 50)), 'max': float(us.max())}
+                             if len(us) else None),
+            'cpu_stall_fraction': float(us.sum()) * 1e-6 / (seconds * len(cpus))}

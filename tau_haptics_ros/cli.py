@@ -682,6 +682,18 @@ def _cmd_bench(args):
             f"{r['lockstep_rtf']:.2f} x real time"
         print(f"lockstep over ROS: {r['lockstep_missed_steps']} missed of "
               f"{r['lockstep_steps']} steps ({r['lockstep_sim_s']:g} s simulated, {rate})")
+    if 'rt_late_fraction' in r:
+        for key, what in (('rt', 'free mode'), ('rt_loaded', 'free mode, 2 busy'),
+                          ('rt_echo', 'echo floor'), ('rt_echo_loaded', 'echo floor, 2 busy')):
+            lat = r[f'{key}_latency_us'] or {}
+            print(f"real time, {what}: late {r[f'{key}_late_fraction']:.4f}, latency us "
+                  + ', '.join(f'{p} {lat[p]:.0f}' for p in ('p50', 'p99', 'p999', 'max')
+                              if lat.get(p) is not None))
+    if 'cpu_stall_per_s' in r:
+        stall = r['cpu_stall_us'] or {}
+        print(f"busy loop on every CPU: {r['cpu_stall_per_s']:.1f} stalls/s per CPU, "
+              f"{r['cpu_stall_fraction']:.2%} of the time"
+              + (f", p50 {stall['p50']:.0f} us, max {stall['max']:.0f} us" if stall else ''))
     memory = ', '.join(f'{name} {mb:.0f} MB' for name, mb in r['peak_rss_mb'].items())
     print(f'peak resident memory: {memory}')
     return 0

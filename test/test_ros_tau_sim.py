@@ -6,6 +6,7 @@ import os
 import numpy as np
 import rclpy.executors
 from rclpy.duration import Duration
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
@@ -192,7 +193,7 @@ def _answer(node, stamp, torque):
     from builtin_interfaces.msg import Time
     msg = JointState(name=list(node.command_reader.names), effort=list(torque))
     msg.header.stamp = Time(sec=stamp[0], nanosec=stamp[1])
-    node._on_stamped_command(msg)
+    node._on_stamped_command(serialize_message(msg))    # as the raw subscription takes it
 
 
 def test_free_mode_on_time_is_lockstep_and_a_late_command_is_one_more_period(ros_node):
@@ -221,8 +222,9 @@ def test_free_mode_on_time_is_lockstep_and_a_late_command_is_one_more_period(ros
             assert free.device.steps == lock.device.steps + 1 == k + 2
             # the state out at this tick is the same on both: the lockstep device's is its
             # current one, the free device's the one before the period it computed ahead
-            assert np.array_equal(free._state_msg.position, lock._state_msg.position), k
-            assert np.array_equal(free._state_msg.velocity, lock._state_msg.velocity), k
+            assert free.state_out[:2] == lock.state_out[:2], k
+            assert np.array_equal(free.state_out[2], lock.state_out[2]), k     # position
+            assert np.array_equal(free.state_out[3], lock.state_out[3]), k     # velocity
         assert free.late_commands == 0 and lock.late_commands == 0
         q_on_time = free.device.q.copy()
         free._free_tick()                 # no answer to the last state: late

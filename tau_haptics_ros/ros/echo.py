@@ -1,8 +1,9 @@
 """Node ``echo``: the bare answering node the wall controller's latency is compared with.
 
 Subscribes ``joint_states`` (sensor_msgs/JointState) and answers each message at once,
-doing nothing else, with the wall controller's QoS (depth 10) and message sizes: the round
-trip through it is what DDS, rclpy and the executor cost alone.
+doing nothing else, with the wall controller's QoS (depth 10), message sizes and way of
+taking them (the serialized bytes, :mod:`.cdr`): the round trip through it is what DDS,
+rclpy and the executor cost alone.
 
 - By default it answers with one std_msgs/Float64MultiArray of ``size`` zeros on
   ``effort_controller/commands`` (used by ``python -m tau_haptics_ros bench`` for the round
@@ -27,6 +28,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from .cdr import JointStateWriter, read_stamp, restamp
 from .runner import QuietShutdown, declare_scheduling, reapply_scheduling, run_node
 
 __all__ = ['EchoNode', 'main']
@@ -60,24 +62,33 @@ class EchoNode(QuietShutdown, Node):
                                  f'at least one joint and give one effort (N m) per name')
             if not all(math.isfinite(x) for x in effort):
                 raise ValueError(f'echo: effort {effort} must be finite (N m)')
-            self.answer = JointState(name=names, effort=effort)
+            # the wall controller's path without its law: the state taken as bytes, the
+            # answer's bytes (ros.cdr) restamped with the state's stamp
+            writer = JointStateWriter(names, (0, 0, len(names)))
+            self.answer = writer.encode(0, 0, effort=effort)
             self.pub = self.create_publisher(JointState, 'joint_commands', 10)
-            self.create_subscription(JointState, 'joint_states', self._answer_stamped, 10)
+            self.create_subscription(JointState, 'joint_states', self._answer_stamped, 10,
+                                     raw=True)
         else:
             self.answer = Float64MultiArray(data=[0.0] * int(size))
             self.pub = self.create_publisher(Float64MultiArray, 'effort_controller/commands',
                                              10)
-            self.create_subscription(JointState, 'joint_states', self._on_joint_state, 10)
+            self.create_subscription(JointState, 'joint_states', self._on_joint_state, 10,
+                                     raw=True)
 
-    def _on_joint_state(self, msg):
+    def _on_joint_state(self, raw):
         self.pub.publish(self.answer)
 
-    def _answer_stamped(self, msg):
-        self.answer.header.stamp = msg.header.stamp
+    def _answer_stamped(self, raw):
+        try:
+            sec, nanosec = read_stamp(raw)
+        except ValueError as err:
+            self.get_logger().warning(f'joint state ignored: {err}', throttle_duration_sec=1.0)
+            return
+        self.pub.publish(restamp(self.answer, sec, nanosec))
         if not self._states_seen:
             self._states_seen = True
             reapply_scheduling(self)    # the threads DDS started matching the device
-        self.pub.publish(self.answer)
 
 
 def main(args=None):

@@ -113,6 +113,7 @@ from ..sim.device import SUBSTEPS, VirtualDevice, WrenchProfile
 from ..sim.sensing import PRESETS, device_config
 from ..sim.touch import touch_device_config, touch_start
 from ..visual import WORLD_FRAME, DeviceView
+from .cdr import JointStateWriter, new_layout, read_joint_state
 from .conversions import (JointStateReader, MarkerArrayBuffer, array_to_pose_msg,
                           pose_msg_to_array)
 from .diagnostics import ERROR, OK, WARN, DiagnosticsPublisher, hardware_id
@@ -132,12 +133,17 @@ LATENCY_WINDOW = 1000   # states whose answer free mode still waits to time (1 s
 MARKER_PERIOD = 1 / 30  # s of simulated time between two tau_sim/markers (while listened to)
 
 
+def _split(t):
+    # a time (s) as a stamp's (sec, nanosec)
+    sec = int(t)
+    nanosec = int(round((t - sec) * 1e9))
+    if nanosec >= 1_000_000_000:
+        sec, nanosec = sec + 1, nanosec - 1_000_000_000
+    return sec, nanosec
+
+
 def _stamp(msg, t):
-    msg.sec = int(t)
-    msg.nanosec = int(round((t - int(t)) * 1e9))
-    if msg.nanosec >= 1_000_000_000:
-        msg.sec += 1
-        msg.nanosec -= 1_000_000_000
+    msg.sec, msg.nanosec = _split(t)
     return msg
 
 
@@ -309,8 +315,15 @@ class TauSimNode(QuietShutdown, Node):
         # transient local, 1 s of history: a recorder whose side of discovery completes
         # late still gets every state (see ros.qos)
         self.js_pub = self.create_publisher(JointState, 'joint_states', STATE)
-        # the messages of every period, built once (publish() serialises them at once)
+        # the state goes out as its CDR bytes (ros.cdr: ~20 us less each period than the
+        # message), or as the message where rclpy would not read them back as it
+        n = len(mech.joint_names)
+        self._state_writer = JointStateWriter(mech.joint_names, (n, n, n))
         self._state_msg = JointState(name=list(mech.joint_names))
+        if not self._state_writer.matches_rclpy():
+            self._state_writer = None
+        self.state_out = None         # (sec, nanosec, position, velocity, effort) last sent
+        # the other messages of every period, built once (publish() serialises them at once)
         self._pose_msg = PoseStamped()
         self._pose_msg.header.frame_id = WORLD_FRAME
         self._clock_msg = Clock()
@@ -338,8 +351,10 @@ class TauSimNode(QuietShutdown, Node):
                                                      self._on_setpoint, SETPOINT)
         self.cmd_sub = self.create_subscription(Float64MultiArray, 'effort_controller/commands',
                                                 self._on_command, 10)
+        # taken as bytes (ros.cdr), read without a Python message between
         self.stamped_sub = self.create_subscription(JointState, 'joint_commands',
-                                                    self._on_stamped_command, 10)
+                                                    self._on_stamped_command, 10, raw=True)
+        self._command_layout = new_layout()
         self.command_reader = JointStateReader(mech.actuated_joints)
         self.stamped = False          # a controller answers on joint_commands, by stamp
         self.awaited_stamp = None
@@ -371,8 +386,13 @@ class TauSimNode(QuietShutdown, Node):
             return
         self._take(data)
 
-    def _on_stamped_command(self, msg):
+    def _on_stamped_command(self, raw):
         names = self.command_reader.names
+        try:
+            msg = read_joint_state(raw, self._command_layout)
+        except ValueError as err:
+            self._bad_command(f'joint_commands ignored: {err}')
+            return
         try:
             data = self.command_reader.effort(msg)
         except ValueError:
@@ -380,10 +400,10 @@ class TauSimNode(QuietShutdown, Node):
         if data is None or not np.all(np.isfinite(data)):
             self._bad_command(f'joint_commands ignored: expected finite efforts (N m) for '
                               f'{names}, got names {list(msg.name)} and efforts '
-                              f'{list(msg.effort)}')
+                              f'{msg.effort.tolist()}')
             return
         self.stamped = True
-        stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        stamp = (msg.sec, msg.nanosec)
         if self.p['mode'] == 'free':
             self.answered_stamp = stamp
             sent = self._sent.pop(stamp, None)     # None: answered already, or too old
@@ -548,27 +568,31 @@ class TauSimNode(QuietShutdown, Node):
     def _publish_state(self, final=False):
         dev = self.device
         t = dev.t
-        js = self._state_msg
-        if self._ideal:
-            js.position, js.velocity = dev.q.tolist(), dev.v.tolist()
-        else:       # the motors as their encoders and drivers report them
-            q_meas, qd_meas = dev.measured_state()
-            position, velocity = dev.q.copy(), dev.v.copy()
-            position[self._act], velocity[self._act] = q_meas, qd_meas
-            js.position, js.velocity = position.tolist(), velocity.tolist()
-        js.effort = dev.mech.full_from_actuated(dev.applied).tolist()
-        _stamp(js.header.stamp, t)
+        position, velocity = dev.q.copy(), dev.v.copy()
+        if not self._ideal:     # the motors as their encoders and drivers report them
+            position[self._act], velocity[self._act] = dev.measured_state()
+        effort = dev.mech.full_from_actuated(dev.applied)
+        sec, nanosec = _split(t)
+        self.state_out = (sec, nanosec, position, velocity, effort)
         if not final:
             self.awaiting = not self._free
             self.sent_at = time.monotonic()
-            self.awaited_stamp = (js.header.stamp.sec, js.header.stamp.nanosec)
+            self.awaited_stamp = (sec, nanosec)
             if self._free:
                 self._sent[self.awaited_stamp] = self.sent_at
                 if len(self._sent) > LATENCY_WINDOW:
                     self._sent.popitem(last=False)    # never answered: late for good
         # the state first: the controller answers it while the clock and the pose go out
         # (the clock first put one more message before each state in the controller's queue)
-        self.js_pub.publish(js)
+        if self._state_writer is not None:
+            self.js_pub.publish(self._state_writer.encode(sec, nanosec, position, velocity,
+                                                          effort))
+        else:
+            js = self._state_msg
+            js.header.stamp.sec, js.header.stamp.nanosec = sec, nanosec
+            js.position, js.velocity = position.tolist(), velocity.tolist()
+            js.effort = effort.tolist()
+            self.js_pub.publish(js)
         # free mode publishes the pose and the clock only to subscribers (each publication
         # costs the real-time loop ~0.1 ms of CPU); lockstep always, for the recorders
         if not self._free or self.clock_pub.get_subscription_count():

@@ -76,6 +76,7 @@ from ..linear import LinearModel
 from ..mechanism import Mechanism
 from ..resources import urdf_path
 from .diagnostics import ERROR, OK, WARN, DiagnosticsPublisher, hardware_id
+from .cdr import JointStateWriter, new_layout, read_joint_state
 from .conversions import JointStateReader, msg_to_matrix, pose_msg_to_array
 from .qos import LATCHED, SETPOINT
 from .runner import (QuietShutdown, declare_scheduling, freeze_garbage, reapply_scheduling,
@@ -127,9 +128,16 @@ class WallControllerNode(QuietShutdown, Node):
         self._command = Float64MultiArray()    # reused: publish() serialises at once
         self.stamped_pub = self.create_publisher(JointState, 'joint_commands', 10)
         self._stamped = JointState(name=list(self.loop.controller.joint_names))
+        # joint_commands as CDR bytes, joint_states taken as bytes (ros.cdr: each some
+        # 20-35 us less on the path from a state to its command than the Python message)
+        names = self.loop.controller.joint_names
+        self._command_writer = JointStateWriter(names, (0, 0, len(names)))
+        if not self._command_writer.matches_rclpy():
+            self._command_writer = None
         self._live = [False, False]            # commands, joint_commands seen subscribed
         self.state_sub = self.create_subscription(JointState, 'joint_states',
-                                                  self._on_joint_state, 10)
+                                                  self._on_joint_state, 10, raw=True)
+        self._state_layout = new_layout()
         self.setpoint_sub = self.create_subscription(PoseStamped, 'wall_setpoint',
                                                      self._on_setpoint, SETPOINT)
         self._model_parts = {}
@@ -240,22 +248,24 @@ class WallControllerNode(QuietShutdown, Node):
             self.get_logger().info(f'holding the TCP at {np.round(pose, 6).tolist()} (m, rad)')
         self._publish_status()
 
-    def _on_joint_state(self, msg):
-        self._answer(msg)
+    def _on_joint_state(self, raw):
+        self._answer(raw)
         if not self._states_seen:
             # the threads DDS started matching the device, under the node's scheduling too:
             # after the first answer, not before it (~0.2 ms)
             self._states_seen = True
             reapply_scheduling(self)
 
-    def _answer(self, msg):
+    def _answer(self, raw):
         now = time.monotonic()
+        msg = None
         try:
+            msg = read_joint_state(raw, self._state_layout)
             q, qd = self.reader.read(msg)
         except ValueError as err:
             tau = self.loop.reject(f'joint state rejected: {err}')
         else:
-            t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            t = msg.sec + 1e-9 * msg.nanosec
             effort = None
             if self.loop.taking_over:
                 try:
@@ -266,7 +276,10 @@ class WallControllerNode(QuietShutdown, Node):
         if tau is None:
             self._warn_rejected(now)
             return
-        self._publish(tau, msg.header.stamp)
+        if msg is None:       # bytes that are no JointState: no stamp to answer with
+            self._publish(tau, *divmod(self.get_clock().now().nanoseconds, 10**9))
+        else:
+            self._publish(tau, msg.sec, msg.nanosec)
         self._report_fault()
 
     def _on_watchdog(self):
@@ -280,12 +293,12 @@ class WallControllerNode(QuietShutdown, Node):
         self._live = [False, False]      # asked again at the next command (see _publish)
         tau = self.loop.watchdog(now)
         if tau is not None:
-            self._publish(tau, self.get_clock().now().to_msg())
+            self._publish(tau, *divmod(self.get_clock().now().nanoseconds, 10**9))
         self._report_fault()
         if self._matched() != self._matched_seen:
             self._publish_status()
 
-    def _publish(self, tau, stamp):
+    def _publish(self, tau, sec, nanosec):
         # to the topics someone listens to (each publication costs ~0.1 ms of CPU here). A
         # topic seen subscribed stays so until the watchdog's timer looks again (every few
         # ms): the per-state path asks DDS only while nobody listens
@@ -299,9 +312,14 @@ class WallControllerNode(QuietShutdown, Node):
         # an array.array('d') is taken by the message as it is (a list is checked per value)
         values = array.array('d', np.asarray(tau, dtype=float).tobytes())
         if live[1]:           # a simulator pairs by stamp: first, so it acts on this one
-            self._stamped.header.stamp = stamp
-            self._stamped.effort = values
-            self.stamped_pub.publish(self._stamped)
+            if self._command_writer is not None:
+                self.stamped_pub.publish(self._command_writer.encode(sec, nanosec,
+                                                                     effort=values))
+            else:
+                self._stamped.header.stamp.sec = sec
+                self._stamped.header.stamp.nanosec = nanosec
+                self._stamped.effort = values
+                self.stamped_pub.publish(self._stamped)
         if live[0]:
             self._command.data = values
             self.pub.publish(self._command)
