@@ -12,6 +12,7 @@ the other two): the nodes' ``/diagnostics`` stamps are simulated seconds, not th
 import random
 import signal
 import subprocess
+import sys
 import time
 
 import numpy as np
@@ -124,3 +125,32 @@ def test_every_node_ends_cleanly_on_a_signal_mid_publishing(ros_node, tmp_path):
     assert max(sec for _, sec in stamps) < 1000, sorted(set(stamps))[-5:]
     assert min(ran.values()) == sum(ROUNDS.values())
     assert np.all([ran[n] >= ROUNDS[signal.SIGINT] for n in system.NODE_NAMES])
+
+
+TEARDOWN_PROBE = """
+import os, signal, sys, time
+from rclpy.node import Node
+from tau_haptics_ros.ros import runner
+
+class Stuck(runner.QuietShutdown, Node):
+    def __init__(self):
+        super().__init__('stuck_teardown')
+        self.create_timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
+
+    def destroy_node(self):
+        time.sleep(60.0)          # a teardown that does not come back
+
+runner.TEARDOWN_TIMEOUT = 1.0
+sys.exit(runner.run_node(Stuck, 'stuck'))
+"""
+
+
+def test_a_teardown_that_does_not_finish_ends_the_process_with_its_stacks():
+    """A node whose teardown hangs (DDS: see run_node) exits with 1, its stacks on stderr."""
+    start = time.monotonic()
+    done = subprocess.run([sys.executable, '-c', TEARDOWN_PROBE], env=ros_environment(),
+                          capture_output=True, text=True, timeout=40.0)
+    took = time.monotonic() - start
+    assert done.returncode == 1, (done.returncode, done.stderr[-2000:])
+    assert 'Timeout' in done.stderr and 'destroy_node' in done.stderr, done.stderr[-2000:]
+    assert took < 30.0, took      # not the 60 s the teardown would have taken

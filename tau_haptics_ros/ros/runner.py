@@ -23,6 +23,7 @@ and says why: the outcome is the node's ``scheduling`` attribute (see
 :func:`set_scheduling`), which its status reports.
 """
 
+import faulthandler
 import functools
 import gc
 import os
@@ -43,6 +44,9 @@ __all__ = ['run_node', 'make_executor', 'EXECUTORS', 'SCHEDULING_PARAMETERS',
 
 #: s: the longest a spinning node takes to see a stop request (SIGINT, SIGTERM).
 STOP_POLL = 0.1
+#: s the teardown (executor, node, context) may take before the process dumps every
+#: thread's Python stack to stderr and exits with 1 (faulthandler: it needs no GIL)
+TEARDOWN_TIMEOUT = 10.0
 #: Executors a node can spin in, by the name ``TAU_HAPTICS_EXECUTOR`` gives.
 EXECUTORS = ('events', 'single')
 
@@ -236,7 +240,11 @@ def run_node(node_factory, doc, args=None):
     fails to publish, or in the middle of pybind11's argument conversion, which turns it into
     a RuntimeError: measured, 1 to 3 of 3 nodes per Ctrl-C). The callback running finishes,
     the loop stops within ``STOP_POLL`` s, and the node, executor and context are shut down
-    in order.
+    in order. A teardown that has not finished after ``TEARDOWN_TIMEOUT`` s ends the process
+    with 1 and every thread's stack on stderr: Fast DDS 2.14's participant teardown can wait
+    for ever, spinning with the GIL held, on a discovery callback that peers leaving at the
+    same moment started (measured: 3 of 233 rounds of ``test_ros_shutdown`` on a loaded
+    machine, in ``DomainParticipant::set_listener``; README, "Clean life cycle").
     """
     argv = list(sys.argv if args is None else args)
     user_args = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
@@ -277,12 +285,16 @@ def run_node(node_factory, doc, args=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+        faulthandler.dump_traceback_later(TEARDOWN_TIMEOUT, exit=True)
+        try:
+            if executor is not None:
+                executor.shutdown()
+            if node is not None:
+                node.destroy_node()
+            if rclpy.ok():
+                rclpy.shutdown()
+        finally:
+            faulthandler.cancel_dump_traceback_later()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return 0
