@@ -98,3 +98,15 @@ def test_a_writer_refuses_arrays_of_another_length():
         writer.encode(0, 0, [1.0], [1.0, 2.0])
     with pytest.raises(ValueError, match='lengths'):
         JointStateWriter(['a'], (1, 1))
+
+
+def test_the_payload_is_the_bytes_when_verified_and_the_message_when_not():
+    writer = JointStateWriter(['j1', 'j2'], (2, 0, 2), 'world')
+    assert writer.verified
+    assert writer.payload(3, 4, [1.0, 2.0], (), [0.5, -0.5]) == \
+        writer.encode(3, 4, [1.0, 2.0], (), [0.5, -0.5])
+    writer.verified = False          # as a writer whose bytes rclpy did not read back
+    msg = writer.payload(3, 4, np.array([1.0, 2.0]), (), np.array([0.5, -0.5]))
+    assert isinstance(msg, JointState)
+    assert msg == deserialize_message(writer.encode(3, 4, [1.0, 2.0], (), [0.5, -0.5]),
+                                      JointState)

@@ -45,9 +45,14 @@ def _align(offset, size):
     return _BASE + (offset - _BASE + size - 1) // size * size
 
 
+def _pad(out, size):
+    # zeros up to the next offset aligned to ``size``
+    out += b'\x00' * (_align(len(out), size) - len(out))
+
+
 def _string(out, text):
     data = text.encode('utf-8') + b'\x00'
-    out += b'\x00' * (_align(len(out), 4) - len(out))
+    _pad(out, 4)
     out += _U32.pack(len(data)) + data
 
 
@@ -56,7 +61,9 @@ class JointStateWriter:
 
     ``lengths``: how many values position, velocity and effort hold (each 0 or
     ``len(names)``). :meth:`encode` returns the bytes of a message with the given stamp and
-    values (float64: rad, rad/s, N m as the message says).
+    values (float64: rad, rad/s, N m as the message says); :meth:`payload` what a publisher
+    takes for it: those bytes, or the message itself where ``verified`` is false (rclpy did
+    not read the bytes back as meant when the writer was made: :meth:`matches_rclpy`).
     """
 
     def __init__(self, names, lengths, frame_id=''):
@@ -68,19 +75,20 @@ class JointStateWriter:
                              f'(position, velocity, effort) >= 0')
         out = bytearray(ENCAPSULATION) + bytes(_STAMP.size)
         _string(out, self.frame_id)
-        out += b'\x00' * (_align(len(out), 4) - len(out))
+        _pad(out, 4)
         out += _U32.pack(len(self.names))
         for name in self.names:
             _string(out, name)
         self._offsets = []      # where each array's values start
         for n in self.lengths:
-            out += b'\x00' * (_align(len(out), 4) - len(out))
+            _pad(out, 4)
             out += _U32.pack(n)
             if n:
-                out += b'\x00' * (_align(len(out), 8) - len(out))
+                _pad(out, 8)
             self._offsets.append(len(out))
             out += bytes(8 * n)
         self._template = out
+        self.verified = self.matches_rclpy()
 
     def encode(self, sec, nanosec, position=(), velocity=(), effort=()):
         """Return the message's bytes: stamp ``sec`` / ``nanosec``, the three arrays.
@@ -99,6 +107,19 @@ class JointStateWriter:
                                  f'{data.shape} for names {self.names}')
             out[at:at + 8 * n] = data.tobytes()
         return bytes(out)
+
+    def payload(self, sec, nanosec, position=(), velocity=(), effort=()):
+        """Return what ``publish()`` takes for this message (the arguments of :meth:`encode`).
+
+        :meth:`encode`'s bytes if ``verified``, else the JointState itself.
+        """
+        if self.verified:
+            return self.encode(sec, nanosec, position, velocity, effort)
+        msg = JointState(name=self.names, position=list(position), velocity=list(velocity),
+                         effort=list(effort))
+        msg.header.frame_id = self.frame_id
+        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+        return msg
 
     def matches_rclpy(self, rng=None):
         """Whether rclpy reads :meth:`encode`'s bytes as the message meant (random values).

@@ -63,9 +63,11 @@ class EchoNode(QuietShutdown, Node):
             if not all(math.isfinite(x) for x in effort):
                 raise ValueError(f'echo: effort {effort} must be finite (N m)')
             # the wall controller's path without its law: the state taken as bytes, the
-            # answer's bytes (ros.cdr) restamped with the state's stamp
-            writer = JointStateWriter(names, (0, 0, len(names)))
-            self.answer = writer.encode(0, 0, effort=effort)
+            # answer's bytes (ros.cdr) restamped with the state's stamp, or the message
+            # where rclpy would not read the bytes back
+            self.writer, self.effort = JointStateWriter(names, (0, 0, len(names))), effort
+            self.answer = (self.writer.encode(0, 0, effort=effort) if self.writer.verified
+                           else None)
             self.pub = self.create_publisher(JointState, 'joint_commands', 10)
             self.create_subscription(JointState, 'joint_states', self._answer_stamped, 10,
                                      raw=True)
@@ -85,7 +87,8 @@ class EchoNode(QuietShutdown, Node):
         except ValueError as err:
             self.get_logger().warning(f'joint state ignored: {err}', throttle_duration_sec=1.0)
             return
-        self.pub.publish(restamp(self.answer, sec, nanosec))
+        self.pub.publish(self.writer.payload(sec, nanosec, effort=self.effort)
+                         if self.answer is None else restamp(self.answer, sec, nanosec))
         if not self._states_seen:
             self._states_seen = True
             reapply_scheduling(self)    # the threads DDS started matching the device

@@ -319,9 +319,6 @@ class TauSimNode(QuietShutdown, Node):
         # message), or as the message where rclpy would not read them back as it
         n = len(mech.joint_names)
         self._state_writer = JointStateWriter(mech.joint_names, (n, n, n))
-        self._state_msg = JointState(name=list(mech.joint_names))
-        if not self._state_writer.matches_rclpy():
-            self._state_writer = None
         self.state_out = None         # (sec, nanosec, position, velocity, effort) last sent
         # the other messages of every period, built once (publish() serialises them at once)
         self._pose_msg = PoseStamped()
@@ -584,15 +581,8 @@ class TauSimNode(QuietShutdown, Node):
                     self._sent.popitem(last=False)    # never answered: late for good
         # the state first: the controller answers it while the clock and the pose go out
         # (the clock first put one more message before each state in the controller's queue)
-        if self._state_writer is not None:
-            self.js_pub.publish(self._state_writer.encode(sec, nanosec, position, velocity,
-                                                          effort))
-        else:
-            js = self._state_msg
-            js.header.stamp.sec, js.header.stamp.nanosec = sec, nanosec
-            js.position, js.velocity = position.tolist(), velocity.tolist()
-            js.effort = effort.tolist()
-            self.js_pub.publish(js)
+        self.js_pub.publish(self._state_writer.payload(sec, nanosec, position, velocity,
+                                                       effort))
         # free mode publishes the pose and the clock only to subscribers (each publication
         # costs the real-time loop ~0.1 ms of CPU); lockstep always, for the recorders
         if not self._free or self.clock_pub.get_subscription_count():

@@ -127,13 +127,10 @@ class WallControllerNode(QuietShutdown, Node):
         self.pub = self.create_publisher(Float64MultiArray, 'effort_controller/commands', 10)
         self._command = Float64MultiArray()    # reused: publish() serialises at once
         self.stamped_pub = self.create_publisher(JointState, 'joint_commands', 10)
-        self._stamped = JointState(name=list(self.loop.controller.joint_names))
         # joint_commands as CDR bytes, joint_states taken as bytes (ros.cdr: each some
         # 20-35 us less on the path from a state to its command than the Python message)
         names = self.loop.controller.joint_names
         self._command_writer = JointStateWriter(names, (0, 0, len(names)))
-        if not self._command_writer.matches_rclpy():
-            self._command_writer = None
         self._live = [False, False]            # commands, joint_commands seen subscribed
         self.state_sub = self.create_subscription(JointState, 'joint_states',
                                                   self._on_joint_state, 10, raw=True)
@@ -265,7 +262,7 @@ class WallControllerNode(QuietShutdown, Node):
         except ValueError as err:
             tau = self.loop.reject(f'joint state rejected: {err}')
         else:
-            t = msg.sec + 1e-9 * msg.nanosec
+            t = msg.stamp_s
             effort = None
             if self.loop.taking_over:
                 try:
@@ -277,7 +274,7 @@ class WallControllerNode(QuietShutdown, Node):
             self._warn_rejected(now)
             return
         if msg is None:       # bytes that are no JointState: no stamp to answer with
-            self._publish(tau, *divmod(self.get_clock().now().nanoseconds, 10**9))
+            self._publish(tau, *self._now_stamp())
         else:
             self._publish(tau, msg.sec, msg.nanosec)
         self._report_fault()
@@ -293,10 +290,14 @@ class WallControllerNode(QuietShutdown, Node):
         self._live = [False, False]      # asked again at the next command (see _publish)
         tau = self.loop.watchdog(now)
         if tau is not None:
-            self._publish(tau, *divmod(self.get_clock().now().nanoseconds, 10**9))
+            self._publish(tau, *self._now_stamp())
         self._report_fault()
         if self._matched() != self._matched_seen:
             self._publish_status()
+
+    def _now_stamp(self):
+        # the node's clock now as a stamp's (sec, nanosec): a command answering no state
+        return divmod(self.get_clock().now().nanoseconds, 10**9)
 
     def _publish(self, tau, sec, nanosec):
         # to the topics someone listens to (each publication costs ~0.1 ms of CPU here). A
@@ -312,14 +313,8 @@ class WallControllerNode(QuietShutdown, Node):
         # an array.array('d') is taken by the message as it is (a list is checked per value)
         values = array.array('d', np.asarray(tau, dtype=float).tobytes())
         if live[1]:           # a simulator pairs by stamp: first, so it acts on this one
-            if self._command_writer is not None:
-                self.stamped_pub.publish(self._command_writer.encode(sec, nanosec,
-                                                                     effort=values))
-            else:
-                self._stamped.header.stamp.sec = sec
-                self._stamped.header.stamp.nanosec = nanosec
-                self._stamped.effort = values
-                self.stamped_pub.publish(self._stamped)
+            self.stamped_pub.publish(self._command_writer.payload(sec, nanosec,
+                                                                  effort=values))
         if live[0]:
             self._command.data = values
             self.pub.publish(self._command)
